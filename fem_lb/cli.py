@@ -1,0 +1,183 @@
+"""Command line: ``fem-lb eigs | demo | bench``.
+
+Arguments that the parser does not know and that start with ``-`` are handed to PETSc
+as command-line options (e.g. ``-fem_lb_eps_eps_view``); they beat library defaults.
+Bad input ends with one line on standard error and exit status 2 (``--debug`` shows
+the traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+EXIT_BAD_INPUT = 2
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="fem-lb",
+        description="Example-based elastic materials in Laplace-Beltrami shape space.",
+        epilog="Unknown options starting with '-' go to PETSc, e.g. -fem_lb_eps_eps_view.",
+    )
+    p.add_argument("--debug", action="store_true", help="show tracebacks")
+    p.add_argument("-v", "--verbose", action="store_true", help="log progress (rank 0)")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    e = sub.add_parser("eigs", help="Laplace-Beltrami eigenpairs of a surface mesh")
+    e.add_argument("mesh", help="surface (OBJ, OFF, STL, PLY, VTK/VTU, MSH) or tet mesh")
+    e.add_argument("-k", type=int, required=True, help="number of nonzero eigenpairs")
+    e.add_argument("--degree", type=int, default=1, choices=(1, 2, 3))
+    e.add_argument("--lumped", action="store_true", help="lumped mass (paper Eq. 5)")
+    e.add_argument(
+        "--complete-clusters",
+        action="store_true",
+        help="extend k so that the last eigenvalue cluster is whole",
+    )
+    e.add_argument("--json", metavar="PATH", help="write a JSON summary ('-' = stdout)")
+    e.add_argument("--out", metavar="DIR", help="write eigenfunctions (VTX .bp and .npz)")
+    e.add_argument("--png", metavar="PATH", help="render the first eigenfunctions")
+
+    d = sub.add_parser("demo", help="the built-in demo (eigenfunctions of a bar, PNG)")
+    d.add_argument("--out", metavar="DIR", default="out/demo")
+    d.add_argument("-k", type=int, default=6)
+
+    b = sub.add_parser("bench", help="benchmarks")
+    b.add_argument("which", choices=("spectra",))
+    b.add_argument("--json", metavar="PATH", default="-")
+    b.add_argument("--quick", action="store_true", help="smallest sizes only")
+    b.add_argument("--repeat", type=int, default=3)
+    return p
+
+
+def _insert_petsc_options(extra: list[str]) -> None:
+    if not extra:
+        return
+    bad = [a for a in extra if not a.startswith("-") and not _is_value(a, extra)]
+    if bad:
+        raise ValueError(f"unexpected argument(s): {' '.join(bad)}")
+    from petsc4py import PETSc
+
+    PETSc.Options().insertString(" ".join(extra))
+
+
+def _is_value(arg: str, args: list[str]) -> bool:
+    i = args.index(arg)
+    return i > 0 and args[i - 1].startswith("-")
+
+
+def cmd_eigs(args) -> int:
+    """``fem-lb eigs``."""
+    from mpi4py import MPI
+
+    from fem_lb import io
+    from fem_lb.mesh import read_surface
+    from fem_lb.spectra import LaplaceBeltrami
+
+    comm = MPI.COMM_WORLD
+    t0 = time.perf_counter()
+    surface = read_surface(args.mesh)
+    lb = LaplaceBeltrami(surface, comm, degree=args.degree, lumped=args.lumped)
+    spec = lb.solve(args.k, complete_clusters=args.complete_clusters)
+    spec.seconds = time.perf_counter() - t0
+    summary = {"mesh": str(args.mesh), **spec.to_json()}
+    if args.out:
+        paths = io.write_eigenfunctions(lb, spec, args.out, stem=Path(args.mesh).stem)
+        summary["files"] = [str(p) for p in paths]
+    if args.png and comm.rank == 0:
+        _render_spectrum(surface, spec, args.png)
+    if comm.rank == 0:
+        if args.json:
+            io.write_json(summary, args.json)
+        else:
+            lam = ", ".join(f"{x:.8g}" for x in spec.eigenvalues)
+            print(
+                f"{surface.name}: {spec.n_vertices} vertices, {spec.components} component(s), "
+                f"P{spec.degree}, {spec.seconds:.3f} s\neigenvalues: {lam}"
+            )
+    return 0
+
+
+def _render_spectrum(surface, spec, path, n: int = 6) -> None:
+    from fem_lb.render import render_fields
+
+    n = min(n, spec.eigenvalues.size)
+    render_fields(
+        surface.vertices,
+        surface.corner_triangles,
+        [spec.eigenvectors[:, i] for i in range(n)],
+        path,
+        titles=[f"f{i + 1}  λ = {spec.eigenvalues[i]:.4g}" for i in range(n)],
+    )
+
+
+def cmd_demo(args) -> int:
+    """``fem-lb demo``: eigenfunctions of the built-in bar, rendered to PNG."""
+    from mpi4py import MPI
+
+    from fem_lb import io
+    from fem_lb.mesh import from_meshio
+    from fem_lb.meshes.bars import cuboid_bar
+    from fem_lb.spectra import LaplaceBeltrami
+
+    comm = MPI.COMM_WORLD
+    out = Path(args.out)
+    t0 = time.perf_counter()
+    surface = from_meshio(
+        cuboid_bar(length=4.0, width=1.0, height=1.0, h=0.2), name="built-in cuboid bar 4x1x1"
+    )
+    lb = LaplaceBeltrami(surface, comm, degree=1)
+    spec = lb.solve(args.k)
+    spec.seconds = time.perf_counter() - t0
+    io.write_eigenfunctions(lb, spec, out, stem="bar")
+    if comm.rank == 0:
+        png = out / "bar_eigenfunctions.png"
+        _render_spectrum(surface, spec, png, n=args.k)
+        io.write_json({"mesh": surface.name, **spec.to_json()}, str(out / "bar.json"))
+        print(
+            f"demo: {surface.n_vertices} vertices, eigenvalues "
+            f"{np.array2string(spec.eigenvalues, precision=4)} in {spec.seconds:.2f} s"
+        )
+        print(f"demo: wrote {png}, {out / 'bar.bp'} (ParaView) and {out / 'bar.npz'}")
+    return 0
+
+
+def cmd_bench(args) -> int:
+    """``fem-lb bench spectra``: benchmark rows as JSON."""
+    from fem_lb import benchmarks, io
+
+    rows = benchmarks.spectra_rows(quick=args.quick, repeat=args.repeat)
+    from mpi4py import MPI
+
+    if MPI.COMM_WORLD.rank == 0:
+        io.write_json({"machine": benchmarks.machine(), "rows": rows}, args.json)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``fem-lb``."""
+    argv = sys.argv[1:] if argv is None else argv
+    args, extra = _parser().parse_known_args(argv)
+    logging.basicConfig(
+        level=logging.INFO if args.verbose else logging.WARNING, format="fem-lb: %(message)s"
+    )
+    try:
+        import fem_lb  # noqa: F401  (dolfinx_solver first)
+
+        _insert_petsc_options(extra)
+        handler = {"eigs": cmd_eigs, "demo": cmd_demo, "bench": cmd_bench}[args.command]
+        return handler(args)
+    except (ValueError, OSError, RuntimeError) as exc:
+        if args.debug:
+            raise
+        print(f"fem-lb: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,83 @@
+"""MPI and PETSc-options helpers shared by every module.
+
+One allreduce helper for global scalars, rank-0 logging, and a context manager that
+applies default and caller options under an options prefix without leaving anything in
+PETSc's global options database (precedence: defaults < caller < command line).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
+from typing import Any
+
+import numpy as np
+
+log = logging.getLogger("fem_lb")
+
+
+def allreduce(comm, value, op: str = "sum"):
+    """Global reduction of a scalar or numpy array. Collective.
+
+    Args:
+        comm: MPI communicator.
+        value: Local scalar or array.
+        op: ``"sum"``, ``"max"`` or ``"min"``.
+    """
+    from mpi4py import MPI
+
+    mpi_op = {"sum": MPI.SUM, "max": MPI.MAX, "min": MPI.MIN}[op]
+    if isinstance(value, np.ndarray):
+        out = np.empty_like(value)
+        comm.Allreduce(np.ascontiguousarray(value), out, op=mpi_op)
+        return out
+    return comm.allreduce(value, op=mpi_op)
+
+
+def info(comm, msg: str, *args: Any) -> None:
+    """Log an info message on rank 0 only."""
+    if comm.rank == 0:
+        log.info(msg, *args)
+
+
+def _as_option(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return str(value)
+
+
+@contextmanager
+def petsc_options(
+    prefix: str, defaults: Mapping[str, Any], caller: Mapping[str, Any] | None = None
+) -> Iterator[None]:
+    """Temporarily set ``prefix + key`` options so that ``setFromOptions`` sees them.
+
+    Keys already in the database (from the command line) are left alone, so the command
+    line wins; caller values override defaults. Everything inserted is removed on exit.
+
+    Args:
+        prefix: Options prefix ending in ``_`` (e.g. ``"fem_lb_eps_"``).
+        defaults: Library defaults, keys without the prefix and without ``-``.
+        caller: Caller overrides (same form); a value ``None`` sets a flag option.
+    """
+    from petsc4py import PETSc
+
+    if not prefix.endswith("_"):
+        raise ValueError(f"options prefix must end in '_', got {prefix!r}")
+    opts = PETSc.Options()
+    inserted = []
+    merged = {**dict(defaults), **dict(caller or {})}
+    for key, value in merged.items():
+        name = prefix + key.lstrip("-")
+        if opts.hasName(name):
+            continue
+        opts.setValue(name, _as_option(value))
+        inserted.append(name)
+    try:
+        yield
+    finally:
+        for name in inserted:
+            opts.delValue(name)

@@ -1,0 +1,476 @@
+r"""Laplace–Beltrami eigenpairs of triangle surfaces with SLEPc (paper Sections 3.2, 5.1).
+
+Solves :math:`K\phi = \lambda M\phi` (forms in :mod:`fem_lb.forms.laplace_beltrami`) for the
+``k`` smallest nonzero eigenvalues with Krylov–Schur and shift-and-invert (MUMPS
+Cholesky of :math:`K - \sigma M`, :math:`\sigma < 0` so the shifted matrix is SPD).
+
+Guarantees of :func:`eigenpairs`:
+
+* one zero mode per connected component is computed and excluded;
+* eigenvalues ascending, eigenfunctions M-orthonormal (s-normalised, Eq. 4);
+* no eigenvalue below the last returned cluster is missed: the count is verified with
+  Sylvester's law of inertia (an :math:`LDL^T` factorisation of :math:`K - \theta M`
+  counts the eigenvalues below :math:`\theta`), and the solve is repeated with a larger
+  subspace if SLEPc skipped members of a repeated cluster;
+* values are returned at the input mesh's corner vertices, in input order, on every rank.
+
+All SLEPc/PETSc objects use the options prefix ``fem_lb_eps_`` (inertia check:
+``fem_lb_inertia_``); library defaults < caller ``options`` < command line.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fem_lb.mesh import MeshError, SurfaceMesh, connected_components, to_dolfinx
+from fem_lb.parallel import allreduce, info, petsc_options
+
+EPS_PREFIX = "fem_lb_eps_"
+INERTIA_PREFIX = "fem_lb_inertia_"
+#: relative gap below which neighbouring eigenvalues are one cluster
+CLUSTER_RTOL = 1e-8
+#: caller options that a retry overrides (the subspace is what it enlarges)
+RETRY_KEYS = ("eps_nev", "eps_ncv", "eps_mpd")
+
+
+class SpectrumError(RuntimeError):
+    """The eigensolver failed or its result could not be verified."""
+
+
+class _MaxIterations(SpectrumError):
+    """SLEPc stopped at its iteration limit (retried with a larger subspace)."""
+
+
+@dataclass
+class Spectrum:
+    """Result of :func:`eigenpairs`.
+
+    Attributes:
+        eigenvalues: ``(k,)`` smallest nonzero eigenvalues, ascending.
+        eigenvectors: ``(n_vertices, k)`` eigenfunctions at the corner vertices.
+        components: Number of connected components (zero modes excluded).
+        n_vertices: Number of corner vertices.
+        n_dofs: Global number of degrees of freedom.
+        degree: Lagrange degree.
+        geometry_order: Geometry order of the mesh.
+        lumped: Whether the lumped (diagonal) mass was used.
+        seconds: Wall time of assembly + solve (+ verification).
+        clusters: Index groups of (numerically) equal eigenvalues.
+        iterations: Krylov–Schur restarts, summed over attempts.
+        attempts: Number of SLEPc solves (1 unless a cluster was found incomplete).
+        verified: Whether the inertia count confirmed that nothing was skipped.
+        residuals: ``(k,)`` relative residual norms reported by SLEPc.
+    """
+
+    eigenvalues: np.ndarray
+    eigenvectors: np.ndarray
+    components: int
+    n_vertices: int
+    n_dofs: int
+    degree: int
+    geometry_order: int
+    lumped: bool
+    seconds: float
+    clusters: list[list[int]] = field(default_factory=list)
+    iterations: int = 0
+    attempts: int = 1
+    verified: bool = False
+    residuals: np.ndarray | None = None
+
+    def to_json(self) -> dict:
+        """A JSON-serialisable summary (no eigenvectors)."""
+        return {
+            "eigenvalues": [float(x) for x in self.eigenvalues],
+            "components": int(self.components),
+            "n_vertices": int(self.n_vertices),
+            "n_dofs": int(self.n_dofs),
+            "degree": int(self.degree),
+            "geometry_order": int(self.geometry_order),
+            "lumped": bool(self.lumped),
+            "seconds": float(self.seconds),
+            "clusters": [list(map(int, c)) for c in self.clusters],
+            "attempts": int(self.attempts),
+            "verified": bool(self.verified),
+        }
+
+
+def clusters_of(values: np.ndarray, rtol: float = CLUSTER_RTOL) -> list[list[int]]:
+    """Group ascending values whose relative gap is below ``rtol``."""
+    groups: list[list[int]] = []
+    for i, v in enumerate(values):
+        if groups and abs(v - values[groups[-1][-1]]) <= rtol * max(abs(v), 1e-300):
+            groups[-1].append(i)
+        else:
+            groups.append([i])
+    return groups
+
+
+class LaplaceBeltrami:
+    """Assembled LB operators of a surface, ready for eigen-solves. Collective.
+
+    Args:
+        surface: The mesh (identical on all ranks).
+        comm: MPI communicator.
+        degree: Lagrange degree (1, 2 or 3).
+        lumped: Use the lumped (nodal-quadrature) mass; refused for degree 2.
+    """
+
+    def __init__(self, surface: SurfaceMesh, comm, *, degree: int = 1, lumped: bool = False):
+        import dolfinx.fem
+        import dolfinx.fem.petsc
+        import ufl
+        from petsc4py import PETSc
+
+        from fem_lb.forms import laplace_beltrami as lb
+
+        if degree not in (1, 2, 3):
+            raise ValueError(f"degree must be 1, 2 or 3, got {degree}")
+        if lumped and degree == 2:
+            raise ValueError(
+                "lumped mass is singular for degree 2 (the nodal weights at the vertices "
+                "vanish); use the consistent mass or degree 1 or 3"
+            )
+        self.surface = surface
+        self.degree = degree
+        self.lumped = lumped
+        self.mesh = to_dolfinx(surface, comm)
+        self.V = dolfinx.fem.functionspace(self.mesh, ("Lagrange", degree))
+        u, v = ufl.TrialFunction(self.V), ufl.TestFunction(self.V)
+        mform = lb.lumped_mass(u, v) if lumped else lb.mass(u, v)
+        self.K = dolfinx.fem.petsc.assemble_matrix(dolfinx.fem.form(lb.stiffness(u, v)))
+        self.K.assemble()
+        self.M = dolfinx.fem.petsc.assemble_matrix(dolfinx.fem.form(mform))
+        self.M.assemble()
+        for A in (self.K, self.M):
+            A.setOption(PETSc.Mat.Option.SYMMETRIC, True)
+            A.setOption(PETSc.Mat.Option.SPD if A is self.M else PETSc.Mat.Option.SYMMETRIC, True)
+        self.components = connected_components(surface.n_vertices, surface.triangles)[0]
+        self._vertex_dofs, self._vertex_ids = self._owned_vertex_dofs()
+
+    @property
+    def comm(self):
+        """The mesh communicator."""
+        return self.mesh.comm
+
+    @property
+    def n_dofs(self) -> int:
+        """Global number of degrees of freedom."""
+        im = self.V.dofmap.index_map
+        return im.size_global * self.V.dofmap.index_map_bs
+
+    def _owned_vertex_dofs(self) -> tuple[np.ndarray, np.ndarray]:
+        """Owned dofs that sit at corner vertices, and those vertices' input indices."""
+        geo = self.mesh.geometry
+        gdofs = geo.dofmaps[0]
+        igi = np.asarray(geo.input_global_indices, dtype=np.int64)
+        cdofs = self.V.dofmap.list
+        layout = self.V.dofmap.dof_layout
+        local = [layout.entity_dofs(0, i)[0] for i in range(3)]
+        dofs = cdofs[:, local].ravel()
+        verts = igi[gdofs[:, :3]].ravel()
+        owned = dofs < self.V.dofmap.index_map.size_local
+        dofs, verts = dofs[owned], verts[owned]
+        dofs, first = np.unique(dofs, return_index=True)
+        return dofs.astype(np.int32), verts[first]
+
+    def vertex_values(self, arrays: list[np.ndarray]) -> np.ndarray:
+        """Gather owned dof values to ``(n_vertices, len(arrays))`` on every rank. Collective.
+
+        Args:
+            arrays: Local owned dof arrays (one per function).
+        """
+        local = np.column_stack([a[self._vertex_dofs] for a in arrays]) if arrays else None
+        ids = self.comm.allgather(self._vertex_ids)
+        vals = self.comm.allgather(local)
+        out = np.zeros((self.surface.n_vertices, len(arrays)))
+        for i, v in zip(ids, vals, strict=True):
+            if v is not None and len(i):
+                out[i] = v
+        return out
+
+    def count_below(self, theta: float) -> int:
+        """Number of eigenvalues below ``theta`` by Sylvester's inertia. Collective.
+
+        Factorises :math:`K - \\theta M = LDL^T` with MUMPS (prefix ``fem_lb_inertia_``).
+        """
+        from petsc4py import PETSc
+
+        A = self.K.duplicate(copy=True)
+        A.axpy(-theta, self.M, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+        A.setOption(PETSc.Mat.Option.SYMMETRIC, True)
+        ksp = PETSc.KSP().create(self.comm)
+        ksp.setOptionsPrefix(INERTIA_PREFIX)
+        ksp.setOperators(A)
+        defaults = {
+            "ksp_type": "preonly",
+            "pc_type": "cholesky",
+            "pc_factor_mat_solver_type": "mumps",
+            "mat_mumps_icntl_13": 1,  # inertia needs no ScaLAPACK root node in parallel
+            "mat_mumps_icntl_24": 1,  # null pivot detection: a zero eigenvalue at theta
+        }
+        try:
+            with petsc_options(INERTIA_PREFIX, defaults):
+                ksp.setFromOptions()
+                ksp.setUp()
+            nneg, nzero, _ = ksp.getPC().getFactorMatrix().getInertia()
+        finally:
+            ksp.destroy()
+            A.destroy()
+        return int(nneg + nzero)
+
+    def solve(
+        self,
+        k: int,
+        *,
+        tol: float = 1e-10,
+        ncv: int | None = None,
+        options: dict | None = None,
+        verify: bool = True,
+        complete_clusters: bool = False,
+        max_attempts: int = 4,
+    ) -> Spectrum:
+        """The ``k`` smallest nonzero eigenpairs. Collective.
+
+        Args:
+            k: Number of nonzero eigenpairs.
+            tol: SLEPc relative tolerance.
+            ncv: Subspace dimension (default ``max(2 nev + 10, 4 nev)`` capped by the size).
+            options: Caller options under ``fem_lb_eps_`` (e.g. ``{"eps_tol": 1e-10}``).
+            verify: Check with an inertia count that no eigenvalue was skipped.
+            complete_clusters: Extend ``k`` so that the last cluster is returned whole.
+            max_attempts: Solves with growing subspaces before giving up.
+
+        Raises:
+            MeshError: ``k`` is not below the number of degrees of freedom.
+            SpectrumError: SLEPc diverged or the inertia check never agreed.
+        """
+
+        t0 = time.perf_counter()
+        ncomp = self.components
+        ndofs = self.n_dofs
+        name = self.surface.name
+        if k < 1:
+            raise ValueError(f"k must be positive, got {k}")
+        if k + ncomp >= ndofs:
+            raise MeshError(
+                f"{name}: k = {k} eigenpairs (+{ncomp} zero modes) need more than the "
+                f"{ndofs} degrees of freedom of this mesh at degree {self.degree}"
+            )
+        area = self.surface.area()  # identical on every rank
+        sigma = -0.1 * 4.0 * np.pi / area  # below 0 (SPD shift); Weyl scale keeps it scale-free
+        want = k + ncomp
+        nev = min(want + max(3, want // 5), ndofs - 1)
+        ncv_attempt = ncv
+        attempts = 0
+        iterations = 0
+        verified = False
+        while True:
+            attempts += 1
+            ncv_use = min(ncv_attempt or max(2 * nev + 10, 4 * nev), ndofs)
+            opts = (
+                options
+                if attempts == 1
+                else {key: val for key, val in (options or {}).items() if key not in RETRY_KEYS}
+            )
+            try:
+                lam, vecs, res, its = self._krylov_schur(
+                    nev, ncv_use, sigma, tol, opts, attempts > 1
+                )
+            except _MaxIterations as exc:
+                if attempts >= max_attempts:
+                    raise SpectrumError(str(exc)) from None
+                info(self.comm, "%s; retrying with a larger subspace", exc)
+                ncv_attempt = min(max(2 * ncv_use, 4 * nev), ndofs)
+                continue
+            iterations += its
+            groups = clusters_of(lam)
+            # the cluster holding the last wanted eigenvalue must end before the last one
+            # computed, or we cannot tell whether it continues
+            gi = next(i for i, g in enumerate(groups) if want - 1 in g)
+            if gi == len(groups) - 1 or len(lam) < want:
+                nev = min(nev + max(4, nev // 2), ndofs - 1)
+                if attempts >= max_attempts or nev >= ndofs - 1:
+                    raise SpectrumError(f"{name}: could not complete the last eigenvalue cluster")
+                continue
+            end = groups[gi][-1] + 1  # eigenvalues through the end of that cluster
+            if not verify:
+                break
+            theta = 0.5 * (lam[end - 1] + lam[end])
+            count = self.count_below(theta)
+            if count == end:
+                verified = True
+                break
+            info(
+                self.comm,
+                "%s: inertia counts %d eigenvalues below %.6g, SLEPc found %d; "
+                "retrying with a larger subspace",
+                name,
+                count,
+                theta,
+                end,
+            )
+            if attempts >= max_attempts:
+                raise SpectrumError(
+                    f"{name}: SLEPc missed {count - end} eigenvalue(s) below {theta:.6g} after "
+                    f"{attempts} attempts (raise -{EPS_PREFIX}eps_ncv)"
+                )
+            nev = min(max(nev, count + 4), ndofs - 1)
+            ncv_attempt = min(max(2 * ncv_use, 4 * nev), ndofs)
+        zero = lam[:ncomp]
+        if ncomp and np.max(np.abs(zero)) > 1e-6 * lam[ncomp]:
+            raise SpectrumError(
+                f"{name}: expected {ncomp} zero eigenvalue(s) (one per component), "
+                f"got {zero.tolist()}"
+            )
+        stop = end if complete_clusters else want
+        stop = max(stop, want)
+        lam_out = lam[ncomp:stop]
+        vec_out = vecs[ncomp:stop]
+        values = self.vertex_values(vec_out)
+        signs = _signs(values)
+        values = values * signs
+        self.vectors = [v * s for v, s in zip(vec_out, signs, strict=True)]
+        seconds = time.perf_counter() - t0
+        return Spectrum(
+            eigenvalues=lam_out,
+            eigenvectors=values,
+            components=ncomp,
+            n_vertices=self.surface.n_vertices,
+            n_dofs=ndofs,
+            degree=self.degree,
+            geometry_order=self.surface.order,
+            lumped=self.lumped,
+            seconds=seconds,
+            clusters=clusters_of(lam_out),
+            iterations=iterations,
+            attempts=attempts,
+            verified=verified,
+            residuals=res[ncomp:stop],
+        )
+
+    def _krylov_schur(self, nev, ncv, sigma, tol, options, force=False):
+        """One SLEPc solve; returns sorted eigenvalues, owned-dof arrays, residuals."""
+        from slepc4py import SLEPc
+
+        eps = SLEPc.EPS().create(self.comm)
+        eps.setOptionsPrefix(EPS_PREFIX)
+        eps.setOperators(self.K, self.M)
+        eps.setProblemType(SLEPc.EPS.ProblemType.GHEP)
+        defaults = {
+            "eps_type": "krylovschur",
+            "eps_nev": nev,
+            "eps_ncv": ncv,
+            "eps_tol": tol,
+            "eps_max_it": 300,
+            "eps_target": sigma,
+            "eps_target_magnitude": None,
+            "st_type": "sinvert",
+            "st_ksp_type": "preonly",
+            "st_pc_type": "cholesky",
+            # PETSc's own Cholesky with nested dissection solves twice as fast as MUMPS
+            # on one process (measured, BENCHMARKS.md); MUMPS is the parallel one
+            "st_pc_factor_mat_solver_type": "petsc" if self.comm.size == 1 else "mumps",
+            "st_pc_factor_mat_ordering_type": "nd",
+        }
+        try:
+            with petsc_options(EPS_PREFIX, defaults, options):
+                eps.setFromOptions()
+            # a retry must get at least what it asks for, whatever the options said
+            nev_set, ncv_set, mpd = eps.getDimensions()
+            if force and (nev_set < nev or ncv_set < ncv):
+                nev_set = max(nev_set, nev)
+                ncv_set = max(ncv_set, ncv)
+            # Krylov-Schur needs a subspace larger than nev
+            eps.setDimensions(nev_set, min(max(ncv_set, nev_set + 2), self.n_dofs), mpd)
+            eps.solve()
+            reason = eps.getConvergedReason()
+            nconv = eps.getConverged()
+            if reason == SLEPc.EPS.ConvergedReason.DIVERGED_ITS:
+                raise _MaxIterations(
+                    f"{self.surface.name}: SLEPc reached its iteration limit with {nconv} of "
+                    f"{nev} eigenpairs converged (ncv = {ncv})"
+                )
+            if reason < 0:
+                raise SpectrumError(
+                    f"{self.surface.name}: SLEPc diverged ({reason}) after "
+                    f"{eps.getIterationNumber()} iterations, {nconv} converged"
+                )
+            lam = np.empty(nconv)
+            vecs = []
+            res = np.empty(nconv)
+            xr = self.K.createVecRight()
+            for i in range(nconv):
+                lam[i] = eps.getEigenpair(i, xr).real
+                res[i] = eps.computeError(i, SLEPc.EPS.ErrorType.RELATIVE)
+                vecs.append(xr.array.copy())
+            its = eps.getIterationNumber()
+            xr.destroy()
+        finally:
+            eps.destroy()
+        order = np.argsort(lam, kind="stable")
+        lam, res = lam[order], res[order]
+        vecs = [vecs[i] for i in order]
+        vecs = self._m_orthonormalise(vecs, lam)
+        return lam, vecs, res, its
+
+    def _m_orthonormalise(self, vecs: list[np.ndarray], lam: np.ndarray) -> list[np.ndarray]:
+        """Löwdin-orthonormalise in the M inner product, cluster by cluster. Collective."""
+        if not vecs:
+            return vecs
+        x = self.M.createVecRight()
+        y = self.M.createVecLeft()
+        X = np.column_stack(vecs)
+        MX = np.empty_like(X)
+        for j in range(X.shape[1]):
+            x.array[:] = X[:, j]
+            self.M.mult(x, y)
+            MX[:, j] = y.array
+        x.destroy()
+        y.destroy()
+        G = allreduce(self.comm, X.T @ MX)
+        out = X.copy()
+        for g in clusters_of(lam, 1e-6):
+            w, U = np.linalg.eigh(G[np.ix_(g, g)])
+            out[:, g] = X[:, g] @ (U / np.sqrt(w)) @ U.T
+        return [out[:, j].copy() for j in range(out.shape[1])]
+
+
+def _signs(values: np.ndarray) -> np.ndarray:
+    """Deterministic signs: the entry of largest magnitude (first such) becomes positive."""
+    if values.size == 0:
+        return np.ones(values.shape[1])
+    idx = np.argmax(np.abs(values), axis=0)
+    s = np.sign(values[idx, np.arange(values.shape[1])])
+    s[s == 0] = 1.0
+    return s
+
+
+def eigenpairs(
+    surface: SurfaceMesh,
+    k: int,
+    *,
+    comm=None,
+    degree: int = 1,
+    lumped: bool = False,
+    **solve_kwargs,
+) -> Spectrum:
+    """The ``k`` smallest nonzero LB eigenpairs of ``surface``. Collective.
+
+    Args:
+        surface: A validated surface (:func:`fem_lb.mesh.read_surface`).
+        k: Number of nonzero eigenpairs.
+        comm: MPI communicator (default ``COMM_WORLD``).
+        degree: Lagrange degree 1, 2 or 3.
+        lumped: Lumped mass (Eq. 5) instead of the consistent one.
+        **solve_kwargs: Passed to :meth:`LaplaceBeltrami.solve`.
+    """
+    from mpi4py import MPI
+
+    t0 = time.perf_counter()
+    lb = LaplaceBeltrami(surface, comm or MPI.COMM_WORLD, degree=degree, lumped=lumped)
+    spec = lb.solve(k, **solve_kwargs)
+    spec.seconds = time.perf_counter() - t0
+    return spec

@@ -1,0 +1,296 @@
+"""Laplace–Beltrami spectra against analytic eigenvalues, invariances and hard meshes.
+
+Every test runs serially and under ``mpiexec -n 2`` (the mesh is distributed; the
+results are gathered at the input vertices on every rank).
+"""
+
+import numpy as np
+import pytest
+import scipy.linalg
+from mpi4py import MPI
+
+from fem_lb.mesh import from_arrays, from_meshio
+from fem_lb.meshes import hard, primitives
+from fem_lb.spectra import LaplaceBeltrami, eigenpairs
+
+from _lb_reference import cotan_laplacian
+
+COMM = MPI.COMM_WORLD
+
+
+def sphere_eigenvalues(lmax: int, multiplicity=lambda deg: 2 * deg + 1) -> np.ndarray:
+    """l(l+1) for l = 1..lmax, each repeated ``multiplicity(l)`` times."""
+    degrees = [deg for deg in range(1, lmax + 1) for _ in range(multiplicity(deg))]
+    return np.array([deg * (deg + 1) for deg in degrees], dtype=float)
+
+
+def rectangle_eigenvalues(a: float, b: float, count: int) -> np.ndarray:
+    p, q = np.meshgrid(np.arange(12), np.arange(12), indexing="ij")
+    lam = np.sort((np.pi**2 * (p**2 / a**2 + q**2 / b**2)).ravel())
+    return lam[1 : count + 1]
+
+
+def fitted_rate(h: list[float], err: list[float]) -> float:
+    return float(np.polyfit(np.log(h), np.log(err), 1)[0])
+
+
+def max_rel_error(lam: np.ndarray, exact: np.ndarray) -> float:
+    return float(np.max(np.abs(lam - exact) / exact))
+
+
+@pytest.mark.parametrize(
+    ("degree", "order", "sizes", "min_rate"),
+    [
+        (1, 1, [0.4, 0.2, 0.1], 1.8),
+        (2, 2, [0.6, 0.4, 0.2], 2.8),
+        (3, 3, [0.6, 0.45, 0.3], 3.6),
+    ],
+)
+def test_sphere_convergence_rate(degree, order, sizes, min_rate):
+    """Unit sphere, λ = l(l+1) with multiplicity 2l+1 (l = 1..3, 15 eigenvalues)."""
+    exact = sphere_eigenvalues(3)
+    errors = []
+    for h in sizes:
+        surface = from_meshio(primitives.sphere(h=h, order=order), name=f"sphere h={h}")
+        spec = eigenpairs(surface, exact.size, degree=degree)
+        errors.append(max_rel_error(spec.eigenvalues, exact))
+    rate = fitted_rate(sizes, errors)
+    assert rate >= min_rate, (errors, rate)
+
+
+def test_flat_geometry_limits_high_degree():
+    """P3 on flat triangles stops at the polyhedral-geometry error (O(h^2))."""
+    exact = sphere_eigenvalues(2)
+    sizes = [0.4, 0.2]
+    err = [
+        max_rel_error(
+            eigenpairs(from_meshio(primitives.sphere(h=h)), 8, degree=3).eigenvalues, exact
+        )
+        for h in sizes
+    ]
+    assert 1.5 < fitted_rate(sizes, err) < 2.6
+
+
+ROTATION = scipy.linalg.expm(np.array([[0, -0.3, 0.7], [0.3, 0, -1.1], [-0.7, 1.1, 0]]))
+
+
+@pytest.mark.parametrize(
+    ("degree", "sizes", "min_rate"), [(1, [0.2, 0.1, 0.05], 1.8), (3, [0.15, 0.1, 0.075], 5.0)]
+)
+def test_rotated_neumann_rectangle(degree, sizes, min_rate):
+    """Flat rectangle a×b at an arbitrary rotation: λ = π²(p²/a² + q²/b²)."""
+    a, b = 1.0, 0.6
+    exact = rectangle_eigenvalues(a, b, 10)
+    errors = []
+    for h in sizes:
+        m = primitives.rectangle(a, b, h=h, rotation=ROTATION, translation=(0.3, -2.0, 5.0))
+        spec = eigenpairs(from_meshio(m), exact.size, degree=degree)
+        errors.append(max_rel_error(spec.eigenvalues, exact))
+    assert fitted_rate(sizes, errors) >= min_rate, errors
+
+
+def test_hemisphere_neumann_multiplicities():
+    """Open hemisphere (Neumann): λ = l(l+1) with multiplicity l+1."""
+    exact = sphere_eigenvalues(4, multiplicity=lambda deg: deg + 1)
+    spec = eigenpairs(from_meshio(primitives.hemisphere(h=0.15, order=2)), exact.size, degree=2)
+    assert max_rel_error(spec.eigenvalues, exact) < 2e-3
+    assert [len(c) for c in _clusters_by_gap(spec.eigenvalues, 0.05)] == [2, 3, 4, 5]
+    assert spec.components == 1
+
+
+def _clusters_by_gap(lam, rtol):
+    groups = [[0]]
+    for i in range(1, lam.size):
+        if lam[i] - lam[i - 1] <= rtol * lam[i]:
+            groups[-1].append(i)
+        else:
+            groups.append([i])
+    return groups
+
+
+@pytest.fixture(scope="module")
+def small_sphere():
+    return from_meshio(primitives.sphere(h=0.3), name="sphere h=0.3")
+
+
+def test_rigid_motion_invariance(small_sphere):
+    ref = eigenpairs(small_sphere, 12)
+    moved = from_arrays(
+        small_sphere.points @ ROTATION.T + np.array([10.0, -3.0, 7.0]), small_sphere.triangles
+    )
+    lam = eigenpairs(moved, 12).eigenvalues
+    assert np.max(np.abs(lam - ref.eigenvalues) / ref.eigenvalues) < 1e-10
+
+
+@pytest.mark.parametrize("scale", [1e-3, 1e3])
+def test_scale_invariance(small_sphere, scale):
+    """Scaling by a multiplies λ by 1/a² (λ·a² constant to 1e-10) and f by 1/a."""
+    ref = eigenpairs(small_sphere, 12)
+    spec = eigenpairs(from_arrays(small_sphere.points * scale, small_sphere.triangles), 12)
+    assert np.max(np.abs(spec.eigenvalues * scale**2 - ref.eigenvalues) / ref.eigenvalues) < 1e-10
+    # s-normalised eigenfunctions scale by 1/a (compare invariant subspace projectors)
+    P_ref = ref.eigenvectors[:, :3] @ ref.eigenvectors[:, :3].T
+    P = (spec.eigenvectors[:, :3] * scale) @ (spec.eigenvectors[:, :3] * scale).T
+    assert np.max(np.abs(P - P_ref)) < 1e-8 * np.max(np.abs(P_ref))
+
+
+def test_two_disjoint_spheres():
+    """Two components: both zero modes excluded, each sphere's spectrum appears twice."""
+    m = primitives.two_spheres(distance=3.0, radius=1.0, h=0.3)
+    spec = eigenpairs(from_meshio(m), 6)
+    assert spec.components == 2
+    single = eigenpairs(from_meshio(primitives.sphere(h=0.3)), 3)
+    assert np.all(spec.eigenvalues > 1.0)
+    # the first nonzero eigenvalue (l = 1) has multiplicity 3 on each sphere
+    assert np.allclose(spec.eigenvalues, np.repeat(single.eigenvalues, 2)[:6], rtol=0.05)
+
+
+def _dense_reference(surface):
+    K, M = cotan_laplacian(surface.vertices, surface.corner_triangles)
+    return scipy.linalg.eigh(K.toarray(), M.toarray(), eigvals_only=True), K, M
+
+
+@pytest.mark.parametrize("k", [3, 7, 12, 20, 30])
+def test_icosphere_clusters_complete(k):
+    """Exactly repeated clusters (icosahedral symmetry): nothing skipped, M-orthonormal."""
+    surface = from_meshio(primitives.icosphere(subdivisions=2), name="icosphere")
+    exact, K, M = _dense_reference(surface)
+    lb = LaplaceBeltrami(surface, COMM)
+    spec = lb.solve(k, complete_clusters=True)
+    n = spec.eigenvalues.size
+    assert n >= k
+    assert spec.verified
+    assert np.max(np.abs(spec.eigenvalues - exact[1 : n + 1]) / exact[1 : n + 1]) < 1e-10
+    # the last returned cluster is whole
+    assert (exact[n + 1] - exact[n]) > 1e-6 * exact[n]
+    phi = spec.eigenvectors
+    gram = phi.T @ (M @ phi)
+    assert np.max(np.abs(gram - np.eye(n))) < 1e-10
+    # values are at the input vertices in input order: K φ = λ M φ there
+    res = K @ phi - (M @ phi) * spec.eigenvalues
+    assert np.max(np.abs(res)) < 1e-8 * spec.eigenvalues.max()
+
+
+def test_inertia_count_matches_dense_reference():
+    """Sylvester's inertia counts eigenvalues below θ exactly (the completeness check)."""
+    surface = from_meshio(primitives.icosphere(subdivisions=2), name="icosphere")
+    exact, _, _ = _dense_reference(surface)
+    lb = LaplaceBeltrami(surface, COMM)
+    gaps = [i for i in range(60) if exact[i + 1] - exact[i] > 1e-6 * exact[i + 1]]
+    assert len(gaps) > 8  # clusters of 3, 5, 4, ... exactly repeated values in between
+    for i in gaps[:: max(1, len(gaps) // 8)]:
+        theta = 0.5 * (exact[i] + exact[i + 1])
+        assert lb.count_below(theta) == i + 1
+
+
+def test_skipped_cluster_member_is_detected_and_repaired(monkeypatch):
+    """If SLEPc skips a member of a repeated cluster, the solve notices and repeats."""
+    surface = from_meshio(primitives.icosphere(subdivisions=3), name="icosphere")
+    exact, _, _ = _dense_reference(surface)
+    lb = LaplaceBeltrami(surface, COMM)
+    real = lb._krylov_schur
+    calls = []
+
+    def skipping(*args, **kwargs):
+        lam, vecs, res, its = real(*args, **kwargs)
+        calls.append(len(lam))
+        if len(calls) == 1:  # drop the second member of the l = 2 cluster, as SLEPc can
+            keep = [i for i in range(len(lam)) if i != 5]
+            lam, res, vecs = lam[keep], res[keep], [vecs[i] for i in keep]
+        return lam, vecs, res, its
+
+    monkeypatch.setattr(lb, "_krylov_schur", skipping)
+    spec = lb.solve(24)
+    assert spec.attempts == 2 and spec.verified
+    assert np.max(np.abs(spec.eigenvalues - exact[1:25]) / exact[1:25]) < 1e-10
+
+
+def test_small_ncv_still_complete():
+    """A caller's tight subspace (ncv close to nev) still gives every cluster member."""
+    surface = from_meshio(primitives.icosphere(subdivisions=3), name="icosphere")
+    exact, _, _ = _dense_reference(surface)
+    lb = LaplaceBeltrami(surface, COMM)
+    for ncv in (20, 27, 40):
+        spec = lb.solve(24, options={"eps_ncv": ncv})
+        assert spec.verified
+        assert np.max(np.abs(spec.eigenvalues - exact[1:25]) / exact[1:25]) < 1e-10
+
+
+@pytest.mark.parametrize("degree", [1, 2, 3])
+def test_parallel_matches_serial(degree):
+    """Distributed solve = a COMM_SELF solve on every rank: eigenvalues and eigenspaces."""
+    surface = from_meshio(primitives.sphere(h=0.3), name="sphere")
+    dist = eigenpairs(surface, 15, degree=degree, comm=COMM)
+    self_ = eigenpairs(surface, 15, degree=degree, comm=MPI.COMM_SELF)
+    assert np.max(np.abs(dist.eigenvalues - self_.eigenvalues) / self_.eigenvalues) < 1e-10
+    _, _, M = _dense_reference(surface)
+    L = np.linalg.cholesky(M.toarray())  # M-orthonormalise the vertex values (P1 mass)
+
+    def basis(X):
+        return np.linalg.qr(L.T @ X)[0]
+
+    for g in _clusters_by_gap(self_.eigenvalues, 1e-6):
+        A, B = basis(dist.eigenvectors[:, g]), basis(self_.eigenvectors[:, g])
+        s = np.linalg.svd(A.T @ B, compute_uv=False)  # cosines of the principal angles
+        assert np.min(s) > 1 - 1e-8
+
+
+def test_lumped_p1_matches_vertex_areas(small_sphere):
+    """Lumped P1 mass is Eq. 5: M-orthonormal with s(x_i) = area/3 of the incident faces."""
+    spec = eigenpairs(small_sphere, 8, lumped=True)
+    tri = small_sphere.corner_triangles
+    p = small_sphere.vertices[tri]
+    area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+    s = np.bincount(tri.ravel(), np.repeat(area / 3, 3), small_sphere.n_vertices)
+    gram = spec.eigenvectors.T @ (s[:, None] * spec.eigenvectors)
+    assert np.max(np.abs(gram - np.eye(8))) < 1e-10
+    assert max_rel_error(spec.eigenvalues, sphere_eigenvalues(2)[:8]) < 0.1
+
+
+def test_lumped_degree2_refused(small_sphere):
+    with pytest.raises(ValueError, match="singular for degree 2"):
+        eigenpairs(small_sphere, 4, degree=2, lumped=True)
+
+
+# --- hard meshes ---------------------------------------------------------------------
+
+
+def test_sliver_rectangle_is_finite_and_accurate():
+    """Aspect ratio 1e3 slivers (760 of 1560 triangles): finite, within 3% of exact.
+
+    (A well-shaped mesh of the same h = 0.05 is within 0.5%; the slivers cost accuracy
+    but nothing breaks.)
+    """
+    m = hard.sliver_rectangle(a=1.0, b=1.0, aspect=1e3)
+    assert hard.aspect_ratios(m).max() > 999
+    spec = eigenpairs(from_meshio(m, name="slivers"), 8)
+    exact = rectangle_eigenvalues(1.0, 1.0, 8)
+    assert np.all(np.isfinite(spec.eigenvalues)) and np.all(np.isfinite(spec.eigenvectors))
+    assert max_rel_error(spec.eigenvalues, exact) < 3e-2
+
+
+def test_needle_sphere_is_finite_and_accurate():
+    """Needles (aspect ratio ~1e3): finite spectra within 2% of l(l+1)."""
+    m = hard.needle_sphere()
+    assert hard.aspect_ratios(m).max() > 999
+    spec = eigenpairs(from_meshio(m, name="needles"), 8)
+    assert np.all(np.isfinite(spec.eigenvalues))
+    assert max_rel_error(spec.eigenvalues, sphere_eigenvalues(2)[:8]) < 2e-2
+
+
+def test_non_delaunay_rectangle_converges():
+    """All diagonals non-Delaunay (opposite angles sum to 270°, negative cotan weights).
+
+    P1 still converges at rate 2 (measured 1.86 on h = 0.04, 0.02, 0.01; with the sharper
+    default anisotropy 4 the same rate is reached only below h = 0.005).
+    """
+    exact = rectangle_eigenvalues(1.0, 1.0, 6)
+    sizes = [0.04, 0.02, 0.01]
+    errors = []
+    for h in sizes:
+        m = hard.non_delaunay_rectangle(1.0, 1.0, h=h, anisotropy=2.0)
+        assert hard.delaunay_angle_sums(m)[1].max() > np.radians(269)
+        spec = eigenpairs(from_meshio(m, name="non-delaunay"), 6)
+        assert np.all(np.isfinite(spec.eigenvalues))
+        errors.append(max_rel_error(spec.eigenvalues, exact))
+    assert fitted_rate(sizes, errors) >= 1.8, errors
