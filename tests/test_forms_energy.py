@@ -721,7 +721,7 @@ def test_summed_default_energies_match_separate_assembly(V, lame, bottom_top_tag
 # ---------------------------------------------------------------------------------------
 # stand-alone compilation of each form file
 # ---------------------------------------------------------------------------------------
-@pytest.mark.parametrize("name", ["elasticity", "control", "inertia", "contact"])
+@pytest.mark.parametrize("name", ["laplace_beltrami", "elasticity", "control", "inertia", "contact"])
 def test_ffcx_standalone(name):
     result = None
     if COMM.rank == 0:
