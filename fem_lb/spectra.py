@@ -237,7 +237,7 @@ class LaplaceBeltrami:
         Args:
             k: Number of nonzero eigenpairs.
             tol: SLEPc relative tolerance.
-            ncv: Subspace dimension (default ``max(2 nev + 10, 4 nev)`` capped by the size).
+            ncv: Subspace dimension (default ``2 nev + 10``; the inertia check catches skips).
             options: Caller options under ``fem_lb_eps_`` (e.g. ``{"eps_tol": 1e-10}``).
             verify: Check with an inertia count that no eigenvalue was skipped.
             complete_clusters: Extend ``k`` so that the last cluster is returned whole.
@@ -262,14 +262,14 @@ class LaplaceBeltrami:
         area = self.surface.area()  # identical on every rank
         sigma = -0.1 * 4.0 * np.pi / area  # below 0 (SPD shift); Weyl scale keeps it scale-free
         want = k + ncomp
-        nev = min(want + max(3, want // 5), ndofs - 1)
+        nev = min(want + max(3, want // 10), ndofs - 1)
         ncv_attempt = ncv
         attempts = 0
         iterations = 0
         verified = False
         while True:
             attempts += 1
-            ncv_use = min(ncv_attempt or max(2 * nev + 10, 4 * nev), ndofs)
+            ncv_use = min(ncv_attempt or 2 * nev + 10, ndofs)
             opts = (
                 options
                 if attempts == 1
@@ -277,7 +277,7 @@ class LaplaceBeltrami:
             )
             try:
                 lam, vecs, res, its = self._krylov_schur(
-                    nev, ncv_use, sigma, tol, opts, attempts > 1
+                    nev, ncv_use, sigma, tol, opts, attempts > 1, want, complete_clusters
                 )
             except _MaxIterations as exc:
                 if attempts >= max_attempts:
@@ -326,7 +326,6 @@ class LaplaceBeltrami:
                 f"got {zero.tolist()}"
             )
         stop = end if complete_clusters else want
-        stop = max(stop, want)
         lam_out = lam[ncomp:stop]
         vec_out = vecs[ncomp:stop]
         values = self.vertex_values(vec_out)
@@ -351,8 +350,14 @@ class LaplaceBeltrami:
             residuals=res[ncomp:stop],
         )
 
-    def _krylov_schur(self, nev, ncv, sigma, tol, options, force=False):
-        """One SLEPc solve; returns sorted eigenvalues, owned-dof arrays, residuals."""
+    def _krylov_schur(self, nev, ncv, sigma, tol, options, force=False, want=None, complete=False):
+        """One SLEPc solve.
+
+        Returns:
+            ``(eigenvalues, vectors, residuals, restarts)``: all converged eigenvalues
+            ascending; owned-dof arrays and relative residuals only for the first ``want``
+            of them (through the end of that cluster if ``complete``), M-orthonormalised.
+        """
         from slepc4py import SLEPc
 
         eps = SLEPc.EPS().create(self.comm)
@@ -367,6 +372,7 @@ class LaplaceBeltrami:
             "eps_max_it": 300,
             "eps_target": sigma,
             "eps_target_magnitude": None,
+            "eps_purify": False,  # M is SPD: purification only costs solves
             "st_type": "sinvert",
             "st_ksp_type": "preonly",
             "st_pc_type": "cholesky",
@@ -398,22 +404,24 @@ class LaplaceBeltrami:
                     f"{self.surface.name}: SLEPc diverged ({reason}) after "
                     f"{eps.getIterationNumber()} iterations, {nconv} converged"
                 )
-            lam = np.empty(nconv)
+            lam = np.array([eps.getEigenvalue(i).real for i in range(nconv)])
+            order = np.argsort(lam, kind="stable")
+            lam = lam[order]
+            n_out = nconv if want is None else min(want, nconv)
+            if complete and 0 < n_out < nconv:
+                n_out = next(g for g in clusters_of(lam) if n_out - 1 in g)[-1] + 1
             vecs = []
-            res = np.empty(nconv)
+            res = np.empty(n_out)
             xr = self.K.createVecRight()
-            for i in range(nconv):
-                lam[i] = eps.getEigenpair(i, xr).real
-                res[i] = eps.computeError(i, SLEPc.EPS.ErrorType.RELATIVE)
+            for j, i in enumerate(order[:n_out]):
+                eps.getEigenvector(int(i), xr)
+                res[j] = eps.computeError(int(i), SLEPc.EPS.ErrorType.RELATIVE)
                 vecs.append(xr.array.copy())
             its = eps.getIterationNumber()
             xr.destroy()
         finally:
             eps.destroy()
-        order = np.argsort(lam, kind="stable")
-        lam, res = lam[order], res[order]
-        vecs = [vecs[i] for i in order]
-        vecs = self._m_orthonormalise(vecs, lam)
+        vecs = self._m_orthonormalise(vecs, lam[:n_out])
         return lam, vecs, res, its
 
     def _m_orthonormalise(self, vecs: list[np.ndarray], lam: np.ndarray) -> list[np.ndarray]:

@@ -196,7 +196,9 @@ def test_skipped_cluster_member_is_detected_and_repaired(monkeypatch):
         calls.append(len(lam))
         if len(calls) == 1:  # drop the second member of the l = 2 cluster, as SLEPc can
             keep = [i for i in range(len(lam)) if i != 5]
-            lam, res, vecs = lam[keep], res[keep], [vecs[i] for i in keep]
+            lam = lam[keep]
+            res = res[[i for i in keep if i < len(res)]]
+            vecs = [vecs[i] for i in keep if i < len(vecs)]
         return lam, vecs, res, its
 
     monkeypatch.setattr(lb, "_krylov_schur", skipping)
