@@ -172,11 +172,27 @@ def main(argv: list[str] | None = None) -> int:
         _insert_petsc_options(extra)
         handler = {"eigs": cmd_eigs, "demo": cmd_demo, "bench": cmd_bench}[args.command]
         return handler(args)
-    except (ValueError, OSError, RuntimeError) as exc:
-        if args.debug:
+    except (ValueError, OSError, RuntimeError, SystemError) as exc:
+        # petsc4py raises some PETSc errors (e.g. a bad option value) as a SystemError
+        # caused by the PETSc.Error; other SystemErrors are bugs and keep their traceback
+        if args.debug or (isinstance(exc, SystemError) and not _is_input_error(exc.__cause__)):
             raise
-        print(f"fem-lb: error: {exc}", file=sys.stderr)
+        print(f"fem-lb: error: {_error_line(exc)}", file=sys.stderr)
         return EXIT_BAD_INPUT
+
+
+def _is_input_error(exc: BaseException | None) -> bool:
+    return isinstance(exc, (ValueError, OSError, RuntimeError))
+
+
+def _error_line(exc: BaseException) -> str:
+    """One line for standard error; PETSc's multi-line errors shortened to their message."""
+    if isinstance(exc, SystemError):
+        exc = exc.__cause__
+    lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+    if len(lines) > 1 and lines[0].startswith("error code"):  # petsc4py.PETSc.Error
+        return f"PETSc {lines[0]}: {lines[-1].split('] ', 1)[-1]}"
+    return " ".join(lines)
 
 
 if __name__ == "__main__":

@@ -9,6 +9,8 @@ lives "at the vertices" (eigenfunctions, coefficients, displacements) uses this 
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 from dataclasses import dataclass, field
 
@@ -297,10 +299,16 @@ def read_surface(path: str | os.PathLike, *, merge_tol: float = 1e-12) -> Surfac
     name = os.fspath(path)
     if not os.path.isfile(name):
         raise MeshError(f"{name}: no such file")
+    # meshio prints its readers' errors and then calls sys.exit(1) when a file of a known
+    # extension cannot be parsed: capture what it prints and turn the exit into MeshError
+    chatter = io.StringIO()
     try:
-        m = meshio.read(name)
-    except Exception as exc:  # meshio raises many types; one clear line is what users need
-        raise MeshError(f"{name}: cannot read mesh ({type(exc).__name__}: {exc})") from None
+        with contextlib.redirect_stdout(chatter), contextlib.redirect_stderr(chatter):
+            m = meshio.read(name)
+    except (Exception, SystemExit) as exc:  # one clear line is what users need
+        said = " ".join(chatter.getvalue().split())
+        detail = said if isinstance(exc, SystemExit) and said else f"{type(exc).__name__}: {exc}"
+        raise MeshError(f"{name}: cannot read mesh ({detail})") from None
     return from_meshio(m, name=name, merge_tol=merge_tol)
 
 

@@ -289,16 +289,24 @@ class LaplaceBeltrami:
             groups = clusters_of(lam)
             # the cluster holding the last wanted eigenvalue must end before the last one
             # computed, or we cannot tell whether it continues
-            gi = next(i for i, g in enumerate(groups) if want - 1 in g)
-            if gi == len(groups) - 1 or len(lam) < want:
-                nev = min(nev + max(4, nev // 2), ndofs - 1)
+            if len(lam) < want:
+                gi = None
+            else:
+                gi = next(i for i, g in enumerate(groups) if want - 1 in g)
+            open_end = gi is not None and gi == len(groups) - 1
+            if gi is None or (open_end and not verify):
+                nev = min(nev + max(4, nev // 2, len(groups[-1]) + 2), ndofs - 1)
                 if attempts >= max_attempts or nev >= ndofs - 1:
                     raise SpectrumError(f"{name}: could not complete the last eigenvalue cluster")
                 continue
             end = groups[gi][-1] + 1  # eigenvalues through the end of that cluster
             if not verify:
                 break
-            theta = 0.5 * (lam[end - 1] + lam[end])
+            # an open cluster (touching the last computed value) is closed by the count: no
+            # eigenvalue in [lam_last, theta) means the chain of CLUSTER_RTOL gaps ends there
+            theta = (
+                lam[-1] * (1 + 1e3 * CLUSTER_RTOL) if open_end else 0.5 * (lam[end - 1] + lam[end])
+            )
             count = self.count_below(theta)
             if count == end:
                 verified = True

@@ -1,0 +1,216 @@
+"""Benchmark kernels shared by ``bench/*.py`` and ``fem-lb bench``.
+
+Every row carries its error next to its time; times are medians of ``repeat`` runs in
+one process, so ratios between rows of one run are meaningful on a noisy machine.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import statistics
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+#: number of nonzero eigenvalues compared in the spectra benchmark
+N_EIGS = 30
+
+
+def machine() -> dict:
+    """What the numbers were measured on."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    import dolfinx
+    from petsc4py import PETSc
+    from slepc4py import SLEPc
+
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+        "dolfinx": dolfinx.__version__,
+        "petsc": ".".join(map(str, PETSc.Sys.getVersion())),
+        "slepc": ".".join(map(str, SLEPc.Sys.getVersion())),
+        "date": time.strftime("%Y-%m-%d"),
+    }
+
+
+def sphere_exact(n: int = N_EIGS) -> np.ndarray:
+    """The first ``n`` nonzero eigenvalues l(l+1) of the unit sphere (multiplicity 2l+1)."""
+    vals = [deg * (deg + 1) for deg in range(1, 20) for _ in range(2 * deg + 1)]
+    return np.array(vals[:n], dtype=float)
+
+
+def _median_time(fn: Callable[[], np.ndarray], repeat: int) -> tuple[float, np.ndarray]:
+    times, out = [], None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times), out
+
+
+def _error(lam: np.ndarray) -> float:
+    exact = sphere_exact()
+    return float(np.max(np.abs(np.asarray(lam)[: exact.size] - exact) / exact))
+
+
+#: fem-lb variants: label -> (degree, geometry order, lumped, extra solve options, verify)
+FEM_LB_METHODS = {
+    "fem-lb P1": (1, 1, False, None, True),
+    "fem-lb P1 (no inertia check)": (1, 1, False, None, False),
+    "fem-lb P1 lumped": (1, 1, True, None, True),
+    "fem-lb P2 flat": (2, 1, False, None, True),
+    "fem-lb P3 flat": (3, 1, False, None, True),
+    "fem-lb P2 curved": (2, 2, False, None, True),
+    "fem-lb P3 curved": (3, 3, False, None, True),
+    # the baseline of the issue: SLEPc defaults (ncv) with MUMPS, no check
+    "SLEPc+MUMPS (plain)": (
+        1,
+        1,
+        False,
+        {"st_pc_factor_mat_solver_type": "mumps", "eps_ncv": None},
+        False,
+    ),
+}
+
+#: largest sphere (approximate vertex count) each method runs on
+MAX_SIZE = {
+    "fem-lb P3 flat": 10700,
+    "fem-lb P2 flat": 10700,
+    "fem-lb P3 curved": 10700,
+}
+
+
+def spectra_rows(
+    *, quick: bool = False, repeat: int = 3, methods: list[str] | None = None
+) -> list[dict]:
+    """Max relative error of the first 30 nonzero sphere eigenvalues vs seconds.
+
+    Unstructured gmsh unit spheres at about 700, 2.7k, 10.7k and 42.6k vertices; fem-lb
+    variants, LaPy (CHOLMOD through cholespy) and robust_laplacian + scipy ``eigsh``
+    when installed (``pip install .[bench]``). Serial (``COMM_SELF``).
+
+    Each row: ``method, n_vertices, degree, geometry_order, seconds`` (mesh arrays to
+    eigenvalues, median), ``solve_seconds`` (matrices assembled beforehand, median),
+    ``max_rel_error``.
+    """
+    from mpi4py import MPI
+
+    from fem_lb.mesh import from_meshio
+    from fem_lb.meshes.primitives import BENCH_SPHERE_SIZES, sphere
+    from fem_lb.spectra import LaplaceBeltrami
+
+    sizes = sorted(BENCH_SPHERE_SIZES.items())
+    if quick:
+        sizes = sizes[:2]
+    rows = []
+    for approx, h in sizes:
+        surfaces = {
+            order: from_meshio(sphere(h=h, order=order), name=f"sphere h={h}")
+            for order in (1, 2, 3)
+        }
+        for label, (degree, order, lumped, opts, verify) in FEM_LB_METHODS.items():
+            if methods and label not in methods:
+                continue
+            if approx > MAX_SIZE.get(label, 10**9):
+                continue
+            surface = surfaces[order]
+            solve_kw = {"verify": verify}
+            if opts is not None:
+                solve_kw["options"] = {k: v for k, v in opts.items() if v is not None}
+                if "eps_ncv" in opts:  # "plain": SLEPc's own default subspace
+                    solve_kw["ncv"] = max(2 * (N_EIGS + 4), N_EIGS + 4 + 15)
+
+            def total(surface=surface, degree=degree, lumped=lumped, solve_kw=solve_kw):
+                lb = LaplaceBeltrami(surface, MPI.COMM_SELF, degree=degree, lumped=lumped)
+                return lb.solve(N_EIGS, **solve_kw).eigenvalues
+
+            seconds, lam = _median_time(total, repeat)
+            lb = LaplaceBeltrami(surface, MPI.COMM_SELF, degree=degree, lumped=lumped)
+            solve_seconds, _ = _median_time(
+                lambda lb=lb, kw=solve_kw: lb.solve(N_EIGS, **kw).eigenvalues, repeat
+            )
+            rows.append(_row(label, surface.n_vertices, degree, order, seconds, solve_seconds, lam))
+        rows += _peer_rows(surfaces[1], repeat, methods)
+    return rows
+
+
+def _row(method, n, degree, order, seconds, solve_seconds, lam) -> dict:
+    return {
+        "method": method,
+        "n_vertices": int(n),
+        "degree": int(degree),
+        "geometry_order": int(order),
+        "seconds": float(seconds),
+        "solve_seconds": float(solve_seconds),
+        "max_rel_error": _error(lam),
+    }
+
+
+def _peer_rows(surface, repeat: int, methods: list[str] | None) -> list[dict]:
+    """LaPy + CHOLMOD and robust_laplacian + scipy on the same flat sphere."""
+    rows = []
+    pts, tri = surface.vertices, surface.corner_triangles
+    try:
+        import lapy
+    except ImportError:
+        lapy = None
+    if lapy is not None and (not methods or "LaPy+CHOLMOD" in methods):
+
+        def lapy_total():
+            solver = lapy.Solver(lapy.TriaMesh(pts, tri), lump=False, use_cholmod=True)
+            return solver.eigs(k=N_EIGS + 1)[0][1:]
+
+        seconds, lam = _median_time(lapy_total, repeat)
+        solver = lapy.Solver(lapy.TriaMesh(pts, tri), lump=False, use_cholmod=True)
+        solve_seconds, _ = _median_time(lambda: solver.eigs(k=N_EIGS + 1)[0], repeat)
+        rows.append(_row("LaPy+CHOLMOD", len(pts), 1, 1, seconds, solve_seconds, lam))
+    try:
+        import robust_laplacian
+        import scipy.sparse.linalg as spla
+    except ImportError:
+        robust_laplacian = None
+    if robust_laplacian is not None and (not methods or "robust_laplacian+eigsh" in methods):
+
+        def solve(L, M):
+            return np.sort(spla.eigsh(L, k=N_EIGS + 1, M=M, sigma=-0.01)[0])[1:]
+
+        def robust_total():
+            L, M = robust_laplacian.mesh_laplacian(pts, tri)
+            return solve(L, M)
+
+        seconds, lam = _median_time(robust_total, repeat)
+        L, M = robust_laplacian.mesh_laplacian(pts, tri)
+        solve_seconds, _ = _median_time(lambda: solve(L, M), repeat)
+        rows.append(_row("robust_laplacian+eigsh", len(pts), 1, 1, seconds, solve_seconds, lam))
+    return rows
+
+
+def write_section(path: str, name: str, body: str) -> None:
+    """Replace (or append) the section ``name`` of a Markdown file, atomically.
+
+    Sections are delimited by ``<!-- name:begin -->`` / ``<!-- name:end -->`` so that each
+    benchmark script rewrites only its own part of ``BENCHMARKS.md``.
+    """
+    begin, end = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
+    text = open(path).read() if os.path.exists(path) else "# Benchmarks\n\n"
+    block = f"{begin}\n{body.rstrip()}\n{end}"
+    if begin in text and end in text:
+        head, rest = text.split(begin, 1)
+        text = head + block + rest.split(end, 1)[1]
+    else:
+        text = text.rstrip() + "\n\n" + block + "\n"
+    tmp = path + ".part"
+    with open(tmp, "w") as f:
+        f.write(text)
+    os.replace(tmp, path)
