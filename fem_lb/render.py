@@ -50,9 +50,12 @@ def render_fields(
         colors = cmap(0.5 + 0.5 * face / scale)
         poly = Poly3DCollection(points[triangles], facecolors=colors, edgecolors="none")
         ax.add_collection3d(poly)
-        for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre, strict=True):
-            setter(c - half, c + half)
-        ax.set_box_aspect((1, 1, 1))
+        extent = np.maximum(hi - lo, 1e-3 * 2 * half)
+        for setter, c, e in zip(
+            (ax.set_xlim, ax.set_ylim, ax.set_zlim), centre, extent, strict=True
+        ):
+            setter(c - 0.5 * e, c + 0.5 * e)
+        ax.set_box_aspect(tuple(extent), zoom=0.9)
         ax.view_init(elev=elev, azim=azim)
         ax.set_axis_off()
         if titles is not None:
