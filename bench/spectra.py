@@ -61,7 +61,7 @@ def table(rows):
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__)
-    p.add_argument("--quick", action="store_true", help="two smallest spheres only")
+    p.add_argument("--quick", action="store_true", help="the smallest spheres only")
     p.add_argument("--repeat", type=int, default=3)
     args = p.parse_args(argv)
     rows = spectra_rows(quick=args.quick, repeat=args.repeat)

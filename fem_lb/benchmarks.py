@@ -51,6 +51,7 @@ def sphere_exact(n: int = N_EIGS) -> np.ndarray:
 
 
 def _median_time(fn: Callable[[], np.ndarray], repeat: int) -> tuple[float, np.ndarray]:
+    fn()  # warm-up: JIT caches, first-touch allocations
     times, out = [], None
     for _ in range(repeat):
         t0 = time.perf_counter()
@@ -89,6 +90,10 @@ MAX_SIZE = {
     "fem-lb P2 flat": 10700,
     "fem-lb P3 curved": 10700,
 }
+#: coarser spheres (approximate vertex count -> h) for the curved high-order methods, which
+#: reach the peers' accuracy on far fewer vertices (they extend the error-vs-time front)
+COARSE_SIZES = {75: 0.45, 170: 0.3}
+COARSE_METHODS = ("fem-lb P2 curved", "fem-lb P3 curved")
 
 
 def spectra_rows(
@@ -110,19 +115,20 @@ def spectra_rows(
     from fem_lb.meshes.primitives import BENCH_SPHERE_SIZES, sphere
     from fem_lb.spectra import LaplaceBeltrami
 
-    sizes = sorted(BENCH_SPHERE_SIZES.items())
+    sizes = sorted({**COARSE_SIZES, **BENCH_SPHERE_SIZES}.items())
     if quick:
-        sizes = sizes[:2]
+        sizes = sizes[:4]
     rows = []
     for approx, h in sizes:
+        coarse = approx in COARSE_SIZES
         surfaces = {
             order: from_meshio(sphere(h=h, order=order), name=f"sphere h={h}")
-            for order in (1, 2, 3)
+            for order in ((2, 3) if coarse else (1, 2, 3))
         }
         for label, (degree, order, lumped, opts, verify) in FEM_LB_METHODS.items():
             if methods and label not in methods:
                 continue
-            if approx > MAX_SIZE.get(label, 10**9):
+            if approx > MAX_SIZE.get(label, 10**9) or (coarse and label not in COARSE_METHODS):
                 continue
             surface = surfaces[order]
             solve_kw = {"verify": verify}
@@ -141,7 +147,8 @@ def spectra_rows(
                 lambda lb=lb, kw=solve_kw: lb.solve(N_EIGS, **kw).eigenvalues, repeat
             )
             rows.append(_row(label, surface.n_vertices, degree, order, seconds, solve_seconds, lam))
-        rows += _peer_rows(surfaces[1], repeat, methods)
+        if not coarse:
+            rows += _peer_rows(surfaces[1], repeat, methods)
     return rows
 
 

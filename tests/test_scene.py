@@ -1,0 +1,395 @@
+"""Scene files (fem_lb.scene): the example scenes, every validation rule, round trip."""
+
+import dataclasses
+import math
+import re
+from pathlib import Path
+
+import fem_lb  # noqa: F401  (first: dolfinx_solver before mpi4py; conftest does it too)
+
+# isort: split
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from fem_lb import scene as sc
+from fem_lb.scene import SceneError, load_scene
+
+SCENES = Path(__file__).resolve().parents[1] / "scenes"
+
+BAR = """
+[object]
+generator = "cuboid_bar"
+params = { length = 4.0, width = 1.0, height = 1.0, h = 0.25 }
+"""
+
+
+@pytest.fixture
+def tmp(tmp_path: Path) -> Path:
+    """A directory of this rank's own (ranks of an MPI run share ``tmp_path``)."""
+    d = tmp_path / f"rank{MPI.COMM_WORLD.rank}"
+    d.mkdir(parents=True, exist_ok=True)
+    return d
+
+
+def write(d: Path, text: str, name: str = "scene.toml") -> Path:
+    path = d / name
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text)
+    return path
+
+
+def bad(d: Path, text: str, match: str) -> SceneError:
+    """Assert that loading ``text`` raises a SceneError matching ``match``; return it."""
+    with pytest.raises(SceneError, match=match) as info:
+        load_scene(write(d, text))
+    assert "\n" not in str(info.value)
+    return info.value
+
+
+# ------------------------------------------------------------------------------------
+# the example scenes
+# ------------------------------------------------------------------------------------
+@pytest.mark.parametrize("name", ["bar_gravity", "bar_twist", "bar_ground"])
+def test_example_scenes_load(name):
+    s = load_scene(SCENES / f"{name}.toml")
+    assert s.name == name
+    assert s.object.source.generator == "cuboid_bar"
+    assert s.gravity is not None and s.gravity.g == (0.0, 0.0, -9.81)
+    assert s.output.dir == Path("out") / name
+    text = s.describe()
+    assert name in text and "gravity" in text.split("inactive")[0]
+
+
+def test_bar_gravity_has_no_examples():
+    s = load_scene(SCENES / "bar_gravity.toml")
+    assert s.examples == () and "examples" not in s.active_terms()
+    assert s.ground is None and len(s.dirichlet) == 1
+    assert s.dirichlet[0].region.contains(
+        np.array([[0.0, 0.3, -0.5], [0.5, 0.0, 0.0]])
+    ).tolist() == [
+        True,
+        False,
+    ]
+
+
+def test_bar_twist_example():
+    s = load_scene(SCENES / "bar_twist.toml")
+    assert s.shape_space.m == 14 and s.shape_space.alpha > 0
+    (ex,) = s.examples
+    assert ex.source.deform == sc.Deform("twist", angle=90.0, axis="x")
+    assert ex.mode == "absolute" and ex.set == "default" and s.initial_set == "default"
+    assert ex.source.kwargs()["length"] == 4.0 and "volume" not in ex.source.kwargs()
+    assert "examples" in s.active_terms() and "dirichlet" in s.active_terms()
+
+
+def test_bar_ground_obstacles():
+    s = load_scene(SCENES / "bar_ground.toml")
+    assert s.ground is not None and s.ground.height == -1.5 and s.ground.friction == 0.3
+    (sphere,) = s.spheres
+    np.testing.assert_allclose(sphere.path.position(1.0), sphere.path.start)
+    assert s.solver["snes_max_it"] == 60 and s.dirichlet == ()
+    assert {"ground", "spheres"} <= set(s.active_terms())
+
+
+def test_generators_are_not_called(tmp, monkeypatch):
+    def cuboid_bar(length=4.0, width=1.0, height=1.0, *, h=0.25, order=1, volume=False):
+        raise AssertionError("called at parse time")
+
+    monkeypatch.setitem(sc.GENERATORS, "cuboid_bar", cuboid_bar)
+    load_scene(SCENES / "bar_twist.toml")
+
+
+# ------------------------------------------------------------------------------------
+# the error cases, one message each
+# ------------------------------------------------------------------------------------
+def test_unknown_key_lists_valid_keys(tmp):
+    e = bad(tmp, BAR + "[ground]\nhieght = 0.0\n", r"\[ground\] unknown key 'hieght'")
+    assert str(e).endswith("valid keys: friction, height, kappa")
+    assert str(e).startswith(str(tmp / "scene.toml") + ":")
+
+
+def test_unknown_nested_key_and_section(tmp):
+    bad(
+        tmp,
+        BAR + "[[spheres]]\nradius = 1.0\npath = {type='linear', start=[0,0,0], speed=1}\n",
+        r"\[spheres\[0\]\.path\] unknown key 'speed'; valid keys: start, type, velocity",
+    )
+    bad(tmp, BAR + "[grund]\n", r"unknown section \[grund\]; valid sections: dirichlet, ")
+
+
+def test_wrong_type(tmp):
+    bad(tmp, BAR + '[material]\nE = "soft"\n', r"\[material\] E: expected a float, got a string")
+
+
+def test_bool_for_int(tmp):
+    bad(tmp, BAR + "[time]\nsteps = true\n", r"\[time\] steps: expected an integer, got a boolean")
+    bad(tmp, BAR + "[shape_space]\nm = 4.0\n", r"m: expected an integer, got a float")
+
+
+def test_int_accepted_for_float(tmp):
+    s = load_scene(write(tmp, BAR + "[material]\nE = 100000\n[time]\nh = 1\nduration = 3\n"))
+    assert isinstance(s.material.E, float) and s.material.E == 1e5
+    assert isinstance(s.time.h, float) and s.time.n_steps == 3
+
+
+def test_missing_mesh_file_names_resolved_path(tmp):
+    write(tmp, '[object]\nmesh = "../meshes/nope.msh"\n', "sub/scene.toml")
+    expected = (tmp / "meshes" / "nope.msh").resolve()
+    with pytest.raises(SceneError, match=rf"file not found: {re.escape(str(expected))}"):
+        load_scene(tmp / "sub" / "scene.toml")
+
+
+def test_negative_h(tmp):
+    bad(tmp, BAR + "[time]\nh = -0.01\n", r"\[time\] h must be > 0, got -0\.01")
+
+
+def test_nu_half(tmp):
+    bad(tmp, BAR + "[material]\nnu = 0.5\n", r"\[material\] nu must be < 0\.5, got 0\.5")
+
+
+def test_both_duration_and_steps(tmp):
+    bad(
+        tmp,
+        BAR + "[time]\nduration = 1.0\nsteps = 10\n",
+        r"\[time\] give either 'duration' or 'steps', not both",
+    )
+
+
+def test_unknown_generator(tmp):
+    bad(
+        tmp,
+        '[object]\ngenerator = "sphere"\n',
+        r"\[object\] unknown generator 'sphere'; valid generators: cuboid_bar, cylinder_bar",
+    )
+
+
+def test_generator_param_not_in_signature(tmp):
+    bad(
+        tmp,
+        '[object]\ngenerator = "cuboid_bar"\nparams = { radius = 0.5 }\n',
+        r"\[object\.params\] unknown key 'radius'; valid keys: h, height, length, order, width$",
+    )
+    # the loader chooses volume=True/False itself
+    bad(tmp, '[object]\ngenerator = "cylinder_bar"\nparams = { volume = true }\n', "'volume'")
+    bad(tmp, BAR.replace("h = 0.25", "h = 0.25, order = 2"), r"order must be 1 for the object")
+
+
+def test_trigger_unknown_set(tmp):
+    bad(
+        tmp,
+        BAR
+        + '[[examples]]\ngenerator = "cuboid_bar"\nset = "bird"\n'
+        + '[[triggers]]\nwhen = {centroid_axis = "z", crosses = 1.0}\n'
+        + 'then = {example_set = "fish"}\n',
+        r"\[triggers\[0\]\.then\] example_set 'fish' is not an example set; sets: bird",
+    )
+
+
+def test_keyframes_not_increasing(tmp):
+    bad(
+        tmp,
+        BAR
+        + "[[spheres]]\nradius = 0.3\n"
+        + "path = {type = 'keyframes', times = [0.0, 1.0, 1.0], "
+        + "positions = [[0,0,0], [1,0,0], [2,0,0]]}\n",
+        r"\[spheres\[0\]\.path\] times must be strictly increasing",
+    )
+    bad(
+        tmp,
+        BAR
+        + "[[spheres]]\nradius = 0.3\n"
+        + "path = {type = 'keyframes', times = [0.0, 1.0], positions = [[0,0,0]]}\n",
+        r"positions: 1 entries for 2 times",
+    )
+
+
+def test_toml_syntax_error_has_line(tmp):
+    e = bad(
+        tmp, BAR + "[time]\nh = = 0.1\n", r"scene\.toml:6: TOML syntax error: .*line 6, column 5"
+    )
+    assert str(e).startswith(str(tmp / "scene.toml"))
+
+
+def test_missing_required(tmp):
+    bad(tmp, "[time]\nh = 0.01\n", r"missing required section \[object\]")
+    bad(tmp, "[object]\n", r"\[object\] needs exactly one of 'mesh' or 'generator'")
+    bad(tmp, BAR + "[[walls]]\noffset = 1.0\n", r"\[walls\[0\]\] missing required key 'normal'")
+    bad(tmp, BAR + "[[walls]]\nnormal = [0, 0, 0]\n", r"normal must be nonzero")
+    bad(tmp, BAR + "[[forces]]\nforce = [0, 0, 1]\n", r"\[forces\[0\]\] missing required key")
+    bad(tmp, BAR + "[ground]\nkappa = 0.0\n", r"\[ground\] kappa must be > 0")
+    bad(tmp, BAR + "[examples]\n", r"expected an array of tables \(\[\[examples\]\]\)")
+
+
+def test_example_rules(tmp):
+    ex = BAR + '[[examples]]\ngenerator = "cuboid_bar"\n'
+    bad(tmp, ex + "mode = 'relative'\n", r"mode = 'relative' needs a 'rest' table")
+    bad(tmp, ex + "rest = {generator = 'cuboid_bar'}\n", r"'rest' is only used with")
+    bad(tmp, ex + "deform = {type = 'shear'}\n", r"unknown deform type 'shear'; valid types: bend")
+    bad(tmp, ex + "deform = {type = 'twist', angle = 1, factor = 2}\n", r"valid keys: angle, ")
+    bad(tmp, ex + "deform = {type = 'bend', angle = 1, axis = 'x'}\n", r"axis = 'x' is not one")
+    bad(tmp, ex + "mode = 'sideways'\n", r"mode = 'sideways' is not one of 'absolute'")
+    s = load_scene(
+        write(
+            tmp,
+            ex
+            + "mode = 'relative'\nrest = {generator = 'cylinder_bar', params = {radius = 0.4}}\n"
+            + "deform = {type = 'scale', factor = 2}\n",
+        )
+    )
+    assert s.examples[0].rest.generator == "cylinder_bar"
+    assert s.examples[0].source.deform.factor == (2.0, 2.0, 2.0)
+
+
+def test_shape_space_rules(tmp):
+    bad(
+        tmp,
+        BAR + "[shape_space]\ntransfer = 'volumetric'\nkernel_radius = 0.1\n",
+        r"kernel_radius only applies to transfer = 'kernel'",
+    )
+    bad(tmp, BAR + "[shape_space]\nregistration = 'icp'\n", r"registration = 'icp' is not one")
+    bad(tmp, BAR + "[shape_space]\ninitial_set = 'x'\n", r"initial_set 'x' is not an example set")
+
+
+# ------------------------------------------------------------------------------------
+# semantics
+# ------------------------------------------------------------------------------------
+def test_no_ground_is_none_and_defaults(tmp):
+    s = load_scene(write(tmp, BAR))
+    assert s.ground is None and s.gravity is None
+    assert s.walls == s.spheres == s.forces == s.dirichlet == s.triggers == s.examples == ()
+    assert s.active_terms() == ("elasticity", "inertia")
+    assert s.material == sc.Material() and s.time == sc.Time() and s.time.n_steps == 200
+    assert s.output.dir == Path("out/scene") and s.initial_set is None
+    assert "inactive: gravity, ground" in s.describe()
+
+
+def test_paths_relative_to_scene_file(tmp):
+    (tmp / "meshes").mkdir()
+    (tmp / "meshes" / "bar.msh").write_text("not read at parse time\n")
+    (tmp / "meshes" / "ex.obj").write_text("")
+    (tmp / "sel").mkdir()
+    (tmp / "sel" / "end.txt").write_text("# clamped\n0 1 2\n5\n")
+    path = write(
+        tmp,
+        '[object]\nmesh = "../meshes/bar.msh"\n'
+        '[[examples]]\nmesh = "../meshes/ex.obj"\n'
+        'correspondences = [{object = {vertices = "../sel/end.txt"}, '
+        "example = {box = [[0,0,0],[1,1,1]]}}]\n"
+        '[[dirichlet]]\nregion = {vertices = "../sel/end.txt"}\n',
+        "scenes/scene.toml",
+    )
+    s = load_scene(path)
+    assert s.object.source.path == (tmp / "meshes" / "bar.msh").resolve()
+    assert s.examples[0].source.path == (tmp / "meshes" / "ex.obj").resolve()
+    region = s.dirichlet[0].region
+    assert region.vertices == (tmp / "sel" / "end.txt").resolve()
+    assert region.indices().tolist() == [0, 1, 2, 5]
+    assert s.examples[0].correspondences[0].object == region
+    (tmp / "sel" / "bad.txt").write_text("1 -2\n")
+    bad(tmp, BAR + '[[dirichlet]]\nregion = {vertices = "sel/bad.txt"}\n', r"must be >= 0")
+    bad(tmp, '[object]\nmesh = "meshes/ex.obj"\n', r"unsupported mesh format '\.obj'")
+    (tmp / "sel" / "empty.txt").write_text("# nothing\n")
+    bad(tmp, BAR + '[[dirichlet]]\nregion = {vertices = "sel/empty.txt"}\n', r"no vertex indices")
+
+
+def test_regions_and_triggers(tmp):
+    text = (
+        BAR
+        + '[[examples]]\ngenerator = "cuboid_bar"\nset = "bird"\n'
+        + '[[examples]]\ngenerator = "cylinder_bar"\nset = "fish"\n'
+        + '[[regions]]\nname = "left"\nbox = [[0,-1,-1],[2,1,1]]\nexamples = [1]\n'
+        + '[[regions]]\nname = "right"\nbox = [[2,-1,-1],[4,1,1]]\nexamples = "bird"\n'
+        + "local_eigenfunctions = true\n"
+        + '[[triggers]]\nwhen = {centroid_axis = "z", crosses = 2.0, direction = "up"}\n'
+        + 'then = {example_set = "fish"}\n'
+    )
+    s = load_scene(write(tmp, text))
+    assert s.example_sets == {"bird": (0,), "fish": (1,)} and s.initial_set == "bird"
+    assert [r.indices for r in s.regions] == [(1,), (0,)]
+    assert s.regions[1].local_eigenfunctions and s.regions[1].examples == "bird"
+    assert s.triggers[0] == sc.Trigger("z", 2.0, "fish", "up")
+    bad(tmp, text.replace("examples = [1]", "examples = [2]"), r"index 2 out of range 0\.\.1")
+    bad(tmp, text.replace('"right"', '"left"'), r"region name 'left' is used twice")
+
+
+def test_forces_and_time(tmp):
+    force = BAR + "[[forces]]\nregion = {box = [[3,-1,-1],[4,1,1]]}\nforce = [0, 0, 500]\n"
+    s = load_scene(write(tmp, force + "t_start = 0.1\nt_end = 0.3\n[time]\nsteps = 7\n"))
+    assert s.forces[0].force == (0.0, 0.0, 500.0) and s.forces[0].t_end == 0.3
+    assert s.time.n_steps == 7 and s.time.duration is None and math.isclose(s.time.t_end, 0.035)
+    assert load_scene(write(tmp, force)).forces[0].t_end == math.inf
+    bad(tmp, force + "t_start = 0.3\nt_end = 0.3\n", r"t_end must be > 0\.3, got 0\.3")
+    bad(tmp, force + "t_start = -1.0\n", r"t_start must be >= 0")
+
+
+def test_solver_options(tmp):
+    s = load_scene(write(tmp, BAR + "[solver]\nsnes_rtol = 1e-10\nksp_type = 'gmres'\n"))
+    assert dict(s.solver) == {"snes_rtol": 1e-10, "ksp_type": "gmres"}
+    bad(tmp, BAR + "[solver]\nsnes = {rtol = 1}\n", r"\[solver\] snes: expected a string, ")
+    bad(tmp, BAR + '[solver]\n"-snes_rtol" = 1\n', r"is not a PETSc option name")
+
+
+def test_immutable():
+    s = load_scene(SCENES / "bar_ground.toml")
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        s.ground.height = 0.0  # type: ignore[misc]
+    with pytest.raises(TypeError):
+        s.solver["snes_rtol"] = 1.0  # type: ignore[index]
+    assert hash(s) == hash(load_scene(SCENES / "bar_ground.toml"))
+
+
+def test_round_trip(tmp):
+    tomli_w = pytest.importorskip("tomli_w")
+    text = (
+        BAR
+        + "surface_h = 0.2\n"
+        + '[[examples]]\ngenerator = "cuboid_bar"\nparams = {h = 0.3}\n'
+        + "deform = {type = 'bend', angle = -45, axis = 'z'}\nset = 'a'\n"
+        + "[[spheres]]\nradius = 0.3\npath = {type = 'keyframes', times = [0, 1], "
+        + "positions = [[0,0,0], [1,0,0]]}\n"
+        + "[[walls]]\nnormal = [1, 0, 0]\noffset = -1\n"
+        + "[[forces]]\nregion = {box = [[3,-1,-1],[4,1,1]]}\nforce = [0, 0, 5]\n"
+        + "[[triggers]]\nwhen = {centroid_axis = 'x', crosses = 1}\nthen = {example_set = 'a'}\n"
+        + "[time]\nsteps = 3\n[solver]\nsnes_monitor = true\n[output]\ndir = 'results'\n"
+    )
+    names = ["scene.toml", *(f"{n}.toml" for n in ("bar_gravity", "bar_twist", "bar_ground"))]
+    for name in names:
+        s = load_scene(write(tmp, text) if name == "scene.toml" else SCENES / name)
+        path = write(tmp, tomli_w.dumps(s.to_dict()), f"copy/{name}")
+        assert load_scene(path) == s
+
+
+def test_deform_geometry():
+    L = 4.0
+    p = np.array([[0.0, 0.5, 0.0], [L, 0.5, 0.0], [L / 2, 0.0, 0.5]])
+    q = sc.Deform("twist", angle=90.0, axis="x").apply(p, L)
+    np.testing.assert_allclose(
+        q, [[0, 0.5, 0], [L, 0, 0.5], [L / 2, -0.5 * 2**-0.5, 0.5 * 2**-0.5]], atol=1e-12
+    )
+    # bend by 90 deg about y: the axis becomes a quarter circle of length L towards -z
+    axis = np.column_stack([np.linspace(0, L, 201), np.zeros(201), np.zeros(201)])
+    b = sc.Deform("bend", angle=90.0, axis="y").apply(axis, L)
+    R = L / (np.pi / 2)
+    np.testing.assert_allclose(b[-1], [R, 0, -R], atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(np.diff(b, axis=0), axis=1).sum(), L, rtol=1e-4)
+    top = sc.Deform("bend", angle=90.0, axis="z").apply(np.array([[L, -0.5, 0.0]]), L)
+    np.testing.assert_allclose(top, [[R + 0.5, R, 0.0]], atol=1e-12)
+    s = sc.Deform("scale", factor=(2.0, 1.0, 0.5)).apply(p, L)
+    np.testing.assert_allclose(s, p * [2.0, 1.0, 0.5])
+
+
+def test_keyframe_path():
+    path = sc.KeyframePath((0.0, 1.0, 3.0), ((0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (1.0, 2.0, 0.0)))
+    np.testing.assert_allclose(path.position(0.5), [0.5, 0, 0])
+    np.testing.assert_allclose(path.position(2.0), [1, 1, 0])
+    np.testing.assert_allclose(path.position(-1.0), [0, 0, 0])
+    np.testing.assert_allclose(path.position(9.0), [1, 2, 0])
+
+
+def test_names_match_the_library():
+    from fem_lb.forms.elasticity import MODELS
+    from fem_lb.registration import METHODS
+
+    assert set(sc.MATERIAL_MODELS) <= set(MODELS)  # MODELS also has aliases
+    assert set(sc.REGISTRATIONS) == {"none", *METHODS}
