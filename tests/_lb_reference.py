@@ -3,7 +3,8 @@
 Used only by the tests as a basis provider (the production SLEPc solver lives in
 ``fem_lb``). P1 finite elements: cotangent stiffness matrix
 
-.. math:: K_{ij} = -\\tfrac12 (\\cot\\alpha_{ij} + \\cot\\beta_{ij}), \\qquad K_{ii} = -\\sum_{j\\ne i} K_{ij},
+.. math:: K_{ij} = -\\tfrac12 (\\cot\\alpha_{ij} + \\cot\\beta_{ij}), \\qquad
+          K_{ii} = -\\sum_{j\\ne i} K_{ij},
 
 and the consistent mass matrix :math:`M_{ij} = |T|/12\\,(1 + \\delta_{ij})` summed over the
 triangles :math:`T`. The generalised problem :math:`K\\varphi = \\lambda M \\varphi` is solved with

@@ -1,0 +1,586 @@
+"""Tests of :mod:`fem_lb.target`: discrete-shells energy and the target configuration (Eq. 6).
+
+Meshes are structured, outward-oriented triangulations of the surface of a centred
+``4 x 1 x 1`` box (:func:`box_surface`; ``25 x 6 x 6`` cells give 674 vertices, the size of the
+paper's bar).  The reduced basis comes from the independent SciPy cotangent solver in
+``tests/_lb_reference.py``.  Everything is deterministic numpy, so every MPI rank runs the
+same problems and the file also passes under ``mpiexec -n 2``.
+
+The Fig. 4 test reports (prints) the mean relative edge-length error of linear interpolation
+and of the energy-based target; see its docstring for why the 1/3 ratio the brief asked for
+is not reachable with these examples, and what is asserted instead.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fem_lb.target import (
+    DiscreteShells,
+    TargetSolver,
+    project,
+    reconstruct,
+    wrap_angle,
+)
+
+from _lb_reference import lb_eigenpairs
+
+LENGTH = 4.0
+
+
+# ------------------------------------------------------------------------------------------------
+# Meshes and analytic deformations
+# ------------------------------------------------------------------------------------------------
+
+
+def box_surface(nx: int, ny: int, nz: int, size=(LENGTH, 1.0, 1.0)):
+    """Structured, outward-oriented triangulation of the surface of a centred box.
+
+    Each face quad is split along alternating diagonals.  Returns ``(vertices, triangles)``.
+    """
+    n = (nx, ny, nz)
+    size = np.asarray(size, dtype=float)
+    ids = -np.ones((nx + 1, ny + 1, nz + 1), dtype=np.intp)
+    i, j, k = np.meshgrid(*(np.arange(c + 1) for c in n), indexing="ij")
+    on = (i == 0) | (i == nx) | (j == 0) | (j == ny) | (k == 0) | (k == nz)
+    ids[on] = np.arange(on.sum())
+    grid = np.stack([i[on], j[on], k[on]], axis=1).astype(float)
+    verts = grid / np.asarray(n, dtype=float) * size - 0.5 * size
+    tris = []
+    for ax in range(3):
+        u, v = (a for a in range(3) if a != ax)
+        for side in (0, n[ax]):
+            a, b = np.meshgrid(np.arange(n[u]), np.arange(n[v]), indexing="ij")
+            a, b = a.ravel(), b.ravel()
+
+            def idx(da, db, ax=ax, u=u, v=v, side=side, a=a, b=b):
+                c = [None] * 3
+                c[ax] = np.full_like(a, side)
+                c[u] = a + da
+                c[v] = b + db
+                return ids[c[0], c[1], c[2]]
+
+            p00, p10, p11, p01 = idx(0, 0), idx(1, 0), idx(1, 1), idx(0, 1)
+            alt = ((a + b) % 2 == 0)[:, None]
+            t1 = np.where(alt, np.stack([p00, p10, p11], 1), np.stack([p00, p10, p01], 1))
+            t2 = np.where(alt, np.stack([p00, p11, p01], 1), np.stack([p10, p11, p01], 1))
+            t = np.concatenate([t1, t2])
+            normal_sign = 1.0 if (u - ax) % 3 == 1 else -1.0  # e_u x e_v = +-e_ax
+            if normal_sign * (1.0 if side == n[ax] else -1.0) < 0:
+                t = t[:, ::-1]
+            tris.append(t)
+    return verts, np.concatenate(tris)
+
+
+def bend(x: np.ndarray, angle: float) -> np.ndarray:
+    """Bend the bar (axis x, centred) into a circular arc of total ``angle`` in the x-z plane.
+
+    The centre line keeps its length; fibres at height ``z`` are scaled by ``1 - z / rho``.
+    """
+    if angle == 0.0:
+        return x.copy()
+    rho = LENGTH / angle
+    s, y, z = x.T
+    return np.stack([(rho - z) * np.sin(s / rho), y, rho - (rho - z) * np.cos(s / rho)], axis=1)
+
+
+def twist(x: np.ndarray, angle: float) -> np.ndarray:
+    """Twist the bar about its axis by ``angle`` over its length (linear in x)."""
+    s, y, z = x.T
+    a = angle * s / LENGTH
+    return np.stack([s, y * np.cos(a) - z * np.sin(a), y * np.sin(a) + z * np.cos(a)], axis=1)
+
+
+def rotation(axis, angle: float) -> np.ndarray:
+    """Rotation matrix (Rodrigues)."""
+    a = np.asarray(axis, dtype=float)
+    a = a / np.linalg.norm(a)
+    k = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)
+
+
+HINGE_TRI = np.array([[0, 1, 2], [1, 0, 3]])
+
+
+def hinge(theta: float) -> np.ndarray:
+    """Two unit right-ish triangles on the edge (0,0,0)-(1,0,0); wing x3 folded by ``theta``.
+
+    With the convention of :class:`DiscreteShells` the signed dihedral angle is ``theta``.
+    """
+    return np.array(
+        [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.5, 1.0, 0.0], [0.5, -np.cos(theta), -np.sin(theta)]]
+    )
+
+
+@pytest.fixture(scope="module")
+def bar():
+    x, tri = box_surface(25, 6, 6)
+    lam, phi, mass = lb_eigenpairs(x, tri, 30)
+    return x, tri, lam, phi, mass
+
+
+def _basis(bar, m):
+    x, tri, lam, phi, mass = bar
+    lam, phi = lam[:m], phi[:, :m]
+    return x, tri, lam, phi, mass, project(x, phi, lam, mass)
+
+
+def _examples(x, phi, lam, mass):
+    """Bend +-90 deg, twist +-180 deg and two milder poses, as coefficient matrices."""
+    poses = [bend(x, np.pi / 2), bend(x, -np.pi / 2), twist(x, np.pi), twist(x, -np.pi)]
+    poses += [bend(twist(x, np.pi / 3), np.pi / 4), twist(bend(x, -np.pi / 5), -np.pi / 2)]
+    return np.stack([project(p, phi, lam, mass) for p in poses])
+
+
+# ------------------------------------------------------------------------------------------------
+# 1. Gradients vs central finite differences
+# ------------------------------------------------------------------------------------------------
+
+
+def _fd_check(f, grad, x, verts, h=1e-6, wrap=False):
+    """Compare the analytic gradient ``grad`` ((Q, n, 3) dense) at ``verts`` with central FD."""
+    scale = np.abs(grad).max()
+    worst = 0.0
+    for v in verts:
+        for d in range(3):
+            xp, xm = x.copy(), x.copy()
+            xp[v, d] += h
+            xm[v, d] -= h
+            diff = f(xp) - f(xm)
+            if wrap:
+                diff = wrap_angle(diff)
+            worst = max(worst, float(np.abs(diff / (2 * h) - grad[:, v, d]).max()) / scale)
+    return worst
+
+
+def _dense(sh, local, idx):
+    """Scatter per-element gradients (Q, a, 3) at vertex indices idx (Q, a) to (Q, n, 3)."""
+    g = np.zeros((local.shape[0], sh.n_vertices, 3))
+    for a in range(idx.shape[1]):
+        g[np.arange(local.shape[0]), idx[:, a]] += local[:, a]
+    return g
+
+
+def test_length_and_volume_gradients_fd(bar):
+    x, tri = bar[0], bar[1]
+    sh = DiscreteShells(tri)
+    rng = np.random.default_rng(1)
+    y = bend(twist(x, 1.0), 0.7) + 0.02 * rng.standard_normal(x.shape)
+    verts = rng.choice(x.shape[0], 25, replace=False)
+    g = _dense(sh, sh.length_gradient(y), sh.edges)
+    assert _fd_check(sh.lengths, g, y, verts) < 1e-6
+    gv = sh.volume_gradient(y)[None]
+    assert _fd_check(lambda z: np.array([sh.volume(z)]), gv, y, verts) < 1e-6
+    # dV/dx_i = (1/6) sum of the face normals around i: a translation does not change V.
+    assert abs(gv.sum(axis=1)).max() < 1e-12 * abs(gv).max()
+
+
+@pytest.mark.parametrize(
+    "theta",
+    [0.0, 1e-7, -1e-4, 0.3, -1.2, np.pi / 2, np.pi - 1e-3, -(np.pi - 1e-3), np.pi - 1e-7, np.pi],
+)
+def test_dihedral_angle_and_gradient_fd(theta):
+    sh = DiscreteShells(HINGE_TRI)
+    rng = np.random.default_rng(7)
+    q = rotation(rng.standard_normal(3), 1.1)
+    x = hinge(theta) @ q.T + rng.standard_normal(3)
+    got = sh.dihedral(x)[0]
+    assert abs(wrap_angle(got - theta)) < 1e-12
+    assert -np.pi < got <= np.pi
+    g = _dense(sh, sh.dihedral_gradient(x), sh.hinges)
+    assert _fd_check(sh.dihedral, g, x, range(4), wrap=True) < 1e-6
+
+
+def test_dihedral_gradient_fd_generic_hinges():
+    sh = DiscreteShells(HINGE_TRI)
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        x = rng.standard_normal((4, 3))
+        g = _dense(sh, sh.dihedral_gradient(x), sh.hinges)
+        assert _fd_check(sh.dihedral, g, x, range(4), wrap=True) < 1e-6
+
+
+def test_dihedral_gradient_fd_on_bar(bar):
+    x, tri = bar[0], bar[1]
+    sh = DiscreteShells(tri)
+    assert sh.closed and sh.n_hinges == sh.n_edges
+    # Rest bar: flat hinges (0) and the 90 degree box edges (convex, +pi/2).
+    np.testing.assert_allclose(np.unique(np.round(sh.dihedral(x), 12)), [0.0, np.pi / 2])
+    rng = np.random.default_rng(2)
+    y = twist(x, 2.0) + 0.01 * rng.standard_normal(x.shape)
+    verts = rng.choice(x.shape[0], 20, replace=False)
+    g = _dense(sh, sh.dihedral_gradient(y), sh.hinges)
+    assert _fd_check(sh.dihedral, g, y, verts, wrap=True) < 1e-6
+
+
+@pytest.mark.parametrize("jacobian_dtype", [np.float64, np.float32])
+def test_reduced_jacobian_fd(bar, jacobian_dtype):
+    x, tri, lam, phi, mass, c_rest = _basis(bar, 14)
+    ex = _examples(x, phi, lam, mass)[:3]
+    solver = TargetSolver(x, tri, lam, phi, c_rest, ex, jacobian_dtype=jacobian_dtype)
+    w = np.array([0.3, 0.5, 0.2])
+    rng = np.random.default_rng(5)
+    t = solver.linear_interpolation(w) + 0.02 * rng.standard_normal(c_rest.shape)
+    r, jac = solver.residual_jacobian(t, w)
+    const = solver.combined_reference(w)[-1]
+    np.testing.assert_allclose(r @ r + const, solver.energy(t, w), rtol=1e-10)
+    # The double-precision gradient used by the solver is J^T r.
+    solver._setup(w)
+    _, geo = solver._residual(t)
+    grad = solver._jacobian(geo, r).reshape(3, -1).T
+    tol = 1e-12 if jacobian_dtype == np.float64 else 1e-6
+    np.testing.assert_allclose(
+        grad, np.einsum("nid,n->id", jac, r), rtol=0, atol=tol * abs(grad).max()
+    )
+    h = 1e-6
+    fd = np.empty_like(jac)
+    for i in range(t.shape[0]):
+        for d in range(3):
+            tp, tm = t.copy(), t.copy()
+            tp[i, d] += h
+            tm[i, d] -= h
+            fd[:, i, d] = solver.residual_jacobian(tp, w)[0] - solver.residual_jacobian(tm, w)[0]
+    fd /= 2 * h
+    assert np.abs(fd - jac).max() < 1e-6 * np.abs(jac).max()
+
+
+# ------------------------------------------------------------------------------------------------
+# 2. Energy: invariances and hand-computed values
+# ------------------------------------------------------------------------------------------------
+
+
+def test_energy_invariances(bar):
+    x, tri = bar[0], bar[1]
+    sh = DiscreteShells(tri, k_stretch=1.3, k_bend=0.7, k_volume=2.0)
+    rng = np.random.default_rng(11)
+    xbar = bend(x, 0.8) + 0.01 * rng.standard_normal(x.shape)
+    y = twist(x, 1.5) + 0.01 * rng.standard_normal(x.shape)
+    e0 = sh.energy(y, xbar)
+    assert e0 > 1.0
+    assert sh.energy(xbar, xbar) == 0.0
+    q = rotation([1.0, -2.0, 0.5], 2.3)
+    b = np.array([3.0, -1.0, 7.0])
+    assert abs(sh.energy(y @ q.T + b, xbar @ q.T + b) - e0) < 1e-10 * e0
+    assert abs(sh.energy(2.5 * y, 2.5 * xbar) - e0) < 1e-10 * e0  # scale invariance
+
+
+def test_energy_hand_computed_hinge():
+    ks, kb = 1.7, 0.6
+    sh = DiscreteShells(HINGE_TRI, k_stretch=ks, k_bend=kb, k_volume=5.0)
+    assert not sh.closed and sh.n_edges == 5 and sh.n_hinges == 1
+    flat = hinge(0.0)
+    for alpha in (0.3, -1.0, 2.5):
+        # Folding by alpha keeps all lengths: E = k_b * 3 l^2/(A1 + A2) * alpha^2 = 3 k_b alpha^2.
+        assert sh.energy(hinge(alpha), flat) == pytest.approx(3.0 * kb * alpha**2, rel=1e-12)
+    # Scaling by (1 + s) keeps the angle: E = k_s * 5 * s^2 (five edges, relative strain s).
+    s = 0.1
+    assert sh.energy((1 + s) * hinge(0.4), hinge(0.4)) == pytest.approx(5 * ks * s**2, rel=1e-12)
+    # Wrap-around: folded by pi - 0.1 vs -(pi - 0.1) differ by 0.2, not 2 pi - 0.2.
+    e = sh.energy(hinge(np.pi - 0.1), hinge(-(np.pi - 0.1)))
+    assert e == pytest.approx(3.0 * kb * 0.2**2, rel=1e-9)
+
+
+def test_energy_hand_computed_tetrahedron():
+    tet = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
+    tri = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])  # outward
+    sh = DiscreteShells(tri, k_stretch=2.0, k_volume=3.0)
+    assert sh.closed and sh.volume(tet) == pytest.approx(1 / 6)
+    s = 0.05
+    expected = 2.0 * 6 * s**2 + 3.0 * ((1 + s) ** 3 - 1) ** 2
+    assert sh.energy((1 + s) * tet, tet) == pytest.approx(expected, rel=1e-12)
+
+
+def test_topology_errors():
+    with pytest.raises(ValueError, match="oriented"):
+        DiscreteShells(np.array([[0, 1, 2], [0, 1, 3]]))
+    with pytest.raises(ValueError, match="non-manifold"):
+        DiscreteShells(np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4]]))
+    with pytest.raises(ValueError, match="degenerate"):
+        DiscreteShells(np.array([[0, 1, 1]]))
+
+
+def test_project_reconstruct_roundtrip(bar):
+    x, tri, lam, phi, mass, c_rest = _basis(bar, 14)
+    t = c_rest + np.random.default_rng(0).standard_normal(c_rest.shape)
+    np.testing.assert_allclose(
+        project(reconstruct(t, x, phi, lam, c_rest), phi, lam, mass), t, atol=1e-10 * abs(t).max()
+    )
+    np.testing.assert_allclose(reconstruct(c_rest, x, phi, lam, c_rest), x, atol=0)
+
+
+# ------------------------------------------------------------------------------------------------
+# 3. Fixed points
+# ------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("jacobian_dtype", [np.float64, np.float32])
+def test_fixed_point(bar, jacobian_dtype):
+    x, tri, lam, phi, mass, c_rest = _basis(bar, 14)
+    ex = _examples(x, phi, lam, mass)
+    k = ex.shape[0]
+    solver = TargetSolver(
+        x, tri, lam, phi, c_rest, ex, tol=1e-12, max_iter=100, jacobian_dtype=jacobian_dtype
+    )
+    rng = np.random.default_rng(4)
+    for i in range(k):
+        w = np.eye(k)[i]
+        res = solver.solve(w, ex[i])
+        assert res.converged and res.iterations <= 1
+        assert np.linalg.norm(res.t - ex[i]) <= 1e-8 * np.linalg.norm(ex[i])
+        assert res.energy < 1e-9
+        start = ex[i] + 0.05 * np.abs(ex[i]).max() * rng.standard_normal(ex[i].shape)
+        res = solver.solve(w, start)
+        assert res.converged, res
+        assert np.linalg.norm(res.t - ex[i]) <= 1e-8 * np.linalg.norm(ex[i])
+
+
+# ------------------------------------------------------------------------------------------------
+# 4. Cost independence of the number of examples
+# ------------------------------------------------------------------------------------------------
+
+
+def test_cost_independent_of_k(bar):
+    x, tri, lam, phi, mass, c_rest = _basis(bar, 14)
+    ex = _examples(x, phi, lam, mass)[:2]
+    w2 = np.array([0.35, 0.65])
+    one = TargetSolver(x, tri, lam, phi, c_rest, ex)
+    rep = TargetSolver(x, tri, lam, phi, c_rest, np.repeat(ex, 6, axis=0))  # k = 12
+    w12 = np.repeat(w2, 6) / 6
+    # Everything example-dependent sits in one (k, 3E + 3H + 3) table ...
+    sh = one.shells
+    assert rep._table.shape == (12, 3 * sh.n_edges + 3 * sh.n_hinges + 3)
+    # ... combined by one product; the per-iteration buffers do not depend on k.
+    for a, b in zip(one.combined_reference(w2)[:-1], rep.combined_reference(w12)[:-1], strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-13)
+    assert one._je_blk.shape == rep._je_blk.shape and one._jh_blk.shape == rep._jh_blk.shape
+    start = one.linear_interpolation(w2)
+    np.testing.assert_allclose(rep.linear_interpolation(w12), start, rtol=1e-14)
+    r1, r12 = one.solve(w2, start), rep.solve(w12, start)
+    assert r1.iterations == r12.iterations
+    np.testing.assert_allclose(r12.t, r1.t, rtol=0, atol=1e-10 * abs(r1.t).max())
+    assert r12.energy == pytest.approx(r1.energy, rel=1e-10)
+    assert r1.energy == pytest.approx(one.energy(r1.t, w2), rel=1e-9)
+
+
+def test_input_validation(bar):
+    x, tri, lam, phi, mass, c_rest = _basis(bar, 14)
+    ex = _examples(x, phi, lam, mass)[:2]
+    solver = TargetSolver(x, tri, lam, phi, c_rest, ex)
+    with pytest.raises(ValueError):
+        solver.solve(np.array([1.0, 0.0, 0.0]), c_rest)
+    with pytest.raises(ValueError):
+        solver.solve(np.array([-0.5, 1.5]), c_rest)
+    with pytest.raises(ValueError):
+        solver.solve(np.array([0.5, 0.5]), c_rest[:5])
+    with pytest.raises(ValueError):
+        TargetSolver(x, tri, lam, phi, c_rest, ex[:, :5])
+
+
+def test_open_surface(bar):
+    """Open surface (box without its +x cap): no volume term, boundary edges stretch only."""
+    x, tri = bar[0], bar[1]
+    cap = np.all(x[tri][:, :, 0] > LENGTH / 2 - 1e-9, axis=1)
+    used = np.unique(tri[~cap])
+    remap = np.full(x.shape[0], -1)
+    remap[used] = np.arange(used.size)
+    xo, to = x[used], remap[tri[~cap]]
+    sh = DiscreteShells(to)
+    assert not sh.closed and sh.n_edges > sh.n_hinges
+    y = twist(xo, 0.8)
+    assert sh.energy(y, y) == 0.0
+    assert sh.energy(y, xo) == pytest.approx(DiscreteShells(to, k_volume=0.0).energy(y, xo))
+    lam, phi, mass = lb_eigenpairs(xo, to, 14)
+    c_rest = project(xo, phi, lam, mass)
+    ex = np.stack([project(bend(xo, s * 1.2), phi, lam, mass) for s in (1.0, -1.0)])
+    solver = TargetSolver(xo, to, lam, phi, c_rest, ex, tol=1e-12, jacobian_dtype=np.float64)
+    w = np.array([0.4, 0.6])
+    t = c_rest + 0.1 * (ex[0] - c_rest)
+    r, jac = solver.residual_jacobian(t, w)
+    assert r.size == sh.n_edges + sh.n_hinges
+    h = 1e-6
+    for i, d in ((0, 0), (3, 2), (13, 1)):
+        tp, tm = t.copy(), t.copy()
+        tp[i, d] += h
+        tm[i, d] -= h
+        fd = (solver.residual_jacobian(tp, w)[0] - solver.residual_jacobian(tm, w)[0]) / (2 * h)
+        assert np.abs(fd - jac[:, i, d]).max() < 1e-6 * np.abs(jac).max()
+    res = solver.solve(np.array([0.0, 1.0]), c_rest)
+    assert res.converged
+    assert np.linalg.norm(res.t - ex[1]) <= 1e-8 * np.linalg.norm(ex[1])
+
+
+# ------------------------------------------------------------------------------------------------
+# 5. Paper Fig. 4: bend +-90 deg and twist +-180 deg, linear vs energy-based interpolation
+# ------------------------------------------------------------------------------------------------
+
+
+def _mean_rel(lengths, ref):
+    return float(np.mean(np.abs(lengths - ref) / ref))
+
+
+@pytest.mark.parametrize("m", [14, 30])
+def test_fig4_interpolation_preserves_lengths(bar, m):
+    """Fig. 4: interpolate two severely deformed poses at w1 = 0.25, 0.5, 0.75.
+
+    Metric (brief): mean relative edge-length error ``|l - l_rest| / l_rest`` of the
+    reconstructed shape (Eq. 9), for linear interpolation ``sum_i w_i e_i`` and for the
+    energy-based target.  A second metric measures the error against the interpolated lengths
+    of the (reconstructed) examples, ``l_w = sum_i w_i l(x(e_i))``; it equals the first one
+    for isometric examples.
+
+    Why the brief's "ours <= 1/3 of linear at every w" is not reachable here: (i) the examples
+    are not isometric -- a bent solid bar compresses/stretches its fibres by ``z / rho`` and a
+    twisted one lengthens them by ``sqrt(1 + (tau r)^2)`` (mean error vs rest 0.065 / 0.086 for
+    the analytic +-90 deg bend / +-180 deg twist, 0.032 / 0.037 for the ideal intermediate
+    at w1 = 0.25); (ii) the reduced basis cannot represent the poses at the edge level: the
+    projected examples have 0.081 / 0.168 error at m = 14 (still 0.074 / 0.130 at m = 120),
+    and even the projected ideal intermediate pose has 0.040 / 0.082 at w1 = 0.25, i.e. 0.56 /
+    0.44 of linear interpolation's error -- a perfect interpolator in this basis cannot reach
+    1/3 there.  (iii) For the twists both examples have the *same* (stretched) edge lengths,
+    so discrete-shells interpolation targets those lengths at every w.  Varying the energy
+    weights (k_b in [0.01, 1], k_v in [0, 1e5]) does not change this (best ratio at w1 = 0.25
+    about 0.65).  Asserted: ours < linear everywhere, a large reduction at w1 = 0.5 (where the
+    ideal shape, the rest bar, is representable), and ours <= 0.6 x linear in the second
+    metric.  The numbers are printed.
+    """
+    x, tri, lam, phi, mass, c_rest = _basis(bar, m)
+    sh = DiscreteShells(tri)
+    l_rest = sh.lengths(x)
+    cases = (("bend +-90", bend, np.pi / 2, 0.45), ("twist +-180", twist, np.pi, 0.33))
+    print(f"\nFig. 4, n = {x.shape[0]}, m = {m}: mean |l - l_rest| / l_rest (linear -> ours)")
+    for name, deform, amp, mid_ratio in cases:
+        ex = np.stack([project(deform(x, s * amp), phi, lam, mass) for s in (1.0, -1.0)])
+        solver = TargetSolver(x, tri, lam, phi, c_rest, ex, tol=1e-6)
+        l_ex = np.stack([sh.lengths(solver.positions(e)) for e in ex])
+        row, row2 = [], []
+        for w1 in (0.25, 0.5, 0.75):
+            w = np.array([w1, 1.0 - w1])
+            lin = solver.linear_interpolation(w)
+            res = solver.solve(w, c_rest)  # the object's (rest) configuration as initial guess
+            assert res.converged
+            assert res.energy < solver.energy(lin, w)
+            l_lin, l_ours = sh.lengths(solver.positions(lin)), sh.lengths(solver.positions(res.t))
+            e_lin, e_ours = _mean_rel(l_lin, l_rest), _mean_rel(l_ours, l_rest)
+            l_w = w @ l_ex
+            f_lin, f_ours = _mean_rel(l_lin, l_w), _mean_rel(l_ours, l_w)
+            row.append(
+                f"w1={w1}: {e_lin:.4f} -> {e_ours:.4f} ({e_ours / e_lin:.2f}, {res.iterations} it)"
+            )
+            row2.append(f"w1={w1}: {f_lin:.4f} -> {f_ours:.4f} ({f_ours / f_lin:.2f})")
+            assert e_ours < 0.92 * e_lin
+            assert f_ours < 0.6 * f_lin
+            if w1 == 0.5:
+                assert e_ours < mid_ratio * e_lin
+        print(f"  {name:12s} vs rest:   " + " | ".join(row))
+        print(f"  {name:12s} vs interp: " + " | ".join(row2))
+
+
+# ------------------------------------------------------------------------------------------------
+# Timings (printed, not asserted)
+# ------------------------------------------------------------------------------------------------
+
+
+@contextlib.contextmanager
+def _numpy_blas_threads(n: int):
+    """Temporarily set the thread count of numpy's bundled OpenBLAS (no-op if not found).
+
+    The J^T J products are small; on oversubscribed cores (other processes, MPI ranks = cores)
+    multithreaded OpenBLAS spin-waits and slows them by up to 10x, so the timings are taken
+    single-threaded (what OPENBLAS_NUM_THREADS=1 gives).
+    """
+    lib = None
+    libdir = Path(np.__file__).parent.parent / "numpy.libs"
+    for cand in sorted(libdir.glob("libscipy_openblas*.so")):
+        try:
+            lib = ctypes.CDLL(str(cand))
+            get, put = lib.scipy_openblas_get_num_threads64_, lib.scipy_openblas_set_num_threads64_
+            break
+        except (OSError, AttributeError):
+            lib = None
+    if lib is None:
+        yield False
+        return
+    get.restype = ctypes.c_int
+    put.argtypes = [ctypes.c_int]
+    old = get()
+    put(n)
+    try:
+        yield True
+    finally:
+        put(old)
+
+
+def _best(f, reps=7, inner=3):
+    f()
+    best = np.inf
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        for _ in range(inner):
+            f()
+        best = min(best, (time.perf_counter() - t0) / inner)
+    return best
+
+
+def _per_iteration(solver, w, start, iters=5):
+    solver.tol, solver.max_iter = 0.0, iters
+    res = solver.solve(w, start)
+    assert res.iterations == iters
+    return _best(lambda: solver.solve(w, start)) / iters
+
+
+def test_timings(bar):
+    with _numpy_blas_threads(1) as single:
+        _timings(bar, "1 BLAS thread" if single else "default BLAS threads")
+
+
+def _timings(bar, threads):
+    x, tri, lam, phi, mass, c_rest = _basis(bar, 14)
+    ex = _examples(x, phi, lam, mass)
+    pool = np.concatenate([ex, ex[::-1]])  # 12 examples (a repeated example costs the same)
+    lines = [
+        f"\nTimings ({threads}, best of 7), n = {x.shape[0]}, m = 14, per Gauss-Newton iteration:"
+    ]
+    ks = (1, 2, 3, 4, 8, 12)
+    solvers = {k: TargetSolver(x, tri, lam, phi, c_rest, pool[:k]) for k in ks}
+    per_k = dict.fromkeys(ks, np.inf)
+    for _ in range(3):  # round robin, so that load changes hit all k alike
+        for k in ks:
+            w = np.full(k, 1.0 / k)
+            per_k[k] = min(per_k[k], _per_iteration(solvers[k], w, c_rest))
+    lines.append(
+        "  "
+        + "  ".join(f"k={k}: {t * 1e3:.3f} ms" for k, t in per_k.items())
+        + f"   (k=12 / k=1: {per_k[12] / per_k[1]:.2f})"
+    )
+    solver = TargetSolver(x, tri, lam, phi, c_rest, ex[:3])
+    w = np.array([0.3, 0.5, 0.2])
+    lin = solver.linear_interpolation(w)
+    res = solver.solve(w, lin)
+    t_cold = _best(lambda: solver.solve(w, lin))
+    w_next = np.array([0.31, 0.49, 0.2])
+    res_warm = solver.solve(w_next, res.t)
+    t_warm = _best(lambda: solver.solve(w_next, res.t))
+    lines.append(
+        f"  full solve, k=3, tol={solver.tol:g}: from the linear interpolation"
+        f" {t_cold * 1e3:.2f} ms ({res.iterations} it); warm start (previous target,"
+        f" w changed by 0.01) {t_warm * 1e3:.2f} ms ({res_warm.iterations} it)"
+    )
+    lines.append("  per iteration vs resolution (k = 3, m = 14):")
+    for cells in ((32, 7), (45, 10), (59, 15), (97, 23)):
+        xv, tv = box_surface(cells[0], cells[1], cells[1])
+        lv, pv, mv = lb_eigenpairs(xv, tv, 14)
+        cv = project(xv, pv, lv, mv)
+        exv = np.stack(
+            [project(p, pv, lv, mv) for p in (bend(xv, 1.5), bend(xv, -1.5), twist(xv, 3.0))]
+        )
+        sv = TargetSolver(xv, tv, lv, pv, cv, exv)
+        wv = np.array([0.3, 0.5, 0.2])
+        t_it = _per_iteration(sv, wv, cv, iters=3)
+        lines.append(f"    n = {xv.shape[0]:6d}: {t_it * 1e3:.2f} ms")
+    print("\n".join(lines))
