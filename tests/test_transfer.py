@@ -1,0 +1,54 @@
+"""Surface -> volume displacement transfer by the compact linear kernel (paper 5.3)."""
+
+import numpy as np
+import pytest
+
+from fem_lb.mesh import from_meshio
+from fem_lb.meshes.bars import cuboid_bar
+from fem_lb.transfer import KernelTransfer
+
+
+@pytest.fixture(scope="module")
+def bar():
+    tet = cuboid_bar(length=2.0, width=0.5, height=0.5, h=0.125, volume=True)
+    surface = from_meshio(tet, name="bar")
+    return tet.points, surface
+
+
+def test_surface_values_kept_and_partition_of_unity(bar):
+    points, surface = bar
+    T = KernelTransfer(points, surface.volume_vertices)
+    d = np.random.default_rng(0).normal(size=(surface.n_vertices, 3))
+    u = T(d)
+    assert np.array_equal(u[surface.volume_vertices], d)
+    # rows are convex combinations: constants and rigid translations are reproduced
+    assert np.allclose(T.matrix.sum(axis=1), 1.0, rtol=1e-14)
+    assert np.allclose(T(np.tile([0.3, -1.0, 2.0], (surface.n_vertices, 1))), [0.3, -1.0, 2.0])
+    assert T.matrix.min() >= 0.0
+
+
+def test_every_interior_vertex_is_reached(bar):
+    points, surface = bar
+    T = KernelTransfer(points, surface.volume_vertices)
+    interior = np.setdiff1d(np.arange(points.shape[0]), surface.volume_vertices)
+    assert interior.size > 0
+    assert np.all(np.diff(T.matrix.indptr)[interior] >= 1)
+
+
+def test_linear_field_interpolated_within_kernel_error(bar):
+    """A linear field is averaged symmetrically: the error is below the kernel radius times
+    the gradient (and zero on the surface)."""
+    points, surface = bar
+    T = KernelTransfer(points, surface.volume_vertices)
+    grad = np.array([[0.1, 0.0, 0.0], [0.0, 0.2, 0.0], [0.0, 0.0, -0.1]])
+    u = T(surface.vertices @ grad.T)
+    err = np.abs(u - points @ grad.T).max()
+    assert err < T.radius * np.abs(grad).max()
+
+
+def test_too_small_radius_refused(bar):
+    points, surface = bar
+    with pytest.raises(ValueError, match="leaves interior vertices"):
+        KernelTransfer(points, surface.volume_vertices, radius=1e-6)
+    with pytest.raises(ValueError, match="index"):
+        KernelTransfer(points, np.array([points.shape[0]]))
