@@ -1,0 +1,1306 @@
+r"""Tetrahedral soft body: one SNES solve per backward-Euler step (Zhu, Li, Wang, Eq. 1).
+
+The equations of motion :math:`\mathbf M\ddot{\mathbf x} + \partial_{\mathbf x}W_i
++ \partial_{\mathbf x}W_p = \mathbf f_{ext}` (paper Sec. 3.1) are integrated with backward
+(implicit) Euler: each step of size :math:`h` minimises the incremental potential
+
+.. math:: \Pi(\mathbf u) = \frac{1}{2h^2}\|\mathbf u - \mathbf u_n - h\mathbf v_n\|_{\mathbf M}^2
+    + W_i(\mathbf u) + W_p(\mathbf u) + \Pi_c(\mathbf u) - \mathbf f_{ext}\cdot\mathbf u,
+
+then :math:`\mathbf v_{n+1} = (\mathbf u_{n+1} - \mathbf u_n)/h`. The energies are those
+of :mod:`fem_lb.forms` (:mod:`~fem_lb.forms.inertia`, :mod:`~fem_lb.forms.elasticity`,
+:mod:`~fem_lb.forms.control`, :mod:`~fem_lb.forms.contact`); a :class:`SoftBody` contains
+only the terms that were added (``add_gravity``, ``add_ground``, ...), except the internal
+elasticity which is always present. Conventions: SI units, **z is up** (``add_ground``
+uses the last axis by default), displacements and positions are exchanged with the
+caller as ``(N, 3)`` arrays at the input vertices, in input order, on every rank.
+
+Solver. The SNES of a :class:`dolfinx.fem.petsc.NonlinearProblem` built on the full UFL
+residual of :math:`\Pi` (options prefix ``fem_lb_snes_``; library defaults < caller
+``options`` < command line; nothing is left in PETSc's global options database). With
+``assembly="ufl"`` DOLFINx's own callbacks assemble that form (the reference, and the
+naive baseline). The default ``assembly="fast"`` replaces the callbacks so that nothing
+constant is assembled twice:
+
+* assembled once: the unit-density mass matrix :math:`\mathbf M_1` (degree 2, exact), the
+  linear stiffness :math:`\mathbf K_{lin}` (linear material) and the unit control stiffness
+  :math:`\mathbf K_c` (:math:`W_p` has the constant Hessian :math:`\alpha\mathbf K_c`); the
+  nodal mass vector, from which gravity and drag loads follow exactly (a constant or P1
+  force density times :math:`\mathbf M_1`); their combination
+  :math:`\mathbf C = \rho\mathbf M_1/h^2 + \mathbf K_{lin} + \alpha\mathbf K_c` is rebuilt
+  only when :math:`h` or :math:`\alpha` change;
+* per step: one right-hand side :math:`\mathbf r = \rho\mathbf M_1\tilde{\mathbf u}/h^2
+  + \alpha\mathbf K_c\mathbf u_{target} + \mathbf f_{ext}`; per residual evaluation one
+  product :math:`\mathbf C\mathbf x - \mathbf r` plus the assembly of the nonlinear part only
+  (elastic energy of a nonlinear material at quadrature degree 0, contact penalties);
+* Jacobian :math:`\mathbf C + \mathbf J_{nl}(\mathbf u)`. Without a nonlinear part (linear
+  material, no contact) it is constant: assembled and factorised once per
+  :math:`(h, \alpha)`. Otherwise it is *reused* (modified Newton, no assembly, no
+  factorisation) while the residual norm contracts by at least ``refresh_ratio`` per
+  iteration, and reassembled and refactorised as soon as it does not; a step that fails
+  with a reused Jacobian is retried with full Newton before it is halved
+  (``refresh_ratio=None``: full Newton always). PETSc's ``-fem_lb_snes_snes_lag_jacobian``
+  / ``lag_preconditioner`` options apply on top in both modes (a Jacobian of another
+  :math:`(h, \alpha)` is rebuilt before the solve whatever the lag).
+
+Defaults: Newton with the ``bt`` line search, ``rtol = 1e-8``, ``atol = 1e-10`` times the
+norm of the nodal weights at 1 m/s^2 (raised per step to the rounding level of the load),
+``stol = 1e-12``, at most 50 iterations, MUMPS Cholesky (:math:`LDL^T`, so an indefinite
+Hessian is fine). Measured serially (``python -m fem_lb.body``; 4 x 1 x 1 bar, h = 0.005,
+E = 1e6, clamped cantilever swinging / bar dropped on the ground): 1023 DOFs, linear
+0.65 / 1.4 ms per step, stable neo-Hookean 3.0 / 3.3 ms (4.9 / 3.3 Newton iterations,
+0.1 / 0.2 Jacobians per step); 3888 DOFs, linear 2.0 / 5.9 ms, stable neo-Hookean
+14 / 14 ms. The ``"ufl"`` assembly takes 5.9 / 7.3 and 11 / 17 ms (1023 DOFs), 31 / 38 and
+61 / 61 ms (3888 DOFs).
+
+Failure handling: a step whose SNES does not converge (or gives a non-finite state) is
+restored to :math:`\mathbf u_n` and retried as two half steps, at most ``max_halvings``
+times; after that :class:`StepError` is raised with the state of the step's start.
+
+Parallel: call every method on all ranks with the same arguments (those marked
+Collective communicate); results that are arrays are identical on every rank.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import weakref
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from fem_lb.mesh import SurfaceMesh, boundary_of_tetrahedra
+from fem_lb.parallel import allreduce, info, petsc_options
+
+__all__ = [
+    "DEFAULT_DT",
+    "MATERIALS",
+    "SNES_PREFIX",
+    "Energies",
+    "SoftBody",
+    "StepError",
+    "StepStats",
+    "benchmark_steps",
+]
+
+#: Options prefix of the SNES (and its KSP/PC) of every :class:`SoftBody`.
+SNES_PREFIX = "fem_lb_snes_"
+#: Default time step (s).
+DEFAULT_DT = 0.005
+#: Elastic models understood by :class:`SoftBody`.
+MATERIALS = ("stable_neo_hookean", "linear", "stvk")
+#: Default number of step halvings before a step is given up.
+MAX_HALVINGS = 4
+
+#: Library defaults under :data:`SNES_PREFIX` (``snes_atol`` is set from the body's mass).
+SNES_DEFAULTS: dict[str, Any] = {
+    "snes_type": "newtonls",
+    "snes_linesearch_type": "bt",
+    "snes_rtol": 1e-8,
+    "snes_stol": 1e-12,
+    "snes_max_it": 50,
+    "ksp_type": "preonly",
+    "pc_type": "cholesky",  # the Jacobian is an energy Hessian: symmetric
+    "pc_factor_mat_solver_type": "mumps",  # LDL^T with pivoting: indefinite is fine
+}
+#: ``snes_atol`` default = this times the norm of the nodal weight at 1 m/s^2
+#: (residual accuracy of 1e-10 m/s^2 in acceleration)
+ATOL_PER_WEIGHT = 1e-10
+#: the absolute tolerance is never set below this many rounding units of the step's load
+ROUNDING_FLOOR = 1e3 * np.finfo(float).eps
+
+
+class StepError(RuntimeError):
+    """A time step failed even after the allowed halvings (state left at its start)."""
+
+
+@dataclass
+class StepStats:
+    """What one :meth:`SoftBody.step` (or :meth:`SoftBody.solve_static`) did.
+
+    Attributes:
+        h: The requested step.
+        substeps: Number of accepted (sub)steps taken to cover ``h``.
+        halvings: Deepest halving level used (0: the step went through at once).
+        newton_iterations: SNES iterations over all attempts, failed ones included.
+        jacobian_assemblies: Jacobians assembled (each one also means a factorisation).
+        failed_solves: SNES solves that did not converge (then retried).
+        seconds: Wall time.
+        reasons: SNES converged reason (name) of each solve, in order.
+    """
+
+    h: float
+    substeps: int = 0
+    halvings: int = 0
+    newton_iterations: int = 0
+    jacobian_assemblies: int = 0
+    failed_solves: int = 0
+    seconds: float = 0.0
+    reasons: list[str] = field(default_factory=list)
+
+
+@dataclass
+class Energies:
+    """Global energies of the body (J), see :meth:`SoftBody.energies`.
+
+    Attributes:
+        kinetic: :math:`\\frac12\\mathbf v^T\\mathbf M\\mathbf v`.
+        elastic: :math:`W_i(\\mathbf u)`.
+        gravity: :math:`-\\int_\\Omega\\rho\\,\\mathbf g\\cdot(\\mathbf X + \\mathbf u)\\,dX`
+            (zero at the coordinate origin, i.e. :math:`m g z_c` for z up).
+        contact: Penalty energy of all obstacles at their current positions.
+        control: Example-control energy :math:`W_p` (not part of :attr:`total`).
+    """
+
+    kinetic: float
+    elastic: float
+    gravity: float
+    contact: float
+    control: float = 0.0
+
+    @property
+    def total(self) -> float:
+        """Mechanical energy of the passive body: kinetic + elastic + gravity + contact."""
+        return self.kinetic + self.elastic + self.gravity + self.contact
+
+
+_REASONS: dict[int, str] = {}
+
+
+def _reason_name(reason: int) -> str:
+    from petsc4py import PETSc
+
+    if not _REASONS:
+        for key, val in vars(PETSc.SNES.ConvergedReason).items():
+            if not key.startswith("_") and isinstance(val, int):
+                _REASONS.setdefault(val, key)
+    return _REASONS.get(int(reason), str(reason))
+
+
+VertexSelection = Callable[[np.ndarray], np.ndarray] | np.ndarray | Sequence[int]
+
+
+@dataclass
+class _Plane:
+    normal: Any
+    offset: Any
+    kappa: Any
+    kwargs: dict
+
+
+@dataclass
+class _Sphere:
+    center: Any
+    radius: Any
+    kappa: Any
+    center_fn: Callable[[float], np.ndarray]
+    kwargs: dict
+
+
+@dataclass
+class _Drag:
+    indicator: Any  # scalar P1 Function (0/1 at the selected vertices)
+    force: Any  # vector Constant
+    scale: Any  # Constant set to 0/1 each step
+    force_fn: Callable[[float], np.ndarray]
+    t_start: float
+    t_end: float
+    kind: str
+    weights: np.ndarray  # owned nodal weights: load = weights[:, None] * force
+
+
+class SoftBody:
+    """A tetrahedral P1 soft body with the backward-Euler step of Eq. (1). Collective.
+
+    Args:
+        comm: MPI communicator.
+        points: ``(N, 3)`` rest positions (identical on every rank; all must be used).
+        tets: ``(C, 4)`` tetrahedra (identical on every rank).
+        material: ``"stable_neo_hookean"`` (default), ``"linear"`` or ``"stvk"``.
+        E: Young's modulus (Pa).
+        nu: Poisson's ratio.
+        rho: Mass density (kg/m^3).
+        name: Name used in messages.
+        options: Caller PETSc options under :data:`SNES_PREFIX` (keys without prefix and
+            ``-``, e.g. ``{"snes_max_it": 5}``); see :meth:`set_options`.
+        assembly: ``"fast"`` (default, see module docstring) or ``"ufl"`` (DOLFINx's
+            assembly of the whole residual and Jacobian each iteration).
+        refresh_ratio: Reuse the Jacobian while the residual norm contracts at least
+            this much per iteration (``None``: reassemble every iteration).
+        max_halvings: Step halvings before :class:`StepError`.
+
+    Attributes:
+        mesh: The distributed DOLFINx mesh.
+        V: P1 vector space; ``u``, ``u_n``, ``v_n`` its displacement (at :math:`t_{n+1}`
+            after a step), previous displacement and velocity.
+        surface: Boundary triangles (:class:`~fem_lb.mesh.SurfaceMesh`, identical on every
+            rank) with ``volume_vertices`` indexing ``points``.
+        t: Current time.
+        last_stats: :class:`StepStats` of the last step.
+    """
+
+    def __init__(
+        self,
+        comm,
+        points: np.ndarray,
+        tets: np.ndarray,
+        *,
+        material: str = "stable_neo_hookean",
+        E: float,
+        nu: float,
+        rho: float,
+        name: str = "body",
+        options: Mapping[str, Any] | None = None,
+        assembly: str = "fast",
+        refresh_ratio: float | None = 0.1,
+        max_halvings: int = MAX_HALVINGS,
+    ):
+        import basix.ufl
+        import dolfinx.fem
+        import dolfinx.mesh
+        import ufl
+
+        from fem_lb.forms.elasticity import lame_from_youngs
+
+        if material not in MATERIALS:
+            raise ValueError(f"{name}: unknown material {material!r}; choose from {MATERIALS}")
+        if assembly not in ("fast", "ufl"):
+            raise ValueError(f"{name}: assembly must be 'fast' or 'ufl', got {assembly!r}")
+        if not (E > 0 and -1.0 < nu < 0.5 and rho > 0):
+            raise ValueError(f"{name}: need E > 0, -1 < nu < 1/2, rho > 0 (got {E}, {nu}, {rho})")
+        points = np.ascontiguousarray(points, dtype=np.float64)
+        tets = np.ascontiguousarray(tets, dtype=np.int64)
+        if points.ndim != 2 or points.shape[1] != 3 or not np.isfinite(points).all():
+            raise ValueError(f"{name}: points must be a finite (N, 3) array")
+        if tets.ndim != 2 or tets.shape[1] != 4 or tets.size == 0:
+            raise ValueError(f"{name}: tets must be a non-empty (C, 4) array")
+        if tets.min() < 0 or tets.max() >= len(points):
+            raise ValueError(f"{name}: a tetrahedron refers to a vertex outside 0..N-1")
+        if np.unique(tets).size != len(points):
+            raise ValueError(f"{name}: every point must belong to a tetrahedron")
+        self.comm = comm
+        self.name = name
+        self.material = material
+        self.E, self.nu, self.rho = float(E), float(nu), float(rho)
+        self.assembly = assembly
+        self.refresh_ratio = refresh_ratio
+        self.max_halvings = int(max_halvings)
+        self.points = points
+        self.n_vertices = len(points)
+        self.surface: SurfaceMesh = boundary_of_tetrahedra(points, tets, name=name)
+
+        coord = basix.ufl.element("Lagrange", "tetrahedron", 1, shape=(3,))
+        if comm.rank == 0:
+            cells, x = tets, points
+        else:
+            cells, x = np.empty((0, 4), dtype=np.int64), np.empty((0, 3))
+        self.mesh = dolfinx.mesh.create_mesh(comm, cells, ufl.Mesh(coord), x)
+        self.V = dolfinx.fem.functionspace(self.mesh, ("Lagrange", 1, (3,)))
+        self._Q = dolfinx.fem.functionspace(self.mesh, ("Lagrange", 1))
+        self.u = dolfinx.fem.Function(self.V, name="u")
+        self.u_n = dolfinx.fem.Function(self.V, name="u_n")
+        self.v_n = dolfinx.fem.Function(self.V, name="v_n")
+
+        im = self.V.dofmap.index_map
+        self._n_owned = im.size_local
+        n_local = im.size_local + im.num_ghosts
+        geo = self.mesh.geometry
+        igi = np.asarray(geo.input_global_indices, dtype=np.int64)
+        node_input = np.full(n_local, -1, dtype=np.int64)
+        node_input[self.V.dofmap.list.ravel()] = igi[np.asarray(geo.dofmaps[0]).ravel()]
+        #: input vertex of every local node (owned first, then ghosts)
+        self._node_input = node_input
+        owned_input = node_input[: self._n_owned]
+        counts = comm.allgather(owned_input.size)
+        self._gather_counts = np.asarray(counts, dtype=np.int64) * 3
+        all_input = np.empty(sum(counts), dtype=np.int64)
+        comm.Allgatherv(owned_input, (all_input, counts))
+        self._gather_order = all_input
+        #: rest coordinates of the local nodes (from the input, bit-identical)
+        self._X = points[node_input]
+
+        mu, lmbda = lame_from_youngs(self.E, self.nu)
+        const = dolfinx.fem.Constant
+        self._mu = const(self.mesh, float(mu))
+        self._lmbda = const(self.mesh, float(lmbda))
+        self._rho = const(self.mesh, self.rho)
+        self._rho_inertia = const(self.mesh, self.rho)  # 0 in a static solve
+        self._dt = const(self.mesh, DEFAULT_DT)
+        self._gravity = None
+        self._planes: list[_Plane] = []
+        self._spheres: list[_Sphere] = []
+        self._drags: list[_Drag] = []
+        self._fixed = np.zeros(self.n_vertices, dtype=bool)
+        self._alpha: float | None = None
+        self.u_target = None
+        self._options = dict(options or {})
+        self.t = 0.0
+        self.last_stats: StepStats | None = None
+        self._problem = None
+        self._mass_matrix = None
+        self._control_matrix = None
+        self._dirty = True
+
+    # -----------------------------------------------------------------------------------
+    # vertex data in input order
+    # -----------------------------------------------------------------------------------
+    @property
+    def snes(self):
+        """The ``petsc4py.PETSc.SNES`` of the step (built on first use). Collective."""
+        if self._dirty:
+            self._build()
+        return self._problem.solver
+
+    @property
+    def n_dofs(self) -> int:
+        """Global number of degrees of freedom (3 per vertex)."""
+        return 3 * self.V.dofmap.index_map.size_global
+
+    def _gather(self, local: np.ndarray) -> np.ndarray:
+        """Owned nodal values ``(n_local, 3)`` to ``(N, 3)`` in input order. Collective."""
+        owned = np.ascontiguousarray(local[: self._n_owned], dtype=np.float64).reshape(-1)
+        buf = np.empty(int(self._gather_counts.sum()))
+        self.comm.Allgatherv(owned, (buf, self._gather_counts))
+        out = np.empty((self.n_vertices, 3))
+        out[self._gather_order] = buf.reshape(-1, 3)
+        return out
+
+    def _scatter(self, values: np.ndarray, what: str) -> np.ndarray:
+        """``(N, 3)`` input-order values to the local nodal array (ghosts included)."""
+        values = np.asarray(values, dtype=np.float64)
+        if values.shape != (self.n_vertices, 3):
+            raise ValueError(f"{self.name}: {what} must have shape ({self.n_vertices}, 3)")
+        return values[self._node_input].reshape(-1)
+
+    def displacement(self) -> np.ndarray:
+        """Displacement ``(N, 3)`` at the input vertices, in input order. Collective."""
+        return self._gather(self.u.x.array.reshape(-1, 3))
+
+    def velocity(self) -> np.ndarray:
+        """Velocity ``(N, 3)`` at the input vertices, in input order. Collective."""
+        return self._gather(self.v_n.x.array.reshape(-1, 3))
+
+    def positions(self) -> np.ndarray:
+        """Deformed positions ``X + u`` ``(N, 3)``, in input order, on every rank. Collective."""
+        return self.points + self.displacement()
+
+    def set_state(
+        self, displacement: np.ndarray | None = None, velocity: np.ndarray | None = None
+    ) -> None:
+        """Set the current displacement and/or velocity (``(N, 3)``, input order).
+
+        The displacement becomes both :math:`\\mathbf u` and :math:`\\mathbf u_n`. Clamped
+        vertices (:meth:`add_dirichlet`) keep their fixed values.
+        """
+        if displacement is not None:
+            arr = self._scatter(displacement, "displacement")
+            self.u.x.array[:] = arr
+            self.u_n.x.array[:] = arr
+        if velocity is not None:
+            self.v_n.x.array[:] = self._scatter(velocity, "velocity")
+        if self._problem is not None and self._bcs:
+            for f in (self.u, self.u_n):
+                self._bcs[0].set(f.x.array)
+            self._zero_fixed(self.v_n.x.array)
+
+    def vertex_mask(self, selection: VertexSelection) -> np.ndarray:
+        """Boolean ``(N,)`` mask of a vertex selection.
+
+        Args:
+            selection: A callable ``points (N, 3) -> bool (N,)`` evaluated on the rest
+                positions, a boolean mask, or input vertex indices.
+        """
+        if callable(selection):
+            mask = np.asarray(selection(self.points), dtype=bool)
+        else:
+            sel = np.asarray(selection)
+            if sel.dtype == bool:
+                mask = sel
+            else:
+                mask = np.zeros(self.n_vertices, dtype=bool)
+                mask[sel.astype(np.int64)] = True
+        if mask.shape != (self.n_vertices,):
+            raise ValueError(f"{self.name}: vertex selection must give {self.n_vertices} values")
+        return mask
+
+    # -----------------------------------------------------------------------------------
+    # terms of the incremental potential
+    # -----------------------------------------------------------------------------------
+    def _vec_const(self, value, what: str):
+        import dolfinx.fem
+
+        value = np.asarray(value, dtype=np.float64)
+        if value.shape != (3,) or not np.isfinite(value).all():
+            raise ValueError(f"{self.name}: {what} must be a finite 3-vector")
+        return dolfinx.fem.Constant(self.mesh, value)
+
+    def _const(self, value: float):
+        import dolfinx.fem
+
+        return dolfinx.fem.Constant(self.mesh, float(value))
+
+    def add_gravity(self, g: Sequence[float] = (0.0, 0.0, -9.81)) -> SoftBody:
+        """Uniform gravity :math:`\\mathbf g` (m/s^2; z up: default ``(0, 0, -9.81)``)."""
+        if self._gravity is not None:  # a new value needs no new forms
+            self._gravity.value[:] = self._vec_const(g, "g").value
+        else:
+            self._gravity = self._vec_const(g, "g")
+            self._dirty = True
+        return self
+
+    def add_wall(self, normal: Sequence[float], offset: float, kappa: float, **kwargs) -> SoftBody:
+        """Penalty contact with the half-space :math:`\\hat{\\mathbf n}\\cdot\\mathbf x \\ge d`.
+
+        Args:
+            normal: Plane normal pointing into the free side (normalised).
+            offset: :math:`d`.
+            kappa: Penalty stiffness (Pa/m), see :mod:`fem_lb.forms.contact`.
+            **kwargs: ``smoothing_width``, ``quadrature_degree``, ``vertex_quadrature`` of
+                :func:`fem_lb.forms.contact.plane_contact_energy`.
+        """
+        n = np.asarray(normal, dtype=np.float64)
+        n = n / np.linalg.norm(n)
+        self._planes.append(
+            _Plane(self._vec_const(n, "normal"), self._const(offset), self._const(kappa), kwargs)
+        )
+        self._dirty = True
+        return self
+
+    def add_ground(
+        self, height: float = 0.0, kappa: float = 1e7, *, axis: int = 2, **kwargs
+    ) -> SoftBody:
+        """Ground plane :math:`x_{axis} \\ge` ``height`` (default z up), see :meth:`add_wall`."""
+        n = np.zeros(3)
+        n[axis] = 1.0
+        return self.add_wall(n, height, kappa, **kwargs)
+
+    def add_sphere_obstacle(
+        self,
+        center_fn: Callable[[float], Sequence[float]] | Sequence[float],
+        radius: float,
+        kappa: float,
+        **kwargs,
+    ) -> SoftBody:
+        """Kinematic sphere on a prescribed path, frictionless penalty contact.
+
+        Args:
+            center_fn: ``t -> centre`` (evaluated at the end time of every step), or a
+                fixed centre.
+            radius: Sphere radius.
+            kappa: Penalty stiffness (Pa/m).
+            **kwargs: As in :meth:`add_wall`.
+        """
+        fn = center_fn if callable(center_fn) else _constant_in_time(center_fn)
+        center = self._vec_const(fn(self.t), "sphere centre")
+        self._spheres.append(_Sphere(center, self._const(radius), self._const(kappa), fn, kwargs))
+        self._dirty = True
+        return self
+
+    def add_drag(
+        self,
+        vertices: VertexSelection,
+        force: Callable[[float], Sequence[float]] | Sequence[float],
+        t_start: float = 0.0,
+        t_end: float = math.inf,
+        *,
+        kind: str = "body",
+    ) -> SoftBody:
+        """User drag on a region, active while :math:`t_{start} \\le t < t_{end}`.
+
+        The load is a dead force density times a P1 indicator that is 1 at the selected
+        vertices (:func:`~fem_lb.forms.inertia.body_force_energy`, or
+        :func:`~fem_lb.forms.inertia.traction_energy` with ``kind="traction"``), switched
+        by a 0/1 Constant evaluated at the midpoint of each step.
+
+        Args:
+            vertices: Selection, see :meth:`vertex_mask`.
+            force: Force per unit rest volume (N/m^3; per rest area for traction), or
+                ``t -> force`` (evaluated at the end of each step).
+            t_start: Start of the window.
+            t_end: End of the window.
+            kind: ``"body"`` or ``"traction"`` (boundary facets only).
+        """
+        import dolfinx.fem
+
+        if kind not in ("body", "traction"):
+            raise ValueError(f"{self.name}: drag kind must be 'body' or 'traction'")
+        mask = self.vertex_mask(vertices)
+        chi = dolfinx.fem.Function(self._Q, name="drag_region")
+        chi.x.array[:] = mask[self._node_input].astype(np.float64)
+        fn = force if callable(force) else _constant_in_time(force)
+        self._drags.append(
+            _Drag(
+                chi,
+                self._vec_const(fn(self.t), "force"),
+                self._const(0.0),
+                fn,
+                float(t_start),
+                float(t_end),
+                kind,
+                np.empty(0),
+            )
+        )
+        self._dirty = True
+        return self
+
+    def add_dirichlet(self, vertices: VertexSelection) -> SoftBody:
+        """Clamp vertices at their current displacement (they do not move afterwards).
+
+        Args:
+            vertices: Selection, see :meth:`vertex_mask` (calls accumulate).
+        """
+        mask = self.vertex_mask(vertices)
+        self._fixed |= mask
+        self._fixed_values = self.u.x.array.copy()
+        self._dirty = True
+        return self
+
+    def add_control(self, alpha: float, *, E: float | None = None, nu: float | None = None):
+        """Example control :math:`W_p = \\alpha\\int\\psi_{lin}(\\mathbf u - \\mathbf u_{target})`.
+
+        Args:
+            alpha: Example strength :math:`\\alpha \\ge 0` (:meth:`set_alpha` changes it).
+            E: Young's modulus of the control material (default: the body's).
+            nu: Poisson's ratio of the control material (default: the body's).
+        """
+        import dolfinx.fem
+
+        from fem_lb.forms.elasticity import lame_from_youngs
+
+        if not alpha >= 0:
+            raise ValueError(f"{self.name}: alpha must be >= 0, got {alpha}")
+        mu, lmbda = lame_from_youngs(self.E if E is None else E, self.nu if nu is None else nu)
+        self._control_mu = self._const(mu)
+        self._control_lmbda = self._const(lmbda)
+        self._alpha_c = self._const(alpha)
+        self._alpha = float(alpha)
+        if self.u_target is None:
+            self.u_target = dolfinx.fem.Function(self.V, name="u_target")
+        self._control_matrix = None
+        self._dirty = True
+        return self
+
+    def set_alpha(self, alpha: float) -> None:
+        """Change the example strength :math:`\\alpha` (no recompilation)."""
+        if self._alpha is None:
+            raise RuntimeError(f"{self.name}: add_control first")
+        if not alpha >= 0:
+            raise ValueError(f"{self.name}: alpha must be >= 0, got {alpha}")
+        self._alpha = float(alpha)
+        self._alpha_c.value = float(alpha)
+
+    def set_target_displacement(self, values: np.ndarray) -> None:
+        """Target displacement :math:`\\mathbf u_{target}` at the input vertices ``(N, 3)``."""
+        if self.u_target is None:
+            raise RuntimeError(f"{self.name}: add_control first")
+        self.u_target.x.array[:] = self._scatter(values, "target displacement")
+
+    def set_options(self, options: Mapping[str, Any] | None) -> None:
+        """Replace the caller's PETSc options (applied at the next step). Collective."""
+        self._options = dict(options or {})
+        if self._problem is not None:
+            self._configure_snes()
+
+    # -----------------------------------------------------------------------------------
+    # set-up
+    # -----------------------------------------------------------------------------------
+    def _potential(self):
+        """The UFL incremental potential of all terms (reference formulation)."""
+        from fem_lb.forms import control, elasticity, inertia
+
+        u = self.u
+        Pi = inertia.inertia_energy(u, self.u_n, self.v_n, self._rho_inertia, self._dt)
+        Pi += elasticity.elastic_energy(u, self._mu, self._lmbda, self.material)
+        if self._gravity is not None:
+            Pi += inertia.gravity_energy(u, self._rho, self._gravity)
+        for d in self._drags:
+            energy = inertia.body_force_energy if d.kind == "body" else inertia.traction_energy
+            Pi += energy(u, d.force, scale=d.scale, indicator=d.indicator)
+        if self._alpha is not None:
+            Pi += control.control_energy(
+                u, self.u_target, self._control_mu, self._control_lmbda, self._alpha_c
+            )
+        contact_energy = self._contact_energy()
+        if contact_energy is not None:
+            Pi += contact_energy
+        return Pi
+
+    def _contact_energy(self):
+        from fem_lb.forms import contact
+
+        terms = [
+            contact.plane_contact_energy(self.u, p.normal, p.offset, p.kappa, **p.kwargs)
+            for p in self._planes
+        ] + [
+            contact.sphere_contact_energy(self.u, s.center, s.radius, s.kappa, **s.kwargs)
+            for s in self._spheres
+        ]
+        return sum(terms[1:], terms[0]) if terms else None
+
+    def _build(self) -> None:
+        """Compile the forms, assemble the constant parts, create the SNES. Collective."""
+        import dolfinx.fem
+        import dolfinx.fem.petsc
+        import ufl
+
+        from fem_lb.forms import control, elasticity
+
+        V = self.V
+        fixed_local = self._fixed[self._node_input]
+        nodes = np.flatnonzero(fixed_local).astype(np.int32)
+        self._bcs = []
+        self._fixed_scalar = np.empty(0, dtype=np.int64)
+        if self._fixed.any():  # global decision: the bc set-up below is collective
+            g = dolfinx.fem.Function(V, name="clamped")
+            g.x.array[:] = getattr(self, "_fixed_values", self.u.x.array)
+            self._bcs = [dolfinx.fem.dirichletbc(g, nodes)]
+            self._fixed_scalar = (3 * nodes[:, None] + np.arange(3)).ravel()
+            owned = nodes[nodes < self._n_owned].astype(np.int64)
+            start = V.dofmap.index_map.local_range[0]
+            self._fixed_global_rows = (3 * (start + owned)[:, None] + np.arange(3)).ravel()
+            for f in (self.u, self.u_n):
+                self._bcs[0].set(f.x.array)
+            self._zero_fixed(self.v_n.x.array)
+
+        Pi = self._potential()
+        F = ufl.derivative(Pi, self.u, ufl.TestFunction(V))
+        J = ufl.derivative(F, self.u, ufl.TrialFunction(V))
+        self._problem = None  # free the old SNES first
+        self._problem = dolfinx.fem.petsc.NonlinearProblem(
+            F, self.u, J=J, bcs=self._bcs, petsc_options_prefix=SNES_PREFIX
+        )
+        A = self._problem.A
+        A.setOption(A.Option.SYMMETRIC, True)
+
+        # -- constant parts (same sparsity as the Jacobian) --------------------------
+        du, v = ufl.TrialFunction(V), ufl.TestFunction(V)
+        if self._mass_matrix is None:
+            self._mass_form = dolfinx.fem.form(
+                ufl.inner(du, v) * ufl.dx(metadata={"quadrature_degree": 2})
+            )
+        # give A its (full P1) pattern and an assembled state
+        A.zeroEntries()
+        dolfinx.fem.petsc.assemble_matrix(A, self._mass_form)
+        A.assemble()
+        if self._mass_matrix is None:
+            self._mass_matrix = A.duplicate(copy=True)
+            ones = self._mass_matrix.createVecRight()
+            ones.set(1.0)
+            self._nodal_mass1 = self._mass_matrix.createVecLeft()  # int phi_i dX per comp
+            self._mass_matrix.mult(ones, self._nodal_mass1)
+            ones.destroy()
+            if self.material == "linear":
+                k = control.control_hessian(V, self._mu, self._lmbda, 1.0)
+                self._stiffness = self._assemble_like(dolfinx.fem.form(k))
+            else:
+                self._stiffness = None
+        if self._alpha is not None and self._control_matrix is None:
+            k = control.control_hessian(V, self._control_mu, self._control_lmbda, 1.0)
+            self._control_matrix = self._assemble_like(dolfinx.fem.form(k))
+        m1 = self._nodal_mass1.array_r.reshape(-1, 3)[:, 0].copy()
+        for d in self._drags:
+            if d.kind == "body":
+                d.weights = self._mass_matrix_weights(d.indicator)
+            else:
+                d.weights = self._facet_weights(d.indicator)
+        self._m1 = m1
+        self._weight_norm = math.sqrt(
+            allreduce(self.comm, float(3.0 * np.sum((self.rho * m1) ** 2)))
+        )
+
+        # -- nonlinear part: elastic (non-quadratic material) + contact ------------------
+        nl = None
+        if self.material != "linear":
+            nl = elasticity.elastic_energy(self.u, self._mu, self._lmbda, self.material)
+            self._elastic_energy_form = dolfinx.fem.form(nl)
+        cen = self._contact_energy()
+        self._contact_energy_form = dolfinx.fem.form(cen) if cen is not None else None
+        if cen is not None:
+            nl = cen if nl is None else nl + cen
+        if nl is not None:
+            R_nl = ufl.derivative(nl, self.u, v)
+            self._R_nl = dolfinx.fem.form(R_nl)
+            self._J_nl = dolfinx.fem.form(ufl.derivative(R_nl, self.u, du))
+        else:
+            self._R_nl = self._J_nl = None
+
+        self._C_full = self._mass_matrix.duplicate(copy=True)  # rho w M1 + K_lin + alpha K_c
+        self._C_bc = self._mass_matrix.duplicate(copy=True)
+        self._C_bc.setOption(A.Option.KEEP_NONZERO_PATTERN, True)
+        self._C_key = None
+        self._A_key = None
+        self._rhs = A.createVecLeft()
+        self._work = A.createVecLeft()
+        # the SNES holds its callbacks where Python's garbage collector cannot see them:
+        # weak references, so that a dropped body is freed at once (on every rank alike)
+        snes = self._problem.solver
+        if self.assembly == "fast":
+            snes.setFunction(_weak(self._residual), self._problem.b)
+            snes.setJacobian(_weak(self._jacobian), A, A)
+        else:  # DOLFINx's own callback, counted
+            ctx = {
+                "u": self.u,
+                "jacobian": self._problem.J,
+                "preconditioner": None,
+                "bcs": self._bcs,
+            }
+            snes.setJacobian(_weak(self._counted_jacobian), A, self._problem.P_mat, kargs=ctx)
+        self._configure_snes()
+        self._dirty = False
+
+    def _counted_jacobian(self, snes, x, A, P, **kwargs) -> None:
+        import dolfinx.fem.petsc
+
+        self._stats.jacobian_assemblies += 1
+        dolfinx.fem.petsc.assemble_jacobian(snes, x, A, P, **kwargs)
+
+    def _assemble_like(self, form):
+        """Assemble a bilinear form into a matrix with the Jacobian's sparsity."""
+        import dolfinx.fem.petsc
+
+        M = self._mass_matrix.duplicate()
+        M.zeroEntries()
+        dolfinx.fem.petsc.assemble_matrix(M, form)
+        M.assemble()
+        return M
+
+    def _mass_matrix_weights(self, chi) -> np.ndarray:
+        """Owned nodal weights ``int chi phi_i dX`` (exact for a P1 indicator)."""
+        x = self._mass_matrix.createVecRight()
+        y = self._mass_matrix.createVecLeft()
+        x.array_w[:] = np.repeat(chi.x.array[: self._n_owned], 3)
+        self._mass_matrix.mult(x, y)
+        w = y.array_r.reshape(-1, 3)[:, 0].copy()
+        x.destroy()
+        y.destroy()
+        return w
+
+    def _facet_weights(self, chi) -> np.ndarray:
+        """Owned nodal weights ``int_dOmega chi phi_i dA`` (degree 2, exact for P1)."""
+        import dolfinx.fem
+        import dolfinx.fem.petsc
+        import ufl
+
+        q = ufl.TestFunction(self._Q)
+        ds = ufl.ds(domain=self.mesh, metadata={"quadrature_degree": 2})
+        b = dolfinx.fem.petsc.assemble_vector(dolfinx.fem.form(chi * q * ds))
+        b.ghostUpdate(addv=_add(), mode=_reverse())
+        w = b.array_r.copy()
+        b.destroy()
+        return w
+
+    def _configure_snes(self) -> None:
+        """Apply defaults < caller options < command line to the SNES. Collective."""
+        snes = self._problem.solver
+        defaults = dict(SNES_DEFAULTS, snes_atol=ATOL_PER_WEIGHT * self._weight_norm)
+        with petsc_options(SNES_PREFIX, defaults, self._options):
+            snes.setFromOptions()
+        self._tolerances = snes.getTolerances()
+
+    def _zero_fixed(self, arr: np.ndarray) -> None:
+        if self._fixed_scalar.size:
+            arr[self._fixed_scalar] = 0.0
+
+    # -----------------------------------------------------------------------------------
+    # per-step data and SNES callbacks
+    # -----------------------------------------------------------------------------------
+    def _update_constant_matrix(self, w: float) -> None:
+        """``C = rho w M1 + K_lin + alpha K_c`` and its Dirichlet version, if changed."""
+        from petsc4py import PETSc
+
+        key = (w, self._alpha)
+        if key == self._C_key:
+            return
+        same = PETSc.Mat.Structure.SAME_NONZERO_PATTERN
+        C = self._C_full
+        self._mass_matrix.copy(C, same)
+        C.scale(self.rho * w)
+        if self._stiffness is not None:
+            C.axpy(1.0, self._stiffness, same)
+        if self._alpha is not None:
+            C.axpy(self._alpha, self._control_matrix, same)
+        C.copy(self._C_bc, same)
+        if self._bcs:  # collective, on every rank alike
+            self._C_bc.zeroRowsColumns(self._fixed_global_rows.astype(PETSc.IntType), 1.0)
+        self._C_key = key
+
+    def _prepare(self, h: float | None, t_next: float) -> None:
+        """Set the time-dependent Constants and the step's right-hand side."""
+        static = h is None
+        w = 0.0 if static else 1.0 / h**2
+        self._w = w
+        self._dt.value = 1.0 if static else h
+        self._rho_inertia.value = 0.0 if static else self.rho
+        for s in self._spheres:
+            s.center.value[:] = np.asarray(s.center_fn(t_next), dtype=np.float64)
+        t_mid = t_next if static else t_next - 0.5 * h
+        for d in self._drags:
+            d.force.value[:] = np.asarray(d.force_fn(t_next), dtype=np.float64)
+            d.scale.value = 1.0 if d.t_start <= t_mid < d.t_end else 0.0
+        if self.assembly != "fast":
+            return
+        self._update_constant_matrix(w)
+        n = self._n_owned
+        rhs = self._rhs
+        # inertial prediction u~ = u_n + h v_n
+        if w > 0.0:
+            self._work.array_w[:] = self.u_n.x.array[: 3 * n] + h * self.v_n.x.array[: 3 * n]
+            self._mass_matrix.mult(self._work, rhs)
+            rhs.scale(self.rho * w)
+        else:
+            rhs.set(0.0)
+        if self._alpha is not None:
+            self._work.array_w[:] = self.u_target.x.array[: 3 * n]
+            self._control_matrix.mult(self._work, self._w_vec())
+            rhs.axpy(self._alpha, self._w_vec())
+        load = np.zeros((n, 3))
+        if self._gravity is not None:
+            load += self.rho * self._m1[:, None] * self._gravity.value[None, :]
+        for d in self._drags:
+            if d.scale.value != 0.0:
+                load += d.scale.value * d.weights[:, None] * d.force.value[None, :]
+        rhs.array_w[:] += load.ravel()
+        # rounding floor of the absolute tolerance
+        rtol, atol, stol, max_it = self._tolerances
+        floor = ROUNDING_FLOOR * rhs.norm()
+        self._problem.solver.setTolerances(atol=max(atol, floor))
+
+    def _w_vec(self):
+        if not hasattr(self, "_work2"):
+            self._work2 = self._rhs.duplicate()
+        return self._work2
+
+    def _residual(self, snes, x, b) -> None:
+        """Fast residual ``C x - r + R_nl(x)``, Dirichlet rows ``x - g``."""
+        import dolfinx.fem.petsc
+
+        x.ghostUpdate(addv=_insert(), mode=_forward())
+        dolfinx.fem.petsc.assign(x, self.u)
+        self._C_full.mult(x, b)
+        b.axpy(-1.0, self._rhs)
+        if self._R_nl is not None:
+            with b.localForm() as bl:
+                bl.array_w[3 * self._n_owned :] = 0.0
+            dolfinx.fem.petsc.assemble_vector(b, self._R_nl)
+            b.ghostUpdate(addv=_add(), mode=_reverse())
+        dolfinx.fem.petsc.set_bc(b, self._bcs, x0=x, alpha=-1.0)
+
+    def _jacobian(self, snes, x, A, P) -> None:
+        """Fast Jacobian ``C + J_nl(x)``; reused while Newton contracts (module docstring)."""
+        import dolfinx.fem.petsc
+
+        it = snes.getIterationNumber()
+        fnorm = snes.getFunctionNorm()
+        if self._J_nl is None:
+            refresh = self._A_key != self._C_key
+        elif it == 0 and self._assembled_at_start:
+            refresh = False  # assembled at this very point by _solve
+        else:
+            refresh = (
+                self._A_key != self._C_key
+                or self._always_refresh
+                or (it > 0 and fnorm > self._ratio * self._last_fnorm)
+            )
+        self._last_fnorm = fnorm
+        if refresh:
+            x.ghostUpdate(addv=_insert(), mode=_forward())
+            dolfinx.fem.petsc.assign(x, self.u)
+            self._assemble_jacobian(A)
+
+    def _assemble_jacobian(self, A) -> None:
+        """``A = C_bc + J_nl(u)`` with Dirichlet rows/columns of the identity. Collective."""
+        import dolfinx.fem.petsc
+        from petsc4py import PETSc
+
+        self._C_bc.copy(A, PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
+        if self._J_nl is not None:
+            dolfinx.fem.petsc.assemble_matrix(A, self._J_nl, self._bcs, diag=1.0)
+        A.assemble()
+        self._A_key = self._C_key
+        self._stats.jacobian_assemblies += 1
+
+    # -----------------------------------------------------------------------------------
+    # time stepping
+    # -----------------------------------------------------------------------------------
+    def _snapshot(self) -> tuple:
+        return (self.u.x.array.copy(), self.u_n.x.array.copy(), self.v_n.x.array.copy(), self.t)
+
+    def _restore(self, snap: tuple) -> None:
+        u, u_n, v_n, t = snap
+        self.u.x.array[:] = u
+        self.u_n.x.array[:] = u_n
+        self.v_n.x.array[:] = v_n
+        self.t = t
+
+    def _solve(self, h: float | None, fresh: bool) -> tuple[bool, str]:
+        """One SNES solve from the prediction; ``u`` is reset to ``u_n`` on failure."""
+        t_next = self.t if h is None else self.t + h
+        self._prepare(h, t_next)
+        if h is not None:
+            self.u.x.array[:] = self.u_n.x.array + h * self.v_n.x.array
+        if self._bcs:
+            self._bcs[0].set(self.u.x.array)
+        self._always_refresh = fresh or self.refresh_ratio is None
+        self._ratio = self.refresh_ratio or 0.0
+        # a Jacobian for another (h, alpha) is rebuilt here, not left to the callback, so
+        # that PETSc's lag options cannot keep it
+        self._assembled_at_start = self.assembly == "fast" and self._A_key != self._C_key
+        if self._assembled_at_start:
+            self._assemble_jacobian(self._problem.A)
+        snes = self._problem.solver
+        defaults = dict(SNES_DEFAULTS, snes_atol=ATOL_PER_WEIGHT * self._weight_norm)
+        with petsc_options(SNES_PREFIX, defaults, self._options):
+            self._problem.solve()
+        reason = snes.getConvergedReason()
+        self._stats.newton_iterations += snes.getIterationNumber()
+        finite = bool(allreduce(self.comm, int(np.isfinite(self.u.x.array).all()), "min"))
+        ok = reason > 0 and finite
+        name = _reason_name(reason) if finite else f"{_reason_name(reason)} (non-finite u)"
+        self._stats.reasons.append(name)
+        if not ok:
+            self._stats.failed_solves += 1
+            self.u.x.array[:] = self.u_n.x.array
+            self._A_key = None  # the Jacobian may be that of a bad state
+        return ok, name
+
+    def _advance(self, h: float, depth: int) -> None:
+        reuse = self._J_nl is not None and self.refresh_ratio is not None
+        ok, reason = self._solve(h, fresh=False)
+        if not ok and reuse and self.assembly == "fast":
+            ok, reason = self._solve(h, fresh=True)
+        if ok:
+            u = self.u.x.array
+            self.v_n.x.array[:] = (u - self.u_n.x.array) / h
+            self.u_n.x.array[:] = u
+            self.t += h
+            self._stats.substeps += 1
+            return
+        if depth >= self.max_halvings:
+            raise StepError(
+                f"{self.name}: backward-Euler step failed at t = {self.t:.9g} with h = {h:.3g} "
+                f"after {depth} halvings (SNES: {reason}); state restored to the start of "
+                f"the step"
+            )
+        info(
+            self.comm,
+            "%s: step at t = %.9g, h = %.3g failed (%s); retrying as 2 steps of %.3g",
+            self.name,
+            self.t,
+            h,
+            reason,
+            h / 2,
+        )
+        self._stats.halvings = max(self._stats.halvings, depth + 1)
+        self._advance(0.5 * h, depth + 1)
+        self._advance(0.5 * h, depth + 1)
+
+    def step(self, h: float = DEFAULT_DT) -> StepStats:
+        """Advance by one backward-Euler step of size ``h`` (halved on failure). Collective.
+
+        Args:
+            h: Time step (s).
+
+        Returns:
+            The :class:`StepStats` (also in :attr:`last_stats`).
+
+        Raises:
+            StepError: The step failed after ``max_halvings`` halvings; ``u``, ``u_n``,
+                ``v_n`` and ``t`` are those of the step's start.
+        """
+        if not h > 0:
+            raise ValueError(f"{self.name}: time step must be positive, got {h}")
+        t0 = time.perf_counter()
+        if self._dirty:
+            self._build()
+        self._stats = StepStats(h=h)
+        snap = self._snapshot()
+        try:
+            self._advance(float(h), 0)
+        except BaseException:
+            self._restore(snap)
+            self._A_key = None
+            raise
+        finally:
+            self._stats.seconds = time.perf_counter() - t0
+            self.last_stats = self._stats
+        return self._stats
+
+    def solve_static(self) -> StepStats:
+        """Static equilibrium (no inertia) at the current time; sets ``v = 0``. Collective.
+
+        Minimises elastic + gravity + contact + drag + control energy from the current
+        displacement. The body must be held (Dirichlet vertices, or a control target)
+        against rigid motions, or the Jacobian is singular.
+
+        Raises:
+            StepError: SNES did not converge (state unchanged).
+        """
+        t0 = time.perf_counter()
+        if self._dirty:
+            self._build()
+        self._stats = StepStats(h=0.0)
+        self.u_n.x.array[:] = self.u.x.array
+        try:
+            ok, reason = self._solve(None, fresh=True)
+        finally:
+            self._stats.seconds = time.perf_counter() - t0
+            self.last_stats = self._stats
+        if not ok:
+            raise StepError(f"{self.name}: static solve failed (SNES: {reason})")
+        self.u_n.x.array[:] = self.u.x.array
+        self.v_n.x.array[:] = 0.0
+        self._stats.substeps = 1
+        return self._stats
+
+    # -----------------------------------------------------------------------------------
+    # energies and forces
+    # -----------------------------------------------------------------------------------
+    def _vec(self, arr: np.ndarray):
+        """A (new) PETSc vector with the owned part of a local nodal array."""
+        x = self._mass_matrix.createVecRight()
+        x.array_w[:] = arr[: 3 * self._n_owned]
+        return x
+
+    def energies(self) -> Energies:
+        """Kinetic, elastic, gravity, contact and control energy (global). Collective."""
+        import dolfinx.fem
+
+        if self._dirty:
+            self._build()
+        M = self._mass_matrix
+        u = self._vec(self.u.x.array)
+        y = M.createVecLeft()
+        v = self._vec(self.v_n.x.array)
+        M.mult(v, y)
+        kinetic = 0.5 * self.rho * v.dot(y)
+        if self._stiffness is not None:
+            self._stiffness.mult(u, y)
+            elastic = 0.5 * u.dot(y)
+        else:
+            elastic = allreduce(self.comm, dolfinx.fem.assemble_scalar(self._elastic_energy_form))
+        gravity = 0.0
+        if self._gravity is not None:
+            x = self._vec(self._X.reshape(-1) + self.u.x.array)
+            g = np.tile(self._gravity.value, self._n_owned)
+            gravity = -self.rho * allreduce(
+                self.comm, float(np.dot(g * np.repeat(self._m1, 3), x.array_r))
+            )
+            x.destroy()
+        contact = 0.0
+        if self._contact_energy_form is not None:
+            contact = allreduce(self.comm, dolfinx.fem.assemble_scalar(self._contact_energy_form))
+        control = 0.0
+        if self._alpha is not None:
+            d = self._vec(self.u.x.array - self.u_target.x.array)
+            self._control_matrix.mult(d, y)
+            control = 0.5 * self._alpha * d.dot(y)
+            d.destroy()
+        for vec in (u, y, v):
+            vec.destroy()
+        return Energies(float(kinetic), float(elastic), float(gravity), float(contact), control)
+
+    def control_force(self) -> np.ndarray:
+        """Control force :math:`-\\alpha\\mathbf K_c(\\mathbf u - \\mathbf u_{target})`.
+
+        Returns:
+            ``(N, 3)`` nodal forces in input order on every rank. Collective.
+        """
+        if self._alpha is None:
+            raise RuntimeError(f"{self.name}: add_control first")
+        if self._dirty:
+            self._build()
+        d = self._vec(self.u.x.array - self.u_target.x.array)
+        y = self._control_matrix.createVecLeft()
+        self._control_matrix.mult(d, y)
+        f = -self._alpha * y.array_r.reshape(-1, 3)
+        d.destroy()
+        y.destroy()
+        return self._gather(f)
+
+
+def _constant_in_time(value: Sequence[float]) -> Callable[[float], np.ndarray]:
+    """``t -> value`` for a fixed 3-vector."""
+    vec = np.array(value, dtype=np.float64)
+
+    def at(t: float) -> np.ndarray:
+        return vec
+
+    return at
+
+
+def _weak(method: Callable) -> Callable:
+    """A callable that forwards to a bound method without keeping its object alive."""
+    ref = weakref.WeakMethod(method)
+
+    def call(*args, **kwargs):
+        return ref()(*args, **kwargs)
+
+    return call
+
+
+def _insert():
+    from petsc4py import PETSc
+
+    return PETSc.InsertMode.INSERT
+
+
+def _add():
+    from petsc4py import PETSc
+
+    return PETSc.InsertMode.ADD
+
+
+def _forward():
+    from petsc4py import PETSc
+
+    return PETSc.ScatterMode.FORWARD
+
+
+def _reverse():
+    from petsc4py import PETSc
+
+    return PETSc.ScatterMode.REVERSE
+
+
+# ---------------------------------------------------------------------------------------
+# benchmark (not a test)
+# ---------------------------------------------------------------------------------------
+def benchmark_steps(
+    n_steps: int = 100,
+    *,
+    mesh_size: float = 0.3,
+    material: str = "stable_neo_hookean",
+    scene: str = "cantilever",
+    assembly: str = "fast",
+    refresh_ratio: float | None = 0.1,
+    E: float = 1e6,
+    nu: float = 0.3,
+    rho: float = 1000.0,
+    h: float = DEFAULT_DT,
+    warmup: int = 3,
+    options: Mapping[str, Any] | None = None,
+    comm=None,
+) -> dict[str, Any]:
+    """Time :meth:`SoftBody.step` on a 4 x 1 x 1 bar. Collective.
+
+    Scenes: ``"cantilever"`` (clamped at x = 0, swinging down under gravity) and
+    ``"drop"`` (free bar falling 0.1 onto the ground, kappa = 1e7, bouncing).
+
+    Args:
+        n_steps: Timed steps (after ``warmup`` untimed ones: JIT, first factorisation).
+        mesh_size: Target element size of :func:`fem_lb.meshes.bars.cuboid_bar`
+            (0.3: about 1000 DOFs, 0.16: about 4000).
+        material: Elastic model.
+        scene: ``"cantilever"`` or ``"drop"``.
+        assembly: ``"fast"`` or ``"ufl"`` (see :class:`SoftBody`).
+        refresh_ratio: Jacobian reuse threshold (``None``: full Newton).
+        E: Young's modulus.
+        nu: Poisson's ratio.
+        rho: Density.
+        h: Time step.
+        warmup: Untimed steps first.
+        options: Caller PETSc options.
+        comm: Communicator (default ``COMM_WORLD``).
+
+    Returns:
+        ``n_dofs``, ``ms_per_step`` (mean), ``ms_median``, ``ms_max``, ``newton_per_step``,
+        ``jacobians_per_step``, ``setup_s`` (construction + warm-up).
+    """
+    from mpi4py import MPI
+
+    from fem_lb.meshes.bars import cuboid_bar
+
+    comm = comm or MPI.COMM_WORLD
+    t0 = time.perf_counter()
+    mesh = cuboid_bar(4.0, 1.0, 1.0, h=mesh_size, volume=True)
+    points, tets = mesh.points, mesh.cells[0].data
+    body = SoftBody(
+        comm,
+        points,
+        tets,
+        material=material,
+        E=E,
+        nu=nu,
+        rho=rho,
+        name=f"bench-{scene}",
+        assembly=assembly,
+        refresh_ratio=refresh_ratio,
+        options=options,
+    )
+    body.add_gravity()
+    if scene == "cantilever":
+        body.add_dirichlet(lambda x: x[:, 0] < 1e-9)
+    elif scene == "drop":
+        body.add_ground(-0.6, 1e7)
+    else:
+        raise ValueError(f"unknown scene {scene!r}")
+    for _ in range(warmup):
+        body.step(h)
+    setup = time.perf_counter() - t0
+    times, its, jacs = [], 0, 0
+    for _ in range(n_steps):
+        comm.barrier()
+        stats = body.step(h)
+        times.append(stats.seconds)
+        its += stats.newton_iterations
+        jacs += stats.jacobian_assemblies
+    times = allreduce(comm, np.asarray(times), "max")
+    out = {
+        "scene": scene,
+        "material": material,
+        "assembly": assembly,
+        "refresh_ratio": refresh_ratio,
+        "n_dofs": body.n_dofs,
+        "ranks": comm.size,
+        "ms_per_step": 1e3 * float(np.mean(times)),
+        "ms_median": 1e3 * float(np.median(times)),
+        "ms_max": 1e3 * float(np.max(times)),
+        "newton_per_step": its / n_steps,
+        "jacobians_per_step": jacs / n_steps,
+        "setup_s": setup,
+    }
+    info(comm, "%s", out)
+    return out
+
+
+if __name__ == "__main__":
+    import argparse
+    import json
+
+    parser = argparse.ArgumentParser(description="Time SoftBody.step (fem_lb.body)")
+    parser.add_argument("--steps", type=int, default=100)
+    parser.add_argument("--mesh-size", type=float, nargs="+", default=[0.3, 0.16])
+    parser.add_argument("--material", nargs="+", default=["linear", "stable_neo_hookean"])
+    parser.add_argument("--scene", nargs="+", default=["cantilever", "drop"])
+    parser.add_argument("--assembly", nargs="+", default=["fast", "ufl"])
+    parser.add_argument("--E", type=float, default=1e6)
+    parser.add_argument(
+        "--refresh-ratio", nargs="+", default=["0.1"], help="floats, or 'none' (full Newton)"
+    )
+    args, _ = parser.parse_known_args()
+    ratios = [None if r.lower() == "none" else float(r) for r in args.refresh_ratio]
+    rows = []
+    for size in args.mesh_size:
+        for scene in args.scene:
+            for material in args.material:
+                for asm in args.assembly:
+                    for ratio in ratios if asm == "fast" else [None]:
+                        rows.append(
+                            benchmark_steps(
+                                args.steps,
+                                mesh_size=size,
+                                material=material,
+                                scene=scene,
+                                assembly=asm,
+                                refresh_ratio=ratio,
+                                E=args.E,
+                            )
+                        )
+    from mpi4py import MPI
+
+    if MPI.COMM_WORLD.rank == 0:
+        for r in rows:
+            print(json.dumps(r))

@@ -1,0 +1,309 @@
+"""Soft body and backward-Euler stepping (fem_lb.body).
+
+Every test runs serially and under ``mpiexec -n 2`` with the same assertions: meshes are
+generated identically on every rank, results are gathered in input order on all ranks.
+"""
+
+import functools
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+import fem_lb  # noqa: F401  (imports dolfinx_solver before dolfinx)
+
+# isort: split
+from petsc4py import PETSc
+
+from fem_lb.body import SNES_PREFIX, SoftBody, StepError
+from fem_lb.meshes.bars import cuboid_bar
+
+COMM = MPI.COMM_WORLD
+G = 9.81
+RHO = 1000.0
+
+
+@functools.cache
+def bar(length: float, width: float, height: float, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """Tet mesh of ``[0, L] x [-W/2, W/2] x [-H/2, H/2]`` (points, tets)."""
+    mesh = cuboid_bar(length, width, height, h=h, volume=True)
+    return mesh.points, mesh.cells[0].data
+
+
+def small_bar(**kwargs) -> SoftBody:
+    points, tets = bar(1.0, 0.3, 0.3, 0.15)
+    args = {"material": "linear", "E": 1e5, "nu": 0.3, "rho": RHO} | kwargs
+    return SoftBody(COMM, points, tets, **args)
+
+
+def no_fem_lb_options_left() -> bool:
+    return not any(k.startswith(SNES_PREFIX) for k in PETSc.Options().getAll())
+
+
+# ---------------------------------------------------------------------------------------
+# 1. free fall
+# ---------------------------------------------------------------------------------------
+@pytest.mark.parametrize("material", ["linear", "stable_neo_hookean"])
+def test_free_fall_matches_discrete_and_continuous_solution(material):
+    body = small_bar(material=material).add_gravity((0.0, 0.0, -G))
+    points = body.points
+    assert np.array_equal(body.positions(), points)  # input order on every rank
+    z0 = points[:, 2].mean()
+    h = 0.005
+    for n in range(1, 41):
+        body.step(h)
+        x = body.positions()
+        t = n * h
+        # backward Euler: v_n = -g h n, z_n = z0 - g h^2 n (n + 1) / 2 (exact discrete)
+        z_discrete = z0 - G * h**2 * n * (n + 1) / 2
+        assert abs(x[:, 2].mean() - z_discrete) < 1e-10
+        assert np.abs(x - points - (x - points).mean(axis=0)).max() < 1e-10  # rigid
+        assert np.abs(body.velocity()[:, 2] + G * h * n).max() < 1e-10
+        z_exact = z0 - G * t**2 / 2
+        assert abs(x[:, 2].mean() - z_exact) <= G * h * t / 2 * (1 + 1e-9)
+    assert body.t == pytest.approx(40 * h, rel=1e-14)
+    assert no_fem_lb_options_left()
+
+
+# ---------------------------------------------------------------------------------------
+# 2. cantilever vs Euler-Bernoulli
+# ---------------------------------------------------------------------------------------
+def test_cantilever_tip_deflection_matches_euler_bernoulli():
+    length, a, E = 4.0, 0.4, 1e7
+    points, tets = bar(length, a, a, 0.045)
+    body = SoftBody(COMM, points, tets, material="linear", E=E, nu=0.0, rho=RHO)
+    body.add_gravity((0.0, 0.0, -G)).add_dirichlet(lambda x: x[:, 0] < 1e-9)
+    stats = body.solve_static()
+    assert stats.newton_iterations == 1  # linear: one factorised solve
+    u = body.displacement()
+    tip = np.isclose(points[:, 0], length)
+    q = RHO * G * a * a
+    w_eb = q * length**4 / (8 * E * a**4 / 12)
+    # P1 tetrahedra are slightly stiff in bending (about 3 % at this mesh size)
+    assert -u[tip, 2].mean() == pytest.approx(w_eb, rel=0.05)
+    assert np.all(u[points[:, 0] < 1e-9] == 0.0)
+
+
+# ---------------------------------------------------------------------------------------
+# 3. example control
+# ---------------------------------------------------------------------------------------
+def test_control_force_vanishes_at_target_and_ignores_translations():
+    body = small_bar(material="stable_neo_hookean").add_control(10.0)
+    x = body.points
+    rng = np.random.default_rng(3)
+    u = 0.01 * rng.standard_normal(x.shape)
+    body.set_state(displacement=u)
+    body.set_target_displacement(u)
+    scale = 10.0 * body.E * 0.01 * 1.0  # alpha E |grad u| * area: force scale
+    assert np.abs(body.control_force()).max() < 1e-12 * scale
+    shift = np.array([0.3, -0.2, 0.7])
+    body.set_state(displacement=u + shift)
+    body.set_target_displacement(u + shift)
+    assert np.abs(body.control_force()).max() < 1e-12 * scale
+    # u != u_target: a translation of u, of u_target, or of both changes nothing
+    target = 0.02 * np.column_stack([x[:, 0] ** 2, x[:, 0] * x[:, 1], np.sin(x[:, 0])])
+    body.set_state(displacement=u)
+    body.set_target_displacement(target)
+    f0 = body.control_force()
+    assert np.abs(f0).max() > 1e-3 * scale
+    for du, dt in [(shift, 0.0), (0.0, shift), (shift, shift)]:
+        body.set_state(displacement=u + du)
+        body.set_target_displacement(target + dt)
+        assert np.abs(body.control_force() - f0).max() < 1e-10 * np.abs(f0).max()
+    # the nodal forces of W_p sum to zero (no net force)
+    assert np.abs(f0.sum(axis=0)).max() < 1e-10 * np.abs(f0).max()
+
+
+def without_rigid_motion(x: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """``d`` minus its least-squares infinitesimal rigid motion ``a + w x (x - x_c)``."""
+    r = x - x.mean(axis=0)
+    basis = [np.tile(e, (len(x), 1)) for e in np.eye(3)] + [np.cross(e, r) for e in np.eye(3)]
+    A = np.column_stack([b.ravel() for b in basis])
+    coef, *_ = np.linalg.lstsq(A, d.ravel(), rcond=None)
+    return (d.ravel() - A @ coef).reshape(d.shape)
+
+
+def test_large_alpha_pulls_the_body_to_the_target_shape():
+    x = bar(1.0, 0.3, 0.3, 0.15)[0]
+    # a bend of 5 cm; W_p does not see (infinitesimal) rigid motions, which momentum
+    # conservation keeps small but not zero, so compare up to one
+    target = np.zeros_like(x)
+    target[:, 2] = 0.2 * (x[:, 0] - 0.5) ** 2
+    errors = []
+    for alpha in (1e2, 1e3, 1e4):
+        body = small_bar(material="stable_neo_hookean", E=1e5).add_control(alpha)
+        body.set_target_displacement(target)
+        for _ in range(30):
+            body.step(0.005)
+        diff = without_rigid_motion(x, body.displacement() - target)
+        errors.append(np.linalg.norm(diff) / np.linalg.norm(target))
+    assert errors[0] > 5 * errors[1] > 25 * errors[2]  # error ~ 1 / alpha
+    assert errors[2] < 2e-4
+    e = body.energies()
+    assert e.control < 1e-3 * e.elastic
+
+
+# ---------------------------------------------------------------------------------------
+# 4. ground contact
+# ---------------------------------------------------------------------------------------
+def test_ground_penetration_stays_within_penalty_tolerance():
+    height, kappa = 0.3, 1e6
+    body = small_bar(material="stable_neo_hookean", E=1e6)
+    ground = -height / 2 - 0.02  # the bar starts 2 cm above the ground
+    body.add_gravity((0.0, 0.0, -G)).add_ground(ground, kappa)
+    delta = RHO * G * height / kappa  # static penetration of a column of height H
+    worst = 0.0
+    for n in range(300):
+        body.step(0.005)
+        if n >= 200:  # settled
+            worst = max(worst, ground - body.positions()[:, 2].min())
+    assert 0.5 * delta < worst < 1.1 * delta
+    e = body.energies()
+    assert e.contact > 0 and e.kinetic < 1e-6 * abs(e.gravity)
+
+
+# ---------------------------------------------------------------------------------------
+# 5. energy of 1000 undamped steps
+# ---------------------------------------------------------------------------------------
+def test_backward_euler_energy_never_grows_over_1000_steps():
+    # linear material (convex energy: backward Euler dissipates), dropped 5 cm, bouncing
+    body = small_bar(material="linear", E=1e5)
+    ground = -0.2
+    body.add_gravity((0.0, 0.0, -G)).add_ground(ground, 1e6)
+    scale = RHO * 0.09 * G * (0.0 - ground)  # m g (z_c - ground): the energy available
+    prev = e0 = body.energies().total
+    growth, contact = -np.inf, 0.0
+    for _ in range(1000):
+        body.step(0.005)
+        e = body.energies()
+        growth = max(growth, (e.total - prev) / scale)
+        contact = max(contact, e.contact)
+        prev = e.total
+    assert growth <= 1e-8
+    assert contact > 0.05 * scale  # it did bounce
+    assert prev < e0 - 0.05 * scale  # and lost energy doing so
+
+
+# ---------------------------------------------------------------------------------------
+# 6. step halving
+# ---------------------------------------------------------------------------------------
+def stretched_snh_bar(**kwargs) -> SoftBody:
+    body = small_bar(material="stable_neo_hookean", E=1e6, **kwargs)
+    x = body.points
+    body.set_state(displacement=np.column_stack([x[:, 0], 0 * x[:, 1], 0 * x[:, 2]]))  # 2 x L
+    return body
+
+
+def test_failed_step_is_retried_with_halves():
+    # released from twice its length, one 0.02 s step needs about 10 Newton iterations
+    body = stretched_snh_bar(options={"snes_max_it": 6})
+    stats = body.step(0.02)
+    assert stats.halvings >= 1 and stats.failed_solves >= 1
+    assert stats.substeps >= 2
+    assert stats.reasons[0].startswith("DIVERGED") and stats.reasons[-1].startswith("CONVERGED")
+    assert body.t == pytest.approx(0.02, rel=1e-14)
+    assert np.isfinite(body.positions()).all()
+    assert no_fem_lb_options_left()
+
+
+def test_step_that_never_converges_raises_and_restores_state():
+    body = stretched_snh_bar(options={"snes_max_it": 1})
+    u0, v0 = body.displacement(), body.velocity()
+    with pytest.raises(StepError, match="halvings"):
+        body.step(0.02)
+    assert np.array_equal(body.displacement(), u0)
+    assert np.array_equal(body.u.x.array, body.u_n.x.array)
+    assert np.array_equal(body.velocity(), v0)
+    assert body.t == 0.0
+    assert no_fem_lb_options_left()
+    body.set_options(None)  # with the default options the same step goes through
+    body.step(0.02)
+    assert body.t == pytest.approx(0.02)
+
+
+# ---------------------------------------------------------------------------------------
+# 7. Dirichlet
+# ---------------------------------------------------------------------------------------
+@pytest.mark.parametrize("material", ["linear", "stable_neo_hookean"])
+def test_clamped_vertices_do_not_move(material):
+    points, tets = bar(2.0, 0.3, 0.3, 0.15)
+    body = SoftBody(COMM, points, tets, material=material, E=1e5, nu=0.3, rho=RHO)
+    clamped = points[:, 0] < 1e-9
+    body.add_gravity((0.0, 0.0, -G)).add_dirichlet(clamped)
+    for _ in range(20):
+        body.step(0.005)
+    x = body.positions()
+    assert np.array_equal(x[clamped], points[clamped])
+    assert np.all(body.velocity()[clamped] == 0.0)
+    assert (x[~clamped, 2] - points[~clamped, 2]).min() < -1e-3  # the rest swings down
+
+
+# ---------------------------------------------------------------------------------------
+# the fast callbacks agree with DOLFINx's assembly of the full UFL residual
+# ---------------------------------------------------------------------------------------
+@pytest.mark.parametrize("material", ["linear", "stvk", "stable_neo_hookean"])
+def test_fast_assembly_matches_ufl_reference(material):
+    results = {}
+    for assembly in ("fast", "ufl"):
+        body = small_bar(material=material, assembly=assembly)
+        x = body.points
+        body.add_gravity((0.0, 0.0, -G)).add_ground(-0.16, 1e7)
+        body.add_wall([-1.0, 0.0, 0.0], -1.02, 1e6)
+        body.add_sphere_obstacle(lambda t: np.array([0.5, 0.0, 0.35 - 2.0 * t]), 0.2, 1e6)
+        body.add_drag(lambda p: p[:, 0] > 0.8, [3e4, 0.0, 0.0], 0.0, 0.02)
+        body.add_drag(lambda p: p[:, 1] > 0.14, [0.0, 1e3, 0.0], 0.01, 0.03, kind="traction")
+        body.add_dirichlet(lambda p: p[:, 0] < 1e-9)
+        body.add_control(0.5)
+        body.set_target_displacement(0.05 * np.column_stack([x[:, 0] ** 2, 0 * x[:, 0], x[:, 0]]))
+        body.set_state(velocity=np.tile([0.0, 0.0, -1.0], (len(x), 1)))
+        for _ in range(8):
+            body.step(0.005)
+        results[assembly] = (body.displacement(), body.energies())
+    (u_fast, e_fast), (u_ufl, e_ufl) = results["fast"], results["ufl"]
+    assert np.abs(u_fast - u_ufl).max() < 1e-9 * np.abs(u_ufl).max()
+    for name in ("kinetic", "elastic", "gravity", "contact", "control"):
+        assert getattr(e_fast, name) == pytest.approx(getattr(e_ufl, name), rel=1e-8)
+    assert e_fast.contact > 0 and e_fast.control > 0
+
+
+def test_drag_impulse_gives_exact_momentum():
+    body = small_bar(material="stable_neo_hookean")
+    force = np.array([2.0e3, 0.0, -1.0e3])  # N/m^3 on the whole body
+    body.add_drag(lambda p: np.ones(len(p), dtype=bool), force, 0.0, 0.05)
+    for _ in range(20):
+        body.step(0.005)
+    # 10 active steps: v = f T / rho for a uniform force density
+    v = body.velocity()
+    assert np.abs(v - force * 0.05 / RHO).max() < 1e-10
+
+
+def test_options_precedence_defaults_caller_command_line():
+    assert small_bar().snes.getLineSearch().getType() == "bt"  # library default
+    body = small_bar(options={"snes_linesearch_type": "basic", "snes_max_it": 7})
+    assert body.snes.getLineSearch().getType() == "basic"  # caller beats default
+    assert body.snes.getTolerances()[3] == 7
+    opts = PETSc.Options()
+    opts[SNES_PREFIX + "snes_linesearch_type"] = "l2"  # as if on the command line
+    try:
+        body = small_bar(options={"snes_linesearch_type": "basic"})
+        assert body.snes.getLineSearch().getType() == "l2"  # command line beats caller
+    finally:
+        opts.delValue(SNES_PREFIX + "snes_linesearch_type")
+    body.step()
+    assert no_fem_lb_options_left()
+
+
+def test_kinematic_sphere_pushes_the_body():
+    body = small_bar(material="stable_neo_hookean", E=1e6)
+    radius, kappa, speed = 0.3, 1e8, 1.0
+    z0 = -0.15 - radius - 0.05  # 5 cm below the bar's bottom face, moving up at 1 m/s
+    body.add_sphere_obstacle(lambda t: np.array([0.5, 0.0, z0 + speed * t]), radius, kappa)
+    worst, contact = 0.0, 0.0
+    for _ in range(60):
+        body.step(0.005)
+        centre = np.array([0.5, 0.0, z0 + speed * body.t])
+        worst = max(worst, radius - np.linalg.norm(body.positions() - centre, axis=1).min())
+        contact = max(contact, body.energies().contact)
+    assert body.velocity()[:, 2].mean() > speed  # knocked up (elastic rebound)
+    assert 0.0 < worst < 0.01 * radius  # vertices stay (nearly) outside the sphere
+    assert contact > 0.0
