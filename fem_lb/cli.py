@@ -48,10 +48,10 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("-k", type=int, default=6)
 
     b = sub.add_parser("bench", help="benchmarks")
-    b.add_argument("which", choices=("spectra",))
+    b.add_argument("which", choices=("spectra", "interp"))
     b.add_argument("--json", metavar="PATH", default="-")
     b.add_argument("--quick", action="store_true", help="smallest sizes only")
-    b.add_argument("--repeat", type=int, default=3)
+    b.add_argument("--repeat", type=int, default=None, help="default 3 (spectra), 20 (interp)")
     return p
 
 
@@ -148,10 +148,21 @@ def cmd_demo(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    """``fem-lb bench spectra``: benchmark rows as JSON."""
+    """``fem-lb bench spectra | interp``: benchmark rows as JSON."""
     from fem_lb import benchmarks, io
 
-    rows = benchmarks.spectra_rows(quick=args.quick, repeat=args.repeat)
+    if args.which == "interp":
+        from fem_lb import bench_interp
+
+        repeat = 20 if args.repeat is None else args.repeat
+        result = bench_interp.interp_rows(quick=args.quick, repeat=repeat)
+        from mpi4py import MPI
+
+        if MPI.COMM_WORLD.rank == 0:
+            io.write_json({"machine": benchmarks.machine(), **result}, args.json)
+        return 0
+    repeat = 3 if args.repeat is None else args.repeat
+    rows = benchmarks.spectra_rows(quick=args.quick, repeat=repeat)
     from mpi4py import MPI
 
     if MPI.COMM_WORLD.rank == 0:

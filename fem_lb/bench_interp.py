@@ -1,0 +1,532 @@
+r"""Benchmark of the per-time-step example interpolation (paper Section 8.1, Tables 1--3).
+
+Used by ``bench/interp.py`` (which writes the ``interp`` section of ``BENCHMARKS.md`` and the
+plots) and by ``fem-lb bench interp --json PATH``. Serial (``COMM_SELF``), one process.
+Times are medians over many repetitions in one process; every time is reported with an
+error (how far the answer is from a tightly converged reference).
+
+Scenes (all bars are ``cuboid_bar(4, 1, 1, h)``, axis ``x`` from 0 to 4):
+
+* Table 1, "Bar (cuboid ex.)": the object is the bar with ``h = 0.1822`` (683 surface
+  vertices), 14 eigenfunctions, 3 examples -- twisted +90 deg, bent +60 deg and an S-shape --
+  made analytically (:func:`bar_pose`) on bars of three *other* resolutions, each with its own
+  eigenpairs registered to the object's (:func:`fem_lb.registration.register`,
+  ``method="procrustes"``: the shapes are the same). The object follows a trajectory of 50
+  current configurations whose pose parameters move from the twist to the bend to the S (so
+  the configurations are off the example manifold), while the whole bar rotates rigidly by
+  up to 40 deg and translates (exercising the rotation invariance). Measured: the whole
+  :meth:`fem_lb.interpolation.ExampleInterpolator.step` (coefficients, alignment, weights,
+  target, displacement) per step.
+* Table 2: ms per Gauss--Newton iteration for 1, 2, 3, 4, 8, 12 examples (poses of one
+  registered example bar), the Table 1 object.
+* Table 3: ms per iteration on bars of about 1000 ... 10 000 vertices (14 eigenfunctions;
+  the 3 example poses made on each bar itself and projected on its own basis -- the cost
+  does not depend on where the examples come from).
+* Speed vs error: the Table 1 scene against ``m`` and against the number of iterations.
+
+Errors. ``target_rel_error``: :math:`\|t - t_{ref}\|_F / \|t_{ref} - c_{rest}\|_F`
+(relative to the target's deformation from the rest shape), with :math:`t_{ref}` from a
+cold solve to ``tol = 1e-12`` for the same configuration; ``energy_rel_error``:
+:math:`(E - E_{ref}) / E_{ref}`; per-iteration tables: the fraction of the start's energy
+excess left after the timed iterations, :math:`(E_5 - E_{ref}) / (E_0 - E_{ref})`;
+iteration sweep: energy error as above and :math:`\|t_j - t_{ref}\| / \|t_0 - t_{ref}\|`;
+``reconstruction_error``: max over the examples of the max-vertex distance between the
+example reconstructed on the object's mesh (Eq. 9) and the analytic pose of the object's
+mesh (translation removed), divided by the pose's max displacement from rest.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+#: the paper's numbers (Intel Core i5 2.8 GHz, single core, "no particular optimization")
+PAPER = {
+    "bar_t_interp_ms": 51.2,
+    "by_examples": {1: 8.5, 2: 15.9, 3: 23.2, 4: 30.5, 8: 59.8, 12: 85.1},
+    "by_vertices": {1000: 21.2, 2000: 45.4, 4000: 112.6, 6000: 155.1, 8000: 213.5, 10000: 297.0},
+}
+#: targets of this implementation
+TARGETS = {"bar_t_interp_ms": 2.0, "examples_ratio_12_1": 1.3, "ms_per_iteration_10000": 10.0}
+
+LENGTH = 4.0
+#: object bar of Table 1: 683 surface vertices (the paper's has 682)
+OBJECT_H = 0.1822
+#: the example bars: other resolutions (386, 999 and 577 vertices)
+EXAMPLE_H = (0.25, 0.15, 0.2)
+#: bars of Table 3: approximate vertex count -> h (gmsh gives 1000, 1986, 4010, 6081, 7910, 10006)
+VERTEX_H = {1000: 0.149, 2000: 0.1055, 4000: 0.0735, 6000: 0.0605, 8000: 0.0525, 10000: 0.0465}
+#: pose parameters (twist, bend, S amplitude; radians) of the three Table 1 examples
+EXAMPLE_POSES = (
+    ("twist +90", (np.pi / 2, 0.0, 0.0)),
+    ("bend +60", (0.0, np.pi / 3, 0.0)),
+    ("S-shape", (0.0, 0.0, np.pi / 4)),
+)
+#: the 12 poses of Table 2
+POOL_POSES = (
+    (np.pi / 2, 0.0, 0.0),
+    (0.0, np.pi / 3, 0.0),
+    (0.0, 0.0, np.pi / 4),
+    (-np.pi / 2, 0.0, 0.0),
+    (0.0, -np.pi / 3, 0.0),
+    (0.0, 0.0, -np.pi / 4),
+    (np.pi / 4, np.pi / 6, 0.0),
+    (-np.pi / 4, 0.0, np.pi / 6),
+    (np.pi / 3, -np.pi / 4, 0.0),
+    (0.0, np.pi / 4, np.pi / 6),
+    (np.pi / 6, 0.0, -np.pi / 6),
+    (-np.pi / 3, np.pi / 6, np.pi / 8),
+)
+M_VALUES = (4, 8, 14, 20, 30)
+ITERATIONS = tuple(range(1, 11))
+N_STEPS = 50
+
+
+# --------------------------------------------------------------------------- geometry
+def bar_pose(
+    x: np.ndarray,
+    twist: float = 0.0,
+    bend: float = 0.0,
+    s_amp: float = 0.0,
+    length: float = LENGTH,
+) -> np.ndarray:
+    r"""Analytic pose of the bar (axis ``x`` in ``[0, length]``, section centred on it).
+
+    First a twist about the axis by ``twist * s / length``; then the centre line is bent in
+    the x-z plane with tangent angle :math:`\varphi(s) = \mathrm{bend}\, s/L +
+    \mathrm{s\_amp} \sin(\pi s / L)` (a circular bend of total angle ``bend`` plus an S whose
+    tangent turns up to ``s_amp`` and back), keeping the centre line's length; a point
+    :math:`(s, y, z)` goes to :math:`C(s) + y\,e_y + z\,N(s)`.
+    """
+    x = np.asarray(x, dtype=float)
+    s, y, z = x[:, 0], x[:, 1], x[:, 2]
+    a = twist * s / length
+    y, z = y * np.cos(a) - z * np.sin(a), y * np.sin(a) + z * np.cos(a)
+    grid = np.linspace(0.0, length, 4001)
+    phi = bend * grid / length + s_amp * np.sin(np.pi * grid / length)
+    ds = np.diff(grid)
+    cx = np.concatenate([[0.0], np.cumsum(0.5 * (np.cos(phi[1:]) + np.cos(phi[:-1])) * ds)])
+    cz = np.concatenate([[0.0], np.cumsum(0.5 * (np.sin(phi[1:]) + np.sin(phi[:-1])) * ds)])
+    ph = np.interp(s, grid, phi)
+    return np.stack(
+        [np.interp(s, grid, cx) - z * np.sin(ph), y, np.interp(s, grid, cz) + z * np.cos(ph)],
+        axis=1,
+    )
+
+
+def rotation(axis, angle: float) -> np.ndarray:
+    """Rotation matrix (Rodrigues)."""
+    a = np.asarray(axis, dtype=float)
+    a = a / np.linalg.norm(a)
+    k = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)
+
+
+def trajectory(x: np.ndarray, n_steps: int = N_STEPS) -> list[np.ndarray]:
+    """Current configurations: pose parameters twist -> bend -> S, plus a rigid motion."""
+    p = [np.array(q) for _, q in EXAMPLE_POSES]
+    out = []
+    for i in range(n_steps):
+        u = 2.0 * i / max(n_steps - 1, 1)
+        q = (1 - u) * p[0] + u * p[1] if u <= 1.0 else (2 - u) * p[1] + (u - 1) * p[2]
+        rot = rotation([0.3, 1.0, 0.5], np.radians(20.0) * u)
+        out.append(bar_pose(x, *q) @ rot.T + np.array([0.1, -0.2, 0.3]) * u)
+    return out
+
+
+def bar_regions(x: np.ndarray, slabs: int = 12, groups: int = 3, sectors: int = 8) -> list:
+    """Correspondence regions of a bar: slabs along the axis, and angular sectors of the
+    cross-section in ``groups`` parts of the length (they break the section's symmetry).
+    The same list (some regions may be empty on a coarse mesh) for every bar."""
+    out = []
+    edges = np.linspace(0.0, LENGTH, slabs + 1)
+    edges[-1] += 1e-9
+    out += [
+        np.flatnonzero((x[:, 0] >= a) & (x[:, 0] < b))
+        for a, b in zip(edges[:-1], edges[1:], strict=True)
+    ]
+    theta = np.arctan2(x[:, 2], x[:, 1])
+    rim = np.abs(x[:, 1:]).max(axis=1) > 0.2
+    gx = np.linspace(0.0, LENGTH, groups + 1)
+    gx[-1] += 1e-9
+    for a, b in zip(gx[:-1], gx[1:], strict=True):
+        sel = (x[:, 0] >= a) & (x[:, 0] < b) & rim
+        for s in range(sectors):
+            lo = -np.pi + 2 * np.pi * s / sectors
+            out.append(np.flatnonzero(sel & (theta >= lo) & (theta < lo + 2 * np.pi / sectors)))
+    return out
+
+
+# --------------------------------------------------------------------------- set-up
+def _comm():
+    from mpi4py import MPI
+
+    return MPI.COMM_SELF
+
+
+def _bar(h: float, name: str):
+    from fem_lb.mesh import from_meshio
+    from fem_lb.meshes.bars import cuboid_bar
+
+    return from_meshio(cuboid_bar(LENGTH, 1.0, 1.0, h=h), name=name)
+
+
+def object_basis(h: float = OBJECT_H, m: int = 14):
+    """The object bar and its :class:`~fem_lb.shape_space.ShapeBasis` with ``m`` modes."""
+    from fem_lb.shape_space import ShapeBasis
+    from fem_lb.spectra import eigenpairs
+
+    surface = _bar(h, f"cuboid bar h={h}")
+    return ShapeBasis(surface, eigenpairs(surface, m, comm=_comm(), complete_clusters=True), m)
+
+
+def registered_example_basis(obj, h: float, m: int):
+    """A bar of resolution ``h`` with eigenpairs registered to ``obj`` (Procrustes)."""
+    from fem_lb.registration import register
+    from fem_lb.shape_space import ShapeBasis
+    from fem_lb.spectra import eigenpairs
+
+    ex = _bar(h, f"example bar h={h}")
+    spec = eigenpairs(ex, m + 8, comm=_comm(), complete_clusters=True)
+    pairs = zip(bar_regions(obj.surface.vertices), bar_regions(ex.vertices), strict=True)
+    corr = [(a, b) for a, b in pairs if a.size and b.size]
+    reg = register(
+        obj.surface,
+        obj.spectrum,
+        ex,
+        spec,
+        corr,
+        m=m,
+        method="procrustes",
+        cache=False,
+        comm=_comm(),
+    )
+    return ShapeBasis(ex, reg.spectrum, m)
+
+
+def table1_examples(obj, m: int | None = None):
+    """The three examples of Table 1, each on its own bar, as ``Example`` objects."""
+    from fem_lb.shape_space import Example
+
+    m = obj.m if m is None else m
+    out = []
+    for (name, pose), h in zip(EXAMPLE_POSES, EXAMPLE_H, strict=True):
+        eb = registered_example_basis(obj, h, m)
+        out.append(Example(eb, positions=bar_pose(eb.x_rest, *pose), name=name))
+    return out
+
+
+def reconstruction_error(obj, examples, poses) -> float:
+    """Max over the examples of the relative max-vertex error of Eq. (9) on the object."""
+    worst = 0.0
+    for e, pose in zip(examples, poses, strict=True):
+        target = bar_pose(obj.x_rest, *pose)
+        rec = obj.reconstruct_example(e)
+        err = (rec - obj.centroid(rec)) - (target - obj.centroid(target))
+        disp = target - obj.centroid(target) - (obj.x_rest - obj.centroid())
+        worst = max(
+            worst, float(np.linalg.norm(err, axis=1).max() / np.linalg.norm(disp, axis=1).max())
+        )
+    return worst
+
+
+# --------------------------------------------------------------------------- timing
+def _median(fn: Callable[[], object], repeat: int) -> float:
+    fn()
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def _reference(interp, path):
+    """Tight per-step references (tol 1e-12, cold) for the errors."""
+    from fem_lb.interpolation import ExampleInterpolator
+
+    ref = ExampleInterpolator(
+        interp.basis,
+        {n: interp._sets[n].examples for n in interp.set_names},
+        warm_start=False,
+        quasi_newton=False,
+        tol=1e-12,
+        max_iter=500,
+    )
+    return [ref.step(x) for x in path]
+
+
+def run_trajectory(interp, path, repeat: int, refs=None) -> tuple[dict, list]:
+    """Median step time over ``repeat`` passes of ``path``; the errors and results of the
+    last pass."""
+    times, cpu, results = [], [], []
+    for rep in range(repeat + 1):  # the first pass warms up
+        interp.reset()
+        results = []
+        for x in path:
+            c0 = time.process_time()
+            res = interp.step(x)
+            c1 = time.process_time()
+            results.append(res)
+            if rep:
+                times.append(res.seconds)
+                cpu.append(c1 - c0)
+    out = {
+        "t_interp_ms": 1e3 * statistics.median(times),
+        "t_interp_ms_p90": 1e3 * float(np.percentile(times, 90)),
+        "t_interp_cpu_ms": 1e3 * statistics.median(cpu),
+        "iterations_mean": float(np.mean([r.iterations for r in results])),
+        "iterations_max": int(max(r.iterations for r in results)),
+        "alignment_iterations_mean": float(np.mean([r.alignment_iterations for r in results])),
+        "final_energy": results[-1].energy,
+        "steps": len(path),
+        "repeat": repeat,
+    }
+    if refs is not None:
+        c_rest = interp.basis.rest_coefficients
+        terr = [
+            float(np.linalg.norm(r.t - q.t) / np.linalg.norm(q.t - c_rest))
+            for r, q in zip(results, refs, strict=True)
+        ]
+        out["target_rel_error_max"] = max(terr)
+        out["target_rel_error_median"] = float(np.median(terr))
+        out["weights_error_max"] = float(
+            max(np.abs(r.weights - q.weights).max() for r, q in zip(results, refs, strict=True))
+        )
+        if np.isfinite(results[-1].energy):
+            eerr = [(r.energy - q.energy) / q.energy for r, q in zip(results, refs, strict=True)]
+            out["energy_rel_error_max"] = float(max(eerr))
+        out["reference_final_energy"] = refs[-1].energy
+    return out, results
+
+
+def per_iteration(
+    solver, w, start, repeat: int, iters: int = 5, quasi_newton: bool = False
+) -> tuple[float, float]:
+    """ms per iteration (``iters`` iterations from ``start``, setup and first residual
+    included) and the error after them: the fraction of the start's energy excess that is
+    left, :math:`(E_{iters} - E_{ref}) / (E_0 - E_{ref})` (reference: a solve to 1e-12).
+    ``quasi_newton``: the solver's quasi-Newton mode (:math:`J^TJ` at the first iteration
+    only), else Gauss--Newton (:math:`J^TJ` every iteration)."""
+    tol, max_iter = solver.tol, solver.max_iter
+    m3 = 3 * solver.m
+
+    def run():
+        return solver.solve(w, start, curvature=np.zeros((m3, m3)) if quasi_newton else None)
+
+    try:
+        solver.tol, solver.max_iter = 1e-12, 500
+        ref = solver.solve(w, start)
+        solver.max_iter = 0
+        e0 = solver.solve(w, start).energy
+        solver.tol, solver.max_iter = 0.0, iters
+        res = run()
+        sec = _median(run, repeat)
+    finally:
+        solver.tol, solver.max_iter = tol, max_iter
+    excess = max(e0 - ref.energy, 1e-300)
+    return 1e3 * sec / max(res.iterations, 1), float((res.energy - ref.energy) / excess)
+
+
+# --------------------------------------------------------------------------- tables
+def table1(repeat: int) -> tuple[dict, object, list, list]:
+    from fem_lb.interpolation import ExampleInterpolator
+
+    obj = object_basis(OBJECT_H, 30)
+    basis = obj.truncate(14)
+    examples30 = table1_examples(obj, 30)
+    path = trajectory(basis.x_rest)
+    interp = ExampleInterpolator(basis, examples30)
+    refs = _reference(interp, path)
+    row, _ = run_trajectory(interp, path, repeat, refs)
+    row.update(
+        n_vertices=basis.n_vertices,
+        m=basis.m,
+        k=interp.k,
+        example_vertices=[e.basis.n_vertices for e in examples30],
+        reconstruction_error=reconstruction_error(
+            basis, interp.examples, [p for _, p in EXAMPLE_POSES]
+        ),
+    )
+    gn, _ = run_trajectory(
+        ExampleInterpolator(basis, examples30, quasi_newton=False), path, repeat, refs
+    )
+    row["gauss_newton"] = {
+        k: gn[k]
+        for k in ("t_interp_ms", "iterations_mean", "target_rel_error_max", "energy_rel_error_max")
+    }
+    lin, lin_res = run_trajectory(ExampleInterpolator(basis, examples30, linear=True), path, repeat)
+    last = lin_res[-1]
+    row["linear"] = {
+        "t_interp_ms": lin["t_interp_ms"],
+        "final_energy": interp.solver().energy(last.t @ last.rotation, last.weights),
+    }
+    return row, obj, examples30, path
+
+
+def table2(obj, repeat: int) -> tuple[dict, dict]:
+    from fem_lb.shape_space import example_matrix
+    from fem_lb.target import TargetSolver
+
+    basis = obj.truncate(14)
+    eb = registered_example_basis(basis, EXAMPLE_H[0], 14)
+    from fem_lb.shape_space import Example
+
+    pool = example_matrix(
+        basis, [Example(eb, positions=bar_pose(eb.x_rest, *p)) for p in POOL_POSES]
+    )
+    ks = (1, 2, 3, 4, 8, 12)
+    solvers = {
+        k: TargetSolver(
+            basis.x_rest,
+            basis.surface.corner_triangles,
+            basis.eigenvalues,
+            basis.eigenvectors,
+            basis.rest_coefficients,
+            pool[:k],
+        )
+        for k in ks
+    }
+    ms = dict.fromkeys(ks, np.inf)
+    err = {}
+    for _ in range(3):  # round robin: load changes hit all k alike
+        for k in ks:
+            t, e = per_iteration(
+                solvers[k], np.full(k, 1.0 / k), basis.rest_coefficients, max(repeat // 3, 3)
+            )
+            ms[k] = min(ms[k], t)
+            err[k] = e
+    return ms, err
+
+
+def table3(repeat: int, quick: bool = False) -> tuple[dict, ...]:
+    from fem_lb.target import TargetSolver
+
+    ms, err, nv, qn, qn_err = {}, {}, {}, {}, {}
+    sizes = {k: v for k, v in VERTEX_H.items() if not quick or k <= 4000}
+    for approx, h in sizes.items():
+        basis = object_basis(h, 14)
+        ex = np.stack([basis.coefficients(bar_pose(basis.x_rest, *p)) for _, p in EXAMPLE_POSES])
+        solver = TargetSolver(
+            basis.x_rest,
+            basis.surface.corner_triangles,
+            basis.eigenvalues,
+            basis.eigenvectors,
+            basis.rest_coefficients,
+            ex,
+        )
+        w = np.array([0.3, 0.5, 0.2])
+        ms[approx], err[approx] = per_iteration(
+            solver, w, basis.rest_coefficients, max(repeat // 2, 3)
+        )
+        qn[approx], qn_err[approx] = per_iteration(
+            solver, w, basis.rest_coefficients, max(repeat // 2, 3), quasi_newton=True
+        )
+        nv[approx] = basis.n_vertices
+    return ms, err, nv, qn, qn_err
+
+
+def speed_vs_m(obj, examples30, path, repeat: int) -> list[dict]:
+    from fem_lb.interpolation import ExampleInterpolator
+
+    rows = []
+    for m in M_VALUES:
+        basis = obj.truncate(m)
+        interp = ExampleInterpolator(basis, examples30)
+        refs = _reference(interp, path)
+        row, _ = run_trajectory(interp, path, max(repeat // 2, 2), refs)
+        row["m"] = m
+        row["reconstruction_error"] = reconstruction_error(
+            basis, interp.examples, [p for _, p in EXAMPLE_POSES]
+        )
+        rows.append(row)
+    return rows
+
+
+def speed_vs_iterations(obj, examples30, path, repeat: int) -> list[dict]:
+    """Cold solves (from the current configuration, as in the paper) with a fixed number of
+    iterations, at the middle of the twist -> bend segment."""
+    from fem_lb.interpolation import ExampleInterpolator
+
+    basis = obj.truncate(14)
+    interp = ExampleInterpolator(basis, examples30, warm_start=False)
+    x = path[len(path) // 4]
+    interp.reset()
+    res = interp.step(x)
+    w, start = res.weights, res.coefficients @ res.rotation
+    solver = interp.solver()
+    tol, max_iter = solver.tol, solver.max_iter
+    rows = []
+    try:
+        solver.tol, solver.max_iter = 1e-12, 500
+        ref = solver.solve(w, start)
+        scale = np.linalg.norm(ref.t - start)
+        solver.tol = 0.0
+        for it in ITERATIONS:
+            solver.max_iter = it
+            row = {"iterations": it}
+            for label, curv in (("gn", None), ("qn", np.zeros((3 * basis.m, 3 * basis.m)))):
+                out = solver.solve(w, start, curvature=curv)
+                sec = _median(lambda curv=curv: solver.solve(w, start, curvature=curv), repeat)
+                row[label] = {
+                    "ms": 1e3 * sec,
+                    "energy": out.energy,
+                    "energy_rel_error": float((out.energy - ref.energy) / ref.energy),
+                    "target_rel_error": float(np.linalg.norm(out.t - ref.t) / scale),
+                }
+            rows.append(row)
+    finally:
+        solver.tol, solver.max_iter = tol, max_iter
+    return rows
+
+
+def interp_rows(*, quick: bool = False, repeat: int = 20) -> dict:
+    """All interpolation benchmarks; the JSON of ``fem-lb bench interp``.
+
+    Keys: ``bar_t_interp_ms`` (Table 1 scene, median ms per step), ``iterations`` (mean
+    per step), ``final_energy``, ``target_rel_error``, ``energy_rel_error``,
+    ``reconstruction_error``, ``by_examples`` ``{k: ms per iteration}`` with
+    ``by_examples_error``, ``by_vertices`` ``{n: ms per iteration}`` with
+    ``by_vertices_error`` and ``by_vertices_n`` (exact vertex counts), ``by_vertices_qn``
+    (ms per quasi-Newton iteration, the interpolator's default) with its error, ``by_m`` and
+    ``by_iterations`` (speed vs error rows), ``bar`` (all of the Table 1 row), ``paper``,
+    ``targets``.
+    """
+    import os
+
+    repeat = max(int(repeat), 2)
+    load = list(os.getloadavg())
+    bar, obj, examples30, path = table1(repeat)
+    by_k, by_k_err = table2(obj, repeat)
+    by_n, by_n_err, by_n_nv, by_n_qn, by_n_qn_err = table3(repeat, quick=quick)
+    rows_m = speed_vs_m(obj, examples30, path, repeat) if not quick else []
+    rows_it = speed_vs_iterations(obj, examples30, path, repeat)
+    return {
+        "bar_t_interp_ms": bar["t_interp_ms"],
+        "iterations": bar["iterations_mean"],
+        "final_energy": bar["final_energy"],
+        "target_rel_error": bar["target_rel_error_max"],
+        "energy_rel_error": bar["energy_rel_error_max"],
+        "reconstruction_error": bar["reconstruction_error"],
+        "by_examples": {str(k): v for k, v in by_k.items()},
+        "by_examples_error": {str(k): v for k, v in by_k_err.items()},
+        "by_vertices": {str(k): v for k, v in by_n.items()},
+        "by_vertices_error": {str(k): v for k, v in by_n_err.items()},
+        "by_vertices_n": {str(k): v for k, v in by_n_nv.items()},
+        "by_vertices_qn": {str(k): v for k, v in by_n_qn.items()},
+        "by_vertices_qn_error": {str(k): v for k, v in by_n_qn_err.items()},
+        "by_m": rows_m,
+        "by_iterations": rows_it,
+        "bar": bar,
+        "paper": {
+            k: ({str(a): b for a, b in v.items()} if isinstance(v, dict) else v)
+            for k, v in PAPER.items()
+        },
+        "targets": TARGETS,
+        "repeat": repeat,
+        "quick": quick,
+        "load_average": {"start": load, "end": list(os.getloadavg())},
+    }

@@ -1,0 +1,605 @@
+r"""Per-time-step example interpolation (paper Sections 5.3 and 6).
+
+:class:`ExampleInterpolator` is the one object the simulation calls once per time step:
+
+.. code-block:: python
+
+    interp = ExampleInterpolator(basis, examples)        # precomputation
+    res = interp.step(x_current)                         # every time step
+    res.displacement                                     # (n, 3), drives the control energy
+
+One :meth:`ExampleInterpolator.step` does, for the current surface positions :math:`x`:
+
+1. :math:`c = ` :meth:`ShapeBasis.coefficients` :math:`(x)` (Section 5.2, ``(m, 3)``).
+2. Rotation invariance (``rotation_invariant=True``, the default): the rotation
+   :math:`R \in SO(3)` and the weights :math:`w` of
+   :math:`\min_{R,\,w \in \Delta} \|\sum_i w_i e_i - cR\|_F` (the joint problem that
+   :func:`fem_lb.shape_space.rigid_weights` solves by alternation; here by a safeguarded
+   Newton iteration on :math:`R`, below). ``rotation_invariant=False``: :math:`R = I`.
+3. The weights :math:`w` are those of the QP (7) for the aligned :math:`cR`, warm-started
+   from the previous step's active set: when that face of the simplex is still optimal
+   (the affine-hull weights are positive and the other examples' multipliers non-negative,
+   the KKT conditions of the convex QP) they are computed in closed form, else
+   :class:`fem_lb.weights.ExampleWeights` is called (warm-started from the previous weights).
+4. The target :math:`t^\star = \arg\min_t \sum_i w_i E(x(t), x(e_i))` (Eq. 6,
+   :class:`fem_lb.target.TargetSolver`) in the aligned frame, warm-started (below); with
+   ``linear=True`` the linear blend :math:`\sum_i w_i e_i` instead (for comparison, Fig. 4).
+5. Back to the current frame, :math:`t = t^\star R^T`, and the displacement on the object's
+   surface :math:`u = \sum_i d^i f_i/\lambda_i` with :math:`d = t - c` (Section 5.3,
+   :meth:`ShapeBasis.displacement`).
+
+Rotation. With rows as points, a rigid rotation :math:`x \mapsto xQ^T` acts on the
+coefficients as :math:`c \mapsto cQ^T` (:mod:`fem_lb.shape_space`). Every quantity of the
+alignment is computed from :math:`y = cR` only, and the cold start (the best single-example
+Kabsch fit) is equivariant, so a rotated configuration gives :math:`R' = QR`, the same
+:math:`y`, the same weights and the same aligned target, hence :math:`t' = tQ^T` and
+:math:`u' = uQ^T` (to round-off). The alignment minimises
+:math:`f(R) = \min_{w \in \Delta}\|\sum_i w_i e_i - cR\|_F^2`. On a face of the simplex
+(free examples :math:`F`) :math:`\sum_i w_i e_i` is the projection of :math:`y` onto the
+affine hull of :math:`\{e_i\}_{i \in F}`, so with :math:`R \leftarrow R\exp([\omega]_\times)`,
+:math:`B_j = y[e_j]_\times`, :math:`P` the projector onto the complement of
+:math:`\mathrm{span}\{e_i - e_{i_0}\}_{i \in F}` and :math:`r = P(y - e_{i_0})`: gradient
+:math:`g_j = \langle B_j, r\rangle`, Hessian :math:`H_{jl} = \langle PB_j, PB_l\rangle +
+\langle r, y\,\mathrm{sym}([e_j]_\times[e_l]_\times)\rangle` (3x3 closed forms), step
+:math:`\omega = -H^{-1}g` (quadratic convergence, 2--3 iterations against the
+alternation's tens, no QP inside). A step that does not decrease :math:`f` is replaced by
+the alternation's step (Kabsch to the current projection, which never increases it). Then
+the weights at the new rotation (item 3); if their support is another face, Newton runs
+again on it. Warm start: the previous rotation, extrapolated with the last step's rotation
+(constant angular velocity; equivariant too, if the whole trajectory is rotated).
+
+Warm start of the target. With the previous targets' offsets from their linear blends,
+:math:`o_k = t_k - L_k` (stored in the world frame), the predictor is
+:math:`p = (2o_k - o_{k-1})R + L` (the offset extrapolated linearly in time and carried to
+the new blend :math:`L = \sum_i w_i e_i`; :math:`o_k R + L` after one step). It is
+"close" -- the initial guess -- when the weights changed by at most ``warm_radius``
+(1-norm) since the previous step; otherwise both :math:`p` and the current configuration
+:math:`cR` (the paper's initial guess) are offered to
+:meth:`fem_lb.target.TargetSolver.solve`, which starts from the one of lower energy.
+With ``quasi_newton=True`` (default) the solver's quasi-Newton mode is used and its state
+-- the secant estimate :math:`S` and :math:`H_0 = J^TJ`, re-evaluated every
+``gauss_newton_every`` steps -- is carried from step to step. After :meth:`use_set` (or
+:meth:`reset`) the first step is cold.
+
+Example sets (switched by triggers, Section 8): every set has its own precomputed
+:class:`~fem_lb.weights.ExampleWeights` and :class:`~fem_lb.target.TargetSolver`, so
+:meth:`ExampleInterpolator.use_set` only changes which one is used.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from fem_lb.shape_space import Example, ShapeBasis, check_positions, example_matrix, kabsch
+from fem_lb.target import TargetSolver
+from fem_lb.weights import ExampleWeights
+
+__all__ = ["DEFAULT_SET", "ExampleInterpolator", "InterpResult"]
+
+#: name of the example set given as a plain array or list
+DEFAULT_SET = "default"
+
+# Skew generators [e_j]_x, j = 0, 1, 2: [w]_x = sum_j w_j _GEN[j].
+_GEN = np.array(
+    [
+        [[0.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]],
+        [[0.0, 0.0, 1.0], [0.0, 0.0, 0.0], [-1.0, 0.0, 0.0]],
+        [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]],
+    ]
+)
+
+
+def _rodrigues(omega: np.ndarray) -> np.ndarray:
+    """:math:`\\exp([\\omega]_\\times)`."""
+    theta = float(np.sqrt(omega @ omega))
+    k = np.tensordot(omega, _GEN, axes=1)
+    if theta < 1e-8:
+        return np.eye(3) + k + 0.5 * (k @ k)
+    return np.eye(3) + (np.sin(theta) / theta) * k + ((1.0 - np.cos(theta)) / theta**2) * (k @ k)
+
+
+@dataclass(frozen=True)
+class InterpResult:
+    """Result of :meth:`ExampleInterpolator.step`.
+
+    Attributes:
+        weights: ``(k,)`` example weights (Eq. 7) of the current set.
+        target_coefficients: ``(m, 3)`` target :math:`t` in the current configuration's
+            frame (rotated back).
+        displacement: ``(n, 3)`` :math:`\\sum_i d^i f_i/\\lambda_i`, :math:`d = t - c`, at the
+            object's surface vertices (Section 5.3).
+        rotation: ``(3, 3)`` alignment :math:`R` (the aligned configuration is ``c @ R``;
+            the identity without rotation invariance).
+        iterations: Gauss--Newton iterations of the target solve (0 in linear mode).
+        energy: :math:`\\sum_i w_i E(x(t^\\star), x(e_i))` (NaN in linear mode).
+        seconds: Wall time of the whole step.
+        coefficients: ``(m, 3)`` the current configuration's coefficients :math:`c`.
+        converged: Whether the target solve met its tolerance (``True`` in linear mode).
+        alignment_iterations: Newton iterations of the rotation alignment (0 without).
+        warm_started: Whether the previous target's predictor was offered as a start (the
+            solve starts from the lower-energy of it and ``cR``).
+        example_set: Name of the example set used.
+    """
+
+    weights: np.ndarray
+    target_coefficients: np.ndarray
+    displacement: np.ndarray
+    rotation: np.ndarray
+    iterations: int
+    energy: float
+    seconds: float
+    coefficients: np.ndarray
+    converged: bool = True
+    alignment_iterations: int = 0
+    warm_started: bool = False
+    example_set: str = DEFAULT_SET
+
+    @property
+    def t(self) -> np.ndarray:
+        """Alias of :attr:`target_coefficients`."""
+        return self.target_coefficients
+
+
+class _ExampleSet:
+    """One example set: its matrix, QP, target solver and warm-start state."""
+
+    def __init__(
+        self, name: str, examples: np.ndarray, solver: TargetSolver | None, qp: ExampleWeights
+    ) -> None:
+        self.name = name
+        self.examples = examples
+        self.flat = np.ascontiguousarray(examples.reshape(examples.shape[0], -1))
+        self.solver = solver
+        self.qp = qp
+        self._faces: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray | None]] = {}
+        self.reset()
+
+    def _face(self, face: np.ndarray) -> tuple:
+        key = tuple(int(i) for i in face)
+        hit = self._faces.get(key)
+        if hit is None:
+            e0 = self.examples[face[0]]
+            q = pinv = None
+            full_rank = True
+            if face.size > 1:
+                dmat = (self.flat[face[1:]] - self.flat[face[0]]).T  # (3m, |F| - 1)
+                u, s, vt = np.linalg.svd(dmat, full_matrices=False)
+                keep = s > 1e-12 * max(float(s[0]), 1e-300)
+                full_rank = bool(keep.all())
+                q = np.ascontiguousarray(u[:, keep]) if keep.any() else None
+                if full_rank:
+                    pinv = (vt.T / s) @ u.T  # (|F| - 1, 3m)
+            out = np.setdiff1d(np.arange(self.examples.shape[0]), face)
+            hit = self._faces[key] = (e0, q, pinv, full_rank, out)
+        return hit
+
+    def face_basis(self, face: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """``(e_{i0}, Q)``: Q an orthonormal basis of span{e_i - e_{i0}} (cached per face)."""
+        return self._face(face)[:2]
+
+    def face_weights(self, y: np.ndarray, face: np.ndarray) -> np.ndarray | None:
+        r"""The QP (7) minimiser for ``y`` if its support is ``face`` (else ``None``).
+
+        The affine-hull weights of the face, :math:`w_F = (1 - 1^T\alpha, \alpha)` with
+        :math:`\alpha = D^+(y - e_{i_0})`, are the QP's answer when they are positive and the
+        bound multipliers of the other examples, :math:`\langle e_{i_0} - e_i, r\rangle` with
+        :math:`r = y - \sum_i w_i e_i`, are non-negative (KKT of the convex QP). This is the
+        QP warm-started from the previous active set, in closed form.
+        """
+        e0, _, pinv, full_rank, out = self._face(face)
+        if not full_rank:
+            return None
+        w = np.zeros(self.examples.shape[0])
+        yf = y.ravel()
+        if face.size == 1:
+            w[face[0]] = 1.0
+        else:
+            alpha = pinv @ (yf - e0.ravel())
+            w0 = 1.0 - float(alpha.sum())
+            if w0 <= 0.0 or np.any(alpha <= 0.0):
+                return None
+            w[face[0]] = w0
+            w[face[1:]] = alpha
+        if out.size:
+            r = yf - w @ self.flat
+            lam = (self.flat[face[0]] - self.flat[out]) @ r
+            if np.any(lam < -1e-12 * (1.0 + float(yf @ yf))):
+                return None
+        return w
+
+    def reset(self) -> None:
+        self.w_prev: np.ndarray | None = None
+        self.rot_prev: np.ndarray | None = None
+        self.rot_prev2: np.ndarray | None = None
+        self.t_prev: np.ndarray | None = None  # world frame
+        self.lin_prev: np.ndarray | None = None  # world frame
+        self.off_prev2: np.ndarray | None = None  # world frame, the step before
+        self.curvature: np.ndarray | None = None  # quasi-Newton S, aligned frame
+        self.gauss_newton: np.ndarray | None = None  # quasi-Newton H0 = J^T J, aligned frame
+        self.gn_age = 0  # steps since H0 was evaluated
+
+
+class ExampleInterpolator:
+    r"""Example interpolation of one object, once per time step (module docstring).
+
+    Args:
+        basis: The object's :class:`~fem_lb.shape_space.ShapeBasis` (its ``m`` modes).
+        examples: The examples in the object's shape space: a ``(k, m, 3)`` coefficient
+            matrix, a list of :class:`~fem_lb.shape_space.Example` (registered to the object)
+            or ``(m, 3)`` matrices, or a mapping ``name -> such examples`` for several sets
+            (switched with :meth:`use_set`; the first is active).
+        rotation_invariant: Align the current configuration to the examples (item 2).
+        linear: Use the linear blend :math:`\sum_i w_i e_i` as the target (no energy).
+        warm_start: Warm-start the weights, the rotation and the target from the previous
+            step (module docstring); ``False`` makes every step cold.
+        quasi_newton: Solve the target with the structured quasi-Newton correction of
+            :meth:`fem_lb.target.TargetSolver.solve` (its curvature estimate is carried from
+            step to step when warm); ``False``: plain Gauss--Newton / Levenberg--Marquardt.
+        gauss_newton_every: With ``quasi_newton``: evaluate :math:`J^TJ` at most every this
+            many steps (the secant estimate absorbs its change in between); also after a
+            solve that took more than 3 iterations or did not converge.
+        warm_radius: The current configuration is offered as a second start only when the
+            weights changed by more than this (1-norm) since the previous step.
+        k_stretch: Stretching weight of the discrete-shells energy (:mod:`fem_lb.target`).
+        k_bend: Bending weight.
+        k_volume: Volume weight (closed surfaces).
+        tol: Tolerance of the target solve (:class:`~fem_lb.target.TargetSolver`).
+        max_iter: Gauss--Newton iteration bound of the target solve.
+        jacobian_dtype: Precision of the Jacobian in :math:`J^TJ` (``float32`` default).
+        align_tol: The alignment stops when the Newton step is below this angle (radians).
+        align_max_iter: Iteration bound of the alignment.
+
+    Raises:
+        ValueError: No examples, examples of the wrong shape, an empty set name.
+
+    Attributes:
+        basis: The object's basis.
+        m: Number of modes.
+        rotation_invariant: See above.
+        linear: See above.
+        warm_start: See above (may be changed between steps).
+    """
+
+    def __init__(
+        self,
+        basis: ShapeBasis,
+        examples: ArrayLike | Sequence[Example | ArrayLike] | Mapping[str, Any],
+        *,
+        rotation_invariant: bool = True,
+        linear: bool = False,
+        warm_start: bool = True,
+        quasi_newton: bool = True,
+        gauss_newton_every: int = 8,
+        warm_radius: float = 0.25,
+        k_stretch: float = 1.0,
+        k_bend: float = 1.0,
+        k_volume: float = 1.0,
+        tol: float = 1e-4,
+        max_iter: int = 50,
+        jacobian_dtype: type = np.float32,
+        align_tol: float = 1e-7,
+        align_max_iter: int = 30,
+    ) -> None:
+        self.basis = basis
+        self.m = basis.m
+        self.rotation_invariant = bool(rotation_invariant)
+        self._linear = bool(linear)
+        self.warm_start = bool(warm_start)
+        self.quasi_newton = bool(quasi_newton)
+        self.gauss_newton_every = max(int(gauss_newton_every), 1)
+        self.warm_radius = float(warm_radius)
+        self.extrapolate = True
+        self.align_tol = float(align_tol)
+        self.align_max_iter = int(align_max_iter)
+        self._solver_kw = {
+            "k_stretch": k_stretch,
+            "k_bend": k_bend,
+            "k_volume": k_volume,
+            "tol": tol,
+            "max_iter": max_iter,
+            "jacobian_dtype": jacobian_dtype,
+        }
+        self._tri = basis.surface.corner_triangles
+        lam, phi = basis.eigenvalues, basis.eigenvectors
+        self._project = np.ascontiguousarray(lam[:, None] * (basis.mass.T @ phi).T)  # (m, n)
+        self._ones_mass = np.asarray(basis.mass.sum(axis=0)).ravel()
+        self._area = float(self._ones_mass.sum())
+        self._reconstruct = np.ascontiguousarray(phi / lam)  # (n, m)
+        self._sets: dict[str, _ExampleSet] = {}
+        self._current: str | None = None
+        if isinstance(examples, Mapping):
+            if not examples:
+                raise ValueError("no example sets given")
+            for name, ex in examples.items():
+                self.add_set(name, ex)
+        else:
+            self.add_set(DEFAULT_SET, examples)
+
+    # ------------------------------------------------------------------ sets
+    @property
+    def linear(self) -> bool:
+        """Whether the target is the linear blend (fixed at construction)."""
+        return self._linear
+
+    @property
+    def set_names(self) -> list[str]:
+        """Names of the example sets, in the order they were added."""
+        return list(self._sets)
+
+    @property
+    def current_set(self) -> str:
+        """Name of the active example set."""
+        assert self._current is not None
+        return self._current
+
+    @property
+    def examples(self) -> np.ndarray:
+        """``(k, m, 3)`` examples of the active set."""
+        return self._sets[self.current_set].examples
+
+    @property
+    def k(self) -> int:
+        """Number of examples of the active set."""
+        return self.examples.shape[0]
+
+    def solver(self, name: str | None = None) -> TargetSolver | None:
+        """The precomputed :class:`~fem_lb.target.TargetSolver` of a set (``None``: linear)."""
+        return self._set(name).solver
+
+    def add_set(self, name: str, examples: ArrayLike | Sequence[Example | ArrayLike]) -> None:
+        """Add (or replace) an example set; precomputes its QP and target solver.
+
+        The first set added becomes the active one.
+
+        Raises:
+            ValueError: An empty name, no examples or examples of the wrong shape.
+        """
+        if not isinstance(name, str) or not name:
+            raise ValueError(f"an example set needs a non-empty name, got {name!r}")
+        ex = self._example_matrix(examples)
+        solver = None
+        if not self._linear:
+            b = self.basis
+            solver = TargetSolver(
+                b.x_rest,
+                self._tri,
+                b.eigenvalues,
+                b.eigenvectors,
+                b.rest_coefficients,
+                ex,
+                **self._solver_kw,
+            )
+        self._sets[name] = _ExampleSet(name, ex, solver, ExampleWeights(ex))
+        if self._current is None or self._current == name:
+            self._current = name
+            self._sets[name].reset()
+
+    def use_set(self, name: str) -> None:
+        """Switch to the example set ``name`` (no computation; the next step is cold).
+
+        Raises:
+            KeyError: An unknown set.
+        """
+        st = self._set(name)
+        if name != self._current:
+            st.reset()
+            self._current = name
+
+    def reset(self) -> None:
+        """Forget the warm-start state of the active set (the next step is cold)."""
+        self._sets[self.current_set].reset()
+
+    def _set(self, name: str | None) -> _ExampleSet:
+        key = self.current_set if name is None else name
+        if key not in self._sets:
+            raise KeyError(f"unknown example set {key!r}; known: {self.set_names}")
+        return self._sets[key]
+
+    def _example_matrix(self, examples: Any) -> np.ndarray:
+        if isinstance(examples, np.ndarray) and examples.ndim == 3:
+            ex = np.asarray(examples, dtype=np.float64)
+            if ex.shape[0] == 0:
+                raise ValueError("no examples given: at least one example is required")
+            if ex.shape[1:] != (self.m, 3):
+                raise ValueError(
+                    f"examples of shape {ex.shape[1:]} do not match the basis' ({self.m}, 3)"
+                )
+            if not np.all(np.isfinite(ex)):
+                raise ValueError("examples contain NaN or inf")
+            return ex.copy()
+        return example_matrix(self.basis, list(examples))
+
+    # ------------------------------------------------------------------ step
+    def step(self, x_current: ArrayLike) -> InterpResult:
+        """One time step: weights, target and displacement for the current positions.
+
+        Args:
+            x_current: ``(n, 3)`` current positions of the object's surface vertices (the
+                basis mesh's vertices).
+
+        Returns:
+            The :class:`InterpResult`.
+
+        Raises:
+            MeshError: Positions of the wrong shape or with NaN/inf.
+        """
+        t0 = time.perf_counter()
+        b = self.basis
+        x = check_positions(x_current, b.n_vertices, name=f"{b.name}: current positions")
+        # = b.coefficients(x): lambda_i f_i^T M (x - centroid), with lambda f^T M precomputed
+        c = self._project @ (x - (self._ones_mass @ x) / self._area)
+        st = self._sets[self.current_set]
+        warm = self.warm_start
+        if self.rotation_invariant:
+            rot, w, y, lin, align_it = self._align(c, st, warm)
+        else:
+            rot, y, align_it = np.eye(3), c, 0
+            w = None
+            if warm and st.w_prev is not None:  # the previous active set, if still optimal
+                w = st.face_weights(y, np.flatnonzero(st.w_prev > 0.0))
+            if w is None:
+                w = st.qp.solve(y, warm_start=st.w_prev if warm else None)
+            lin = (w @ st.flat).reshape(self.m, 3)
+        warm_started = False
+        if self._linear or st.solver is None:
+            t_al, iters, energy, converged = lin, 0, float("nan"), True
+        else:
+            starts = y[None]
+            if warm and st.t_prev is not None:
+                off = st.t_prev - st.lin_prev  # the target's offset from its linear blend
+                if st.off_prev2 is not None and self.extrapolate:
+                    off = 2.0 * off - st.off_prev2
+                pred = off @ rot + lin
+                warm_started = True
+                near = float(np.abs(w - st.w_prev).sum()) <= self.warm_radius
+                starts = pred[None] if near else np.stack([pred, y])
+            curv = gn = None
+            if self.quasi_newton:
+                m3 = 3 * self.m
+                if warm and st.curvature is not None:
+                    curv = st.curvature
+                    if st.gn_age < self.gauss_newton_every:
+                        gn = st.gauss_newton
+                else:
+                    curv = np.zeros((m3, m3))
+            res = st.solver.solve(w, starts, curvature=curv, gauss_newton=gn)
+            t_al, iters, energy, converged = res.t, res.iterations, res.energy, res.converged
+            if self.quasi_newton:
+                st.gn_age = st.gn_age + 1 if gn is not None else 1
+                if not converged or iters > 3:  # refresh J^T J at the next step
+                    st.gn_age = self.gauss_newton_every
+                st.curvature, st.gauss_newton = res.curvature, res.gauss_newton
+        t = t_al @ rot.T
+        disp = self._reconstruct @ (t - c)  # = b.displacement(t - c)
+        st.w_prev, st.rot_prev2, st.rot_prev = w, st.rot_prev, rot
+        st.off_prev2 = None if st.t_prev is None else st.t_prev - st.lin_prev
+        st.t_prev, st.lin_prev = t, lin @ rot.T
+        return InterpResult(
+            weights=w,
+            target_coefficients=t,
+            displacement=disp,
+            rotation=rot,
+            iterations=int(iters),
+            energy=float(energy),
+            seconds=time.perf_counter() - t0,
+            coefficients=c,
+            converged=bool(converged),
+            alignment_iterations=int(align_it),
+            warm_started=warm_started,
+            example_set=st.name,
+        )
+
+    # ------------------------------------------------------------------ alignment
+    def _align(
+        self, c: np.ndarray, st: _ExampleSet, warm: bool
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+        """Joint rotation and weights (module docstring). Returns ``(R, w, cR, blend, its)``.
+
+        Newton on the current face of the simplex (no QP inside), then one QP at the new
+        rotation; repeated (rarely) when the QP's support differs from the face.
+        """
+        ex, flat, qp, m = st.examples, st.flat, st.qp, self.m
+        if warm and st.rot_prev is not None:
+            rot, w = st.rot_prev, st.w_prev
+            if st.rot_prev2 is not None:  # constant angular velocity
+                rot = rot @ st.rot_prev2.T @ rot
+                u, _, vt = np.linalg.svd(rot)
+                rot = u @ vt
+        else:  # the best single-example Kabsch fit (equivariant)
+            best = np.inf
+            rot = np.eye(3)
+            for e in ex:
+                r_e = kabsch(c, e)
+                res = float(np.sum((c @ r_e - e) ** 2))
+                if res < best:
+                    best, rot = res, r_e
+            w = qp.solve(c @ rot)
+        its = 0
+        for _ in range(8):
+            face = np.flatnonzero(w > 0.0)
+            rot, n_it = self._face_newton(c, rot, st, face)
+            its += n_it
+            y = c @ rot
+            w_face = st.face_weights(y, face)
+            if w_face is not None:  # the face is optimal: the QP's answer (KKT verified)
+                w = w_face
+                break
+            w_new = qp.solve(y, warm_start=w)
+            same = np.array_equal(np.flatnonzero(w_new > 0.0), face)
+            w = w_new
+            if same:
+                break
+        lin = (w @ flat).reshape(m, 3)
+        return rot, w, y, lin, its
+
+    def _face_newton(
+        self, c: np.ndarray, rot: np.ndarray, st: _ExampleSet, face: np.ndarray
+    ) -> tuple[np.ndarray, int]:
+        r"""Minimise :math:`\|P(cR - e_{i_0})\|_F^2` over :math:`R` on a fixed face.
+
+        :math:`P` projects onto the complement of :math:`\mathrm{span}\{e_i - e_{i_0}\}_{i \in
+        F}`. With :math:`y = cR`, :math:`r = P(y - e_{i_0})`, :math:`K = y^Tr` and
+        :math:`A = y^Ty` (3x3): gradient :math:`g = (K_{21} - K_{12}, K_{02} - K_{20},
+        K_{10} - K_{01})`, :math:`B^TB = \mathrm{tr}(A) I - A`, the projected part
+        :math:`(Q^TB)^T(Q^TB)` is subtracted, and the second-order term is
+        :math:`\mathrm{sym}(K) - \mathrm{tr}(K) I`. A step that increases the objective is
+        replaced by the Kabsch step to the current projection (never increases it).
+        """
+        e0, q = st.face_basis(face)
+        tol = self.align_tol
+        f_prev = np.inf
+        rot_prev, r_prev = rot, np.zeros_like(c)
+        eye = np.eye(3)
+        for it in range(1, self.align_max_iter + 1):
+            y = c @ rot
+            r = y - e0
+            if q is not None:
+                r = r - (q @ (q.T @ r.ravel())).reshape(r.shape)
+            f = float(np.sum(r * r))
+            if f > f_prev * (1.0 + 1e-12) + 1e-300:  # safeguard: alternation step instead
+                rot = kabsch(c, c @ rot_prev - r_prev)
+                y = c @ rot
+                r = y - e0
+                if q is not None:
+                    r = r - (q @ (q.T @ r.ravel())).reshape(r.shape)
+                f = float(np.sum(r * r))
+                if not f < f_prev:
+                    return rot_prev, it
+            kk = y.T @ r
+            aa = y.T @ y
+            grad = np.array([kk[2, 1] - kk[1, 2], kk[0, 2] - kk[2, 0], kk[1, 0] - kk[0, 1]])
+            gn = np.trace(aa) * eye - aa
+            if q is not None:
+                # B_j = y G_j: columns (0, y2, -y1), (-y2, 0, y0), (y1, -y0, 0)
+                y0, y1, y2 = y[:, 0], y[:, 1], y[:, 2]
+                z = np.zeros_like(y0)
+                bmat = np.stack(
+                    [
+                        np.stack([z, y2, -y1], 1),
+                        np.stack([-y2, z, y0], 1),
+                        np.stack([y1, -y0, z], 1),
+                    ]
+                ).reshape(3, -1)
+                qb = bmat @ q
+                gn -= qb @ qb.T
+            hess = gn + 0.5 * (kk + kk.T) - np.trace(kk) * eye
+            scale = float(np.trace(aa)) * 1e-14 + 1e-300
+            try:
+                np.linalg.cholesky(hess)
+            except np.linalg.LinAlgError:
+                hess = gn
+            try:
+                omega = -np.linalg.solve(hess + scale * eye, grad)
+            except np.linalg.LinAlgError:
+                return rot, it
+            f_prev, rot_prev, r_prev = f, rot, r
+            rot = rot @ _rodrigues(omega)
+            if float(np.sqrt(omega @ omega)) <= tol:
+                return rot, it
+        return rot, self.align_max_iter

@@ -1,0 +1,274 @@
+"""Tests of :mod:`fem_lb.interpolation` (the per-time-step example interpolation).
+
+The object is a small ``4 x 1 x 1`` cuboid bar (``h = 0.25``, 386 vertices) with 14
+eigenfunctions from :func:`fem_lb.spectra.eigenpairs` (collective on ``COMM_WORLD``, so the
+file also runs under ``mpiexec -n 2``: every rank then solves the same small problems).
+Examples are analytic poses of the object's own mesh projected on its basis.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fem_lb.interpolation import DEFAULT_SET, ExampleInterpolator, InterpResult
+from fem_lb.mesh import MeshError, from_meshio
+from fem_lb.meshes import bars
+from fem_lb.shape_space import Example, ShapeBasis, rigid_weights
+from fem_lb.spectra import eigenpairs
+
+LENGTH = 4.0
+
+
+def rotation(axis, angle: float) -> np.ndarray:
+    a = np.asarray(axis, dtype=float)
+    a = a / np.linalg.norm(a)
+    k = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)
+
+
+def pose(x: np.ndarray, twist: float = 0.0, bend: float = 0.0) -> np.ndarray:
+    """Twist about the axis (linear in x), then a circular bend of total angle ``bend``."""
+    s, y, z = x[:, 0], x[:, 1], x[:, 2]
+    a = twist * s / LENGTH
+    y, z = y * np.cos(a) - z * np.sin(a), y * np.sin(a) + z * np.cos(a)
+    if bend == 0.0:
+        return np.stack([s, y, z], axis=1)
+    rho = LENGTH / bend
+    u = s - LENGTH / 2
+    return np.stack([(rho - z) * np.sin(u / rho), y, rho - (rho - z) * np.cos(u / rho)], axis=1)
+
+
+POSES = [(np.pi / 2, 0.0), (0.0, np.pi / 3), (-np.pi / 3, -np.pi / 4)]
+Q = rotation([0.3, -1.0, 0.6], 1.1)
+SHIFT = np.array([2.0, -1.0, 0.5])
+
+
+@pytest.fixture(scope="module")
+def basis():
+    surface = from_meshio(bars.cuboid_bar(LENGTH, 1.0, 1.0, h=0.25), name="small bar")
+    return ShapeBasis(surface, eigenpairs(surface, 14))
+
+
+@pytest.fixture(scope="module")
+def examples(basis):
+    return np.stack([basis.coefficients(pose(basis.x_rest, *p)) for p in POSES])
+
+
+def current(basis, u: float) -> np.ndarray:
+    """A configuration off the example manifold: pose parameters between the examples."""
+    (t0, b0), (t1, b1) = POSES[0], POSES[1]
+    return pose(basis.x_rest, (1 - u) * t0 + u * t1, (1 - u) * b0 + u * b1)
+
+
+def rel(a, b) -> float:
+    return float(np.linalg.norm(np.asarray(a) - np.asarray(b)) / max(np.linalg.norm(b), 1e-300))
+
+
+# ------------------------------------------------------------------ fixed point
+@pytest.mark.parametrize("rotation_invariant", [True, False])
+def test_fixed_point(basis, examples, rotation_invariant):
+    """x = reconstruction of example k: w = delta_k, t = e_k, (almost) no displacement."""
+    interp = ExampleInterpolator(basis, examples, rotation_invariant=rotation_invariant)
+    scale = float(np.abs(basis.x_rest).max())
+    for k, e in enumerate(examples):
+        interp.reset()
+        x = basis.reconstruct_example(e)
+        res = interp.step(x)
+        assert isinstance(res, InterpResult)
+        assert np.max(np.abs(res.weights - np.eye(len(examples))[k])) <= 1e-8
+        assert rel(res.target_coefficients, e) <= 1e-8
+        assert np.abs(res.displacement).max() <= 1e-8 * scale
+        # the displacement is the reconstruction of t - c: x(t) - x_current
+        assert np.allclose(
+            res.displacement, basis.reconstruct_example(res.t) - x, rtol=0, atol=1e-10 * scale
+        )
+        assert res.converged and res.iterations <= 1
+        assert res.energy < 1e-12
+        if rotation_invariant:
+            assert np.allclose(res.rotation, np.eye(3), atol=1e-8)
+
+
+def test_fixed_point_rotated(basis, examples):
+    """A rigidly moved example: same weights, the rotated example as target, no displacement."""
+    interp = ExampleInterpolator(basis, examples)
+    for k, e in enumerate(examples):
+        interp.reset()
+        res = interp.step(basis.reconstruct_example(e) @ Q.T + SHIFT)
+        assert np.max(np.abs(res.weights - np.eye(len(examples))[k])) <= 1e-8
+        assert rel(res.t, e @ Q.T) <= 1e-8
+        assert np.allclose(res.rotation, Q, atol=1e-8)
+        assert np.abs(res.displacement).max() <= 1e-8 * LENGTH
+
+
+# ------------------------------------------------------------------ rotation invariance
+def test_rotated_configuration(basis, examples):
+    """Rotated current configuration: same weights, rotated target and displacement."""
+    x = current(basis, 0.4)
+    a = ExampleInterpolator(basis, examples).step(x)
+    b = ExampleInterpolator(basis, examples).step(x @ Q.T + SHIFT)
+    assert a.iterations >= 2 and 0.05 < a.weights.max() < 0.95  # a real blend
+    assert np.max(np.abs(b.weights - a.weights)) <= 1e-8
+    assert rel(b.t, a.t @ Q.T) <= 1e-8
+    assert (
+        np.abs(b.displacement - a.displacement @ Q.T).max() <= 1e-8 * np.abs(a.displacement).max()
+    )
+    assert np.allclose(b.rotation, Q @ a.rotation, atol=1e-8)
+    assert b.iterations == a.iterations
+    assert b.energy == pytest.approx(a.energy, rel=1e-8)
+    # without alignment the rotated configuration gets other weights
+    plain = ExampleInterpolator(basis, examples, rotation_invariant=False)
+    assert np.max(np.abs(plain.step(x @ Q.T).weights - a.weights)) > 1e-2
+
+
+def test_rotated_trajectory_warm(basis, examples):
+    """Warm starts (weights, rotation, target, curvature) are equivariant too."""
+    a = ExampleInterpolator(basis, examples)
+    b = ExampleInterpolator(basis, examples)
+    for i, u in enumerate(np.linspace(0.0, 1.0, 6)):
+        move = rotation([1.0, 0.2, -0.4], 0.05 * i)  # the bar also turns along the way
+        x = current(basis, u) @ move.T
+        ra, rb = a.step(x), b.step(x @ Q.T + SHIFT)
+        assert np.max(np.abs(rb.weights - ra.weights)) <= 1e-8
+        assert rel(rb.t, ra.t @ Q.T) <= 1e-8
+        scale = max(np.abs(ra.displacement).max(), 1e-3)
+        assert np.abs(rb.displacement - ra.displacement @ Q.T).max() <= 1e-8 * scale
+        assert ra.warm_started == (i > 0)
+
+
+def test_alignment_matches_rigid_weights(basis, examples):
+    """The Newton alignment finds the minimum of the alternation of shape_space."""
+    for u in (0.2, 0.7):
+        x = current(basis, u) @ Q.T
+        res = ExampleInterpolator(basis, examples).step(x)
+        ref = rigid_weights(basis.coefficients(x), examples)
+        assert np.max(np.abs(res.weights - ref.weights)) <= 1e-6
+        assert np.allclose(res.rotation, ref.rotation, atol=1e-5)
+
+
+# ------------------------------------------------------------------ linear mode
+def test_linear_mode(basis, examples):
+    x = current(basis, 0.5) @ Q.T
+    lin = ExampleInterpolator(basis, examples, linear=True).step(x)
+    blend = np.tensordot(lin.weights, examples, axes=1)
+    assert rel(lin.t, blend @ lin.rotation.T) <= 1e-12
+    assert lin.iterations == 0 and np.isnan(lin.energy) and lin.converged
+    assert np.allclose(lin.displacement, basis.displacement(lin.t - lin.coefficients))
+    plain = ExampleInterpolator(basis, examples, linear=True, rotation_invariant=False)
+    res = plain.step(current(basis, 0.5))
+    assert rel(res.t, np.tensordot(res.weights, examples, axes=1)) <= 1e-14
+    # the energy-based target has a lower energy than the linear blend (same weights)
+    ours = ExampleInterpolator(basis, examples)
+    full = ours.step(x)
+    assert np.max(np.abs(full.weights - lin.weights)) <= 1e-12
+    solver = ours.solver()
+    assert full.energy < solver.energy(blend, lin.weights)
+    assert full.energy == pytest.approx(
+        solver.energy(full.t @ full.rotation, full.weights), rel=1e-9
+    )
+
+
+# ------------------------------------------------------------------ example sets
+def test_set_switching(basis, examples):
+    twists = np.stack(
+        [basis.coefficients(pose(basis.x_rest, tw, 0.0)) for tw in (np.pi / 2, -np.pi / 2)]
+    )
+    sets = {"mixed": examples, "twists": twists}
+    interp = ExampleInterpolator(basis, sets)
+    assert interp.set_names == ["mixed", "twists"] and interp.current_set == "mixed"
+    solvers = {n: interp.solver(n) for n in sets}
+    x = [current(basis, u) for u in (0.2, 0.3, 0.4, 0.5)]
+    r0 = interp.step(x[0])
+    interp.step(x[1])
+    interp.use_set("twists")  # precomputed: nothing is rebuilt
+    assert all(interp.solver(n) is solvers[n] for n in sets)
+    r2 = interp.step(x[2])
+    assert r2.example_set == "twists" and r2.weights.shape == (2,) and not r2.warm_started
+    fresh = ExampleInterpolator(basis, twists).step(x[2])
+    assert np.max(np.abs(r2.weights - fresh.weights)) <= 1e-12
+    assert rel(r2.t, fresh.t) <= 1e-12
+    interp.use_set("mixed")
+    r3 = interp.step(x[3])
+    fresh = ExampleInterpolator(basis, examples).step(x[3])
+    assert r3.example_set == "mixed" and rel(r3.t, fresh.t) <= 1e-12
+    assert r0.example_set == "mixed" and r0.weights.shape == (3,)
+    with pytest.raises(KeyError, match="unknown example set"):
+        interp.use_set("nope")
+    single = ExampleInterpolator(basis, examples)
+    assert single.set_names == [DEFAULT_SET]
+
+
+def test_example_objects(basis, examples):
+    """Examples given as Example objects (and (m, 3) matrices) give the same matrix."""
+    objs = [Example(basis, positions=pose(basis.x_rest, *p)) for p in POSES[:2]]
+    interp = ExampleInterpolator(basis, objs + [examples[2]])
+    assert np.allclose(interp.examples, examples, rtol=0, atol=1e-13)
+
+
+# ------------------------------------------------------------------ warm start
+@pytest.mark.parametrize("quasi_newton", [True, False])
+def test_warm_start_same_as_cold(basis, examples, quasi_newton):
+    """Warm-started steps give the cold answer, to the solver tolerance."""
+    kw = {"quasi_newton": quasi_newton, "tol": 1e-11, "max_iter": 200}
+    warm = ExampleInterpolator(basis, examples, **kw)
+    cold = ExampleInterpolator(basis, examples, warm_start=False, **kw)
+    move = rotation([0.0, 1.0, 0.3], 0.4)
+    for i, u in enumerate(np.linspace(0.1, 0.9, 5)):
+        x = current(basis, u) @ rotation([0.0, 1.0, 0.3], 0.1 * i).T
+        a, b = warm.step(x), cold.step(x)
+        assert np.max(np.abs(a.weights - b.weights)) <= 1e-10
+        assert np.allclose(a.rotation, b.rotation, atol=1e-10)
+        assert rel(a.t, b.t) <= 1e-6
+        assert a.energy == pytest.approx(b.energy, rel=1e-10)
+        assert a.converged and b.converged
+    del move
+    # at the default tolerance the difference stays at the solver's accuracy
+    warm = ExampleInterpolator(basis, examples, quasi_newton=quasi_newton)
+    ref = ExampleInterpolator(basis, examples, warm_start=False, **kw)
+    for u in np.linspace(0.1, 0.9, 5):
+        x = current(basis, u)
+        a, b = warm.step(x), ref.step(x)
+        assert np.linalg.norm(a.t - b.t) <= 1e-2 * np.linalg.norm(b.t - basis.rest_coefficients)
+        assert a.energy == pytest.approx(b.energy, rel=1e-4)
+
+
+def test_quasi_newton_and_candidates(basis, examples):
+    """TargetSolver: the quasi-Newton solve reaches the Gauss-Newton minimum; of several
+    starts the lower-energy one is used; a given J^T J skips its evaluation."""
+    solver = ExampleInterpolator(basis, examples).solver()
+    w = np.array([0.3, 0.5, 0.2])
+    lin = np.tensordot(w, examples, axes=1)
+    tol, max_iter = solver.tol, solver.max_iter
+    try:
+        solver.tol, solver.max_iter = 1e-12, 300
+        gn = solver.solve(w, lin)
+        m3 = 3 * basis.m
+        qn = solver.solve(w, lin, curvature=np.zeros((m3, m3)))
+        assert gn.curvature is None and qn.curvature.shape == (m3, m3)
+        assert rel(qn.t, gn.t) <= 1e-5 and qn.energy == pytest.approx(gn.energy, rel=1e-10)
+        again = solver.solve(w, lin, curvature=qn.curvature, gauss_newton=qn.gauss_newton)
+        assert rel(again.t, gn.t) <= 1e-5
+        far = basis.rest_coefficients
+        both = solver.solve(w, np.stack([far, gn.t]))
+        assert both.iterations <= 1 and rel(both.t, gn.t) <= 1e-5  # started at gn.t
+        with pytest.raises(ValueError):
+            solver.solve(w, lin[:5])
+    finally:
+        solver.tol, solver.max_iter = tol, max_iter
+
+
+# ------------------------------------------------------------------ input validation
+def test_bad_input(basis, examples):
+    interp = ExampleInterpolator(basis, examples)
+    with pytest.raises(MeshError):
+        interp.step(basis.x_rest[:-1])
+    bad = basis.x_rest.copy()
+    bad[3, 1] = np.nan
+    with pytest.raises(MeshError):
+        interp.step(bad)
+    with pytest.raises(ValueError):
+        ExampleInterpolator(basis, examples[:, :5])
+    with pytest.raises(ValueError):
+        ExampleInterpolator(basis, {})
+    with pytest.raises(ValueError):
+        ExampleInterpolator(basis, [])
