@@ -1,4 +1,4 @@
-"""Command line: ``fem-lb eigs | demo | bench``.
+"""Command line: ``fem-lb eigs | run | demo | bench``.
 
 Arguments that the parser does not know and that start with ``-`` are handed to PETSc
 as command-line options (e.g. ``-fem_lb_eps_eps_view``); they beat library defaults.
@@ -43,12 +43,20 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("--out", metavar="DIR", help="write eigenfunctions (VTX .bp and .npz)")
     e.add_argument("--png", metavar="PATH", help="render the first eigenfunctions")
 
-    d = sub.add_parser("demo", help="the built-in demo (eigenfunctions of a bar, PNG)")
+    r = sub.add_parser("run", help="simulate a scene file (TOML, see fem_lb.scene)")
+    r.add_argument("scene", help="scene file (TOML)")
+    r.add_argument("--out", metavar="DIR", help="output directory (default: the scene's)")
+    r.add_argument("--steps", type=int, help="number of steps (default: the scene's)")
+
+    d = sub.add_parser(
+        "demo", help="the built-in demo: paper Fig. 6 bar with a twisted example, and its LB"
+    )
     d.add_argument("--out", metavar="DIR", default="out/demo")
     d.add_argument("-k", type=int, default=6)
+    d.add_argument("--steps", type=int, default=None, help=argparse.SUPPRESS)
 
     b = sub.add_parser("bench", help="benchmarks")
-    b.add_argument("which", choices=("spectra", "interp"))
+    b.add_argument("which", choices=("spectra", "interp", "step"))
     b.add_argument("--json", metavar="PATH", default="-")
     b.add_argument("--quick", action="store_true", help="smallest sizes only")
     b.add_argument("--repeat", type=int, default=None, help="default 3 (spectra), 20 (interp)")
@@ -116,17 +124,37 @@ def _render_spectrum(surface, spec, path, n: int = 6) -> None:
     )
 
 
+def cmd_run(args) -> int:
+    """``fem-lb run``: simulate a scene (VTX, PNG strip, CSV into the output directory)."""
+    from mpi4py import MPI
+
+    from fem_lb.scene import load_scene
+    from fem_lb.simulation import Simulation
+
+    if args.steps is not None and args.steps < 1:
+        raise ValueError(f"--steps must be >= 1, got {args.steps}")
+    scene = load_scene(args.scene)
+    if MPI.COMM_WORLD.rank == 0 and args.verbose:
+        print(scene.describe(), file=sys.stderr)
+    Simulation(scene, MPI.COMM_WORLD).run(args.steps, args.out)
+    return 0
+
+
 def cmd_demo(args) -> int:
-    """``fem-lb demo``: eigenfunctions of the built-in bar, rendered to PNG."""
+    """``fem-lb demo``: the paper's Fig. 6 bar (twisted example) and the bar's eigenfunctions."""
     from mpi4py import MPI
 
     from fem_lb import io
     from fem_lb.mesh import from_meshio
     from fem_lb.meshes.bars import cuboid_bar
+    from fem_lb.simulation import Simulation, demo_scene
     from fem_lb.spectra import LaplaceBeltrami
 
     comm = MPI.COMM_WORLD
     out = Path(args.out)
+    if args.steps is not None and args.steps < 1:
+        raise ValueError(f"--steps must be >= 1, got {args.steps}")
+    run = Simulation(demo_scene(args.steps, out), comm, cache_dir=False).run(out_dir=out)
     t0 = time.perf_counter()
     surface = from_meshio(
         cuboid_bar(length=4.0, width=1.0, height=1.0, h=0.2), name="built-in cuboid bar 4x1x1"
@@ -144,13 +172,23 @@ def cmd_demo(args) -> int:
             f"{np.array2string(spec.eigenvalues, precision=4)} in {spec.seconds:.2f} s"
         )
         print(f"demo: wrote {png}, {out / 'bar.bp'} (ParaView) and {out / 'bar.npz'}")
+        print(f"demo: Fig. 6 bar with a twisted example: wrote {', '.join(run.files)}")
     return 0
 
 
 def cmd_bench(args) -> int:
-    """``fem-lb bench spectra | interp``: benchmark rows as JSON."""
+    """``fem-lb bench spectra | interp | step``: benchmark rows as JSON."""
     from fem_lb import benchmarks, io
 
+    if args.which == "step":
+        from fem_lb import bench_step
+
+        result = bench_step.step_rows(quick=args.quick, repeat=args.repeat)
+        from mpi4py import MPI
+
+        if MPI.COMM_WORLD.rank == 0:
+            io.write_json({"machine": benchmarks.machine(), **result}, args.json)
+        return 0
     if args.which == "interp":
         from fem_lb import bench_interp
 
@@ -181,7 +219,9 @@ def main(argv: list[str] | None = None) -> int:
         import fem_lb  # noqa: F401  (dolfinx_solver first)
 
         _insert_petsc_options(extra)
-        handler = {"eigs": cmd_eigs, "demo": cmd_demo, "bench": cmd_bench}[args.command]
+        handler = {"eigs": cmd_eigs, "run": cmd_run, "demo": cmd_demo, "bench": cmd_bench}[
+            args.command
+        ]
         return handler(args)
     except (ValueError, OSError, RuntimeError, SystemError) as exc:
         # petsc4py raises some PETSc errors (e.g. a bad option value) as a SystemError

@@ -1,0 +1,351 @@
+"""Tests of :mod:`fem_lb.simulation` (a scene, simulated) and ``fem-lb run`` / ``fem-lb demo``.
+
+Scenes are TOML text parsed with :func:`fem_lb.scene.parse_scene` (small coarse bars, a few
+seconds each). The file runs serially and under ``mpiexec -n 2``: every simulation on
+``COMM_WORLD`` is collective; temporary files are per rank, except output directories (the
+VTX writer is collective and needs one path on every rank: rank 0's, broadcast).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+from petsc4py import PETSc
+
+from fem_lb.body import StepError
+from fem_lb.cli import main
+from fem_lb.scene import parse_scene
+from fem_lb.simulation import CSV_COLUMNS, Simulation, twist_angle
+
+COMM = MPI.COMM_WORLD
+CLAMP = "[[dirichlet]]\nregion = { box = [[-0.01, -1.0, -1.0], [0.01, 1.0, 1.0]] }\n"
+
+
+def scene_from(text: str, name: str = "test_scene"):
+    return parse_scene(tomllib.loads(text), Path(f"{name}.toml"))
+
+
+def shared_dir(base: Path, name: str = "shared") -> Path:
+    """Rank 0's ``base / name`` on every rank (created before anyone uses it)."""
+    path = Path(COMM.bcast(str(base / name) if COMM.rank == 0 else None, root=0))
+    if COMM.rank == 0:
+        path.mkdir(parents=True, exist_ok=True)
+    COMM.barrier()
+    return path
+
+
+def rank_dir(base: Path) -> Path:
+    d = base / f"rank{COMM.rank}"
+    d.mkdir(parents=True, exist_ok=True)
+    return d
+
+
+def bar(h: float = 0.35) -> str:
+    return (
+        '[object]\ngenerator = "cuboid_bar"\n'
+        f"params = {{ length = 4.0, width = 1.0, height = 1.0, h = {h} }}\n"
+    )
+
+
+def twisted_example(h: float = 0.3, angle: float = 90.0, set_name: str = "default") -> str:
+    return (
+        '[[examples]]\ngenerator = "cuboid_bar"\n'
+        f"params = {{ length = 4.0, width = 1.0, height = 1.0, h = {h} }}\n"
+        f'deform = {{ type = "twist", angle = {angle} }}\nset = "{set_name}"\n'
+    )
+
+
+def vtx_frames(path: Path) -> int:
+    """Steps in a BP4 directory (``md.idx``: a 64-byte header and 64 bytes per step)."""
+    return (path.joinpath("md.idx").stat().st_size - 64) // 64
+
+
+# ---------------------------------------------------------------------------------------
+# terms
+# ---------------------------------------------------------------------------------------
+def test_only_listed_terms_are_assembled(tmp_path):
+    plain = Simulation(scene_from(bar(0.5) + '[material]\nmodel = "linear"\n'), COMM)
+    assert plain.body_terms() == ("elasticity", "inertia")
+    assert plain.terms == []
+    assert plain.interpolator is None and plain.basis is None
+    assert plain.body.u_target is None  # no control term
+    rec = plain.step()  # at rest, nothing moves
+    assert rec.t_interp_ms == 0.0 and rec.example_set == ""
+    assert np.abs(plain.displacement()).max() == 0.0
+
+    full = scene_from(
+        bar(0.5)
+        + "[shape_space]\nm = 6\n"
+        + twisted_example(0.45)
+        + "[gravity]\n[ground]\nheight = -2.0\n"
+        + "[[walls]]\nnormal = [-1.0, 0.0, 0.0]\noffset = -6.0\n"
+        + '[[spheres]]\nradius = 0.2\npath = { type = "linear", start = [2.0, 0.0, 2.0] }\n'
+        + "[[forces]]\nregion = { box = [[3.9, -1.0, -1.0], [4.1, 1.0, 1.0]] }\n"
+        + "force = [0.0, 100.0, 0.0]\n"
+        + CLAMP
+    )
+    sim = Simulation(full, COMM, cache_dir=rank_dir(tmp_path))
+    assert sim.body_terms() == (
+        "elasticity",
+        "inertia",
+        "gravity",
+        "planes",
+        "spheres",
+        "forces",
+        "dirichlet",
+        "control",
+    )
+    assert sim.terms == ["gravity", "ground", "walls", "spheres", "forces", "dirichlet", "control"]
+    assert len(sim.body._planes) == 2  # ground + one wall
+    rec = sim.step()
+    assert rec.t_interp_ms > 0.0 and rec.example_set == "default"
+
+
+# ---------------------------------------------------------------------------------------
+# example control
+# ---------------------------------------------------------------------------------------
+def twist_scene(alpha: float) -> str:
+    return (
+        bar(0.35)
+        + '[material]\nmodel = "stable_neo_hookean"\nE = 1.0e6\n'
+        + f"[shape_space]\nm = 14\nalpha = {alpha}\n"
+        + twisted_example(0.3, 90.0)
+        + "[time]\nh = 0.01\nsteps = 200\n"
+        + CLAMP
+    )
+
+
+@pytest.fixture(scope="module")
+def twist_angles(tmp_path_factory):
+    """Free-end twist (degrees) after 200 steps of 0.01 s, for alpha = 0.1, 1, 10."""
+    cache = rank_dir(tmp_path_factory.mktemp("twist_cache"))
+    out = {}
+    for alpha in (0.1, 1.0, 10.0):
+        sim = Simulation(scene_from(twist_scene(alpha)), COMM, cache_dir=cache)
+        end = np.flatnonzero(sim.points[:, 0] > 4.0 - 1e-9)
+        history = []
+        for _ in range(sim.scene.time.n_steps):
+            sim.step()
+            history.append(twist_angle(sim.points, sim.positions(), end))
+        out[alpha] = (history[-1], max(abs(a - history[-1]) for a in history[-50:]))
+    if COMM.rank == 0:
+        print("free-end twist angle (deg) vs alpha:", out)
+    return out
+
+
+def test_bar_twists_in_the_example_direction(twist_angles):
+    for alpha, (angle, _) in twist_angles.items():
+        assert 0.0 < angle < 95.0, (alpha, angle)
+
+
+def test_twist_approaches_the_example_as_alpha_grows(twist_angles):
+    gaps = [abs(90.0 - twist_angles[a][0]) for a in (0.1, 1.0, 10.0)]
+    assert gaps[0] > gaps[1] > gaps[2], twist_angles
+    assert gaps[2] < 10.0, twist_angles
+    for alpha, (_, spread) in twist_angles.items():  # settled over the last 50 steps
+        assert spread < 1.0, (alpha, twist_angles)
+
+
+def test_example_kinds_scale_relative_identity(tmp_path):
+    """A scaled example is the unscaled one (Sec. 5.2); a relative example without
+    deformation is the object's rest; the object's own mesh needs no registration."""
+    cache = rank_dir(tmp_path)
+
+    def example(extra: str, h: float = 0.45) -> str:
+        return (
+            '[[examples]]\ngenerator = "cuboid_bar"\n'
+            f"params = {{ length = 4.0, width = 1.0, height = 1.0, h = {h} }}\n" + extra
+        )
+
+    rest = 'rest = { generator = "cuboid_bar", params = { h = 0.45 } }\nmode = "relative"\n'
+    text = (
+        bar(0.5)
+        + "[shape_space]\nm = 6\n"
+        + example("")
+        + example('deform = { type = "scale", factor = 2.0 }\n')
+        + example('deform = { type = "scale", factor = [1.5, 0.5, 0.5] }\n')
+        + example(rest.replace("h = 0.45", "length = 4.0, width = 1.0, height = 1.0, h = 0.45"))
+        + example('deform = { type = "twist", angle = 45.0 }\n', h=0.5)
+    )
+    sim = Simulation(scene_from(text), COMM, cache_dir=cache)
+    ex = sim.interpolator.examples
+    c_rest = sim.basis.rest_coefficients
+    scale = float(np.abs(c_rest).max())
+    assert np.abs(ex[1] - ex[0]).max() <= 1e-10 * scale  # uniform scale: removed exactly
+    assert np.abs(ex[2] - ex[0]).max() > 1e-2 * scale  # a stretch is a shape change
+    assert np.abs(ex[3] - c_rest).max() <= 1e-12 * scale  # relative, no deformation
+    assert sim.registrations[4] is None  # the object's own mesh: its own basis
+    assert sim.examples[4].basis is sim.basis
+    assert all(r is not None and r.method == "coupled" for r in sim.registrations[:4])
+
+
+# ---------------------------------------------------------------------------------------
+# MPI
+# ---------------------------------------------------------------------------------------
+def demo_like(h_obj: float = 0.35) -> str:
+    return (
+        bar(h_obj)
+        + "[material]\nE = 1.0e7\n"
+        + "[shape_space]\nm = 10\nalpha = 0.5\n"
+        + twisted_example(0.3)
+        + "[time]\nh = 0.005\nsteps = 20\n[gravity]\n"
+        + CLAMP
+    )
+
+
+def test_parallel_trajectory_matches_serial(tmp_path):
+    scene = scene_from(demo_like())
+    cache = rank_dir(tmp_path)
+    par = Simulation(scene, COMM, cache_dir=cache)
+    ser = Simulation(scene, MPI.COMM_SELF, cache_dir=cache)
+    for _ in range(scene.time.n_steps):
+        par.step()
+        ser.step()
+    diff = float(np.abs(par.positions() - ser.positions()).max())
+    moved = float(np.abs(ser.displacement()).max())
+    size = par.size
+    if COMM.rank == 0:
+        print(
+            f"{COMM.size} ranks vs 1: max vertex difference {diff:.3e} "
+            f"(size {size}, moved {moved:.3g})"
+        )
+    assert moved > 1e-3  # the bar really moved
+    assert diff <= 1e-6 * size
+    # every rank holds the same trajectory
+    assert (
+        COMM.allreduce(float(np.abs(par.positions() - COMM.bcast(par.positions())).max()), MPI.MAX)
+        == 0.0
+    )
+
+
+# ---------------------------------------------------------------------------------------
+# run: output files, failure
+# ---------------------------------------------------------------------------------------
+def test_run_writes_csv_vtx_png_and_no_frame_of_a_failed_step(tmp_path, monkeypatch):
+    out = shared_dir(tmp_path, "run")
+    text = demo_like(0.5).replace("m = 10", "m = 6").replace("h = 0.3 }", "h = 0.45 }")
+    text += "[output]\nevery = 2\n"
+    sim = Simulation(scene_from(text), COMM, cache_dir=rank_dir(tmp_path), progress=False)
+    summary = sim.run(steps=5, out_dir=out)
+    assert summary.steps == 5 and summary.error is None
+    COMM.barrier()
+    with open(out / "steps.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert tuple(rows[0]) == CSV_COLUMNS
+    for key in ("t", "t_interp_ms", "t_tot_ms", "newton_its"):
+        assert key in rows[0]
+    assert [int(r["step"]) for r in rows] == [1, 2, 3, 4, 5]
+    assert float(rows[-1]["t"]) == pytest.approx(0.025)
+    assert all(float(r["t_tot_ms"]) >= float(r["t_interp_ms"]) > 0 for r in rows)
+    assert vtx_frames(out / "displacement.bp") == 1 + 5 // 2
+    assert (out / "frames.png").stat().st_size > 1000
+    assert json.loads((out / "summary.json").read_text())["steps"] == 5
+
+    # a run that fails at its 4th step: files hold steps 1-3 only, the error is raised
+    real_step, calls = sim.body.step, []
+
+    def failing_step(h):
+        calls.append(h)
+        if len(calls) == 4:
+            raise StepError("injected failure")
+        return real_step(h)
+
+    monkeypatch.setattr(sim.body, "step", failing_step)
+    out2 = shared_dir(tmp_path, "failed")
+    t_before = sim.t
+    with pytest.raises(StepError, match="injected"):
+        sim.run(steps=6, out_dir=out2)
+    COMM.barrier()
+    with open(out2 / "steps.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["step"]) for r in rows] == [6, 7, 8]
+    assert vtx_frames(out2 / "displacement.bp") == 1 + 3 // 2  # t0, after steps 2
+    assert sim.t == pytest.approx(t_before + 3 * 0.005)
+    summary = json.loads((out2 / "summary.json").read_text())
+    assert summary["steps"] == 3 and "injected" in summary["error"]
+
+
+def test_trigger_switches_the_example_set(tmp_path):
+    # a free bar falls: when its centroid passes z = -0.004 the twist set gives way to the bend
+    text = (
+        bar(0.5)
+        + '[shape_space]\nm = 6\ninitial_set = "twist"\n'
+        + twisted_example(0.45, 90.0, "twist")
+        + '[[examples]]\ngenerator = "cuboid_bar"\n'
+        + "params = { length = 4.0, width = 1.0, height = 1.0, h = 0.45 }\n"
+        + 'deform = { type = "bend", angle = 40.0, axis = "y" }\nset = "bend"\n'
+        + "[time]\nh = 0.01\nsteps = 6\n[gravity]\n"
+        + '[[triggers]]\nwhen = { centroid_axis = "z", crosses = -0.004, direction = "down" }\n'
+        + 'then = { example_set = "bend" }\n'
+    )
+    sim = Simulation(scene_from(text), COMM, cache_dir=rank_dir(tmp_path))
+    assert sim.interpolator.current_set == "twist"
+    recs = [sim.step() for _ in range(6)]
+    # backward-Euler free fall of the centroid (the control force has no resultant):
+    # z_n = -g h^2 n (n + 1) / 2 = -0.00098, -0.00294, -0.00589, ... : crosses at step 3
+    z = [-9.81 * 0.01**2 * n * (n + 1) / 2 for n in range(1, 7)]
+    np.testing.assert_allclose(sim.centroid()[2], z[-1], rtol=1e-6)
+    assert [r.switched_to for r in recs] == [None, None, "bend", None, None, None]
+    assert recs[2].example_set == "twist" and recs[3].example_set == "bend"
+    assert sim.switches == [(3, "bend")]
+
+
+def test_separate_eigen_surface_is_exact_at_rest(tmp_path):
+    text = (
+        bar(0.5).replace("[object]\n", "[object]\nsurface_h = 0.3\n")
+        + "[shape_space]\nm = 6\n"
+        + twisted_example(0.45)
+    )
+    sim = Simulation(scene_from(text), COMM, cache_dir=rank_dir(tmp_path))
+    c = sim.coupling
+    assert not c.identity and sim.surface.n_vertices != sim.body.surface.n_vertices
+    zero = np.zeros_like(sim.points)
+    assert np.array_equal(c.sample(zero), sim.surface.vertices)
+    shift = np.array([0.1, -0.2, 0.3])
+    np.testing.assert_allclose(c.sample(zero + shift), sim.surface.vertices + shift, atol=1e-12)
+    spread = c.spread(np.tile(shift, (sim.surface.n_vertices, 1)))
+    np.testing.assert_allclose(spread, np.tile(shift, (len(sim.points), 1)), atol=1e-12)
+    # a rigid translation of the body gives the same control displacement
+    sim.interpolator.warm_start = False
+    res = sim.interpolator.step(c.sample(zero + shift))
+    res0 = sim.interpolator.step(c.sample(zero))
+    np.testing.assert_allclose(res.displacement, res0.displacement, atol=1e-9)
+
+
+# ---------------------------------------------------------------------------------------
+# command line
+# ---------------------------------------------------------------------------------------
+def test_cli_run_scene_file(tmp_path):
+    base = shared_dir(tmp_path, "cli")
+    scene = base / "s.toml"
+    if COMM.rank == 0:
+        scene.write_text(bar(0.5) + "[material]\nE = 1.0e6\n[gravity]\n" + CLAMP)
+    COMM.barrier()
+    out = base / "out"
+    argv = ["run", str(scene), "--out", str(out), "--steps", "3"]
+    try:
+        rc = main([*argv, "-fem_lb_snes_snes_max_it", "40"])
+    finally:  # the CLI leaves its PETSc options in the database, as a program would
+        PETSc.Options().delValue("fem_lb_snes_snes_max_it")
+    assert rc == 0
+    COMM.barrier()
+    with open(out / "steps.csv") as f:
+        assert len(list(csv.DictReader(f))) == 3
+    assert (out / "displacement.bp").is_dir()
+
+
+def test_demo_smoke(tmp_path):
+    out = shared_dir(tmp_path, "demo")
+    assert main(["demo", "--out", str(out), "--steps", "4"]) == 0
+    COMM.barrier()
+    for name in ("bar_eigenfunctions.png", "frames.png", "steps.csv", "summary.json"):
+        assert (out / name).stat().st_size > 0, name
+    assert vtx_frames(out / "displacement.bp") >= 1
+    with open(out / "steps.csv") as f:
+        assert len(list(csv.DictReader(f))) == 4
