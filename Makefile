@@ -31,6 +31,9 @@ test-mpi: $(VENV)/.installed
 
 bench: $(VENV)/.bench
 	$(PY) bench/spectra.py
+	$(PY) bench/rates.py
+	$(PY) bench/interp.py
+	$(PY) bench/step.py
 
 lint: $(VENV)/.installed
 	$(VENV)/bin/ruff check fem_lb forms meshes tests bench

@@ -6,10 +6,12 @@ Run: ``.venv/bin/python bench/rates.py``; writes the ``rates`` section of BENCHM
 import os
 import time
 
+# isort: off
+import fem_lb  # noqa: F401  (first: dolfinx_solver, one BLAS thread)
 import numpy as np
 import scipy.linalg
 
-import fem_lb  # noqa: F401  (dolfinx_solver first)
+# isort: on
 from fem_lb.benchmarks import machine, write_section
 from fem_lb.mesh import from_meshio
 from fem_lb.meshes import hard, primitives

@@ -2,10 +2,12 @@
 
 import gc
 
+# isort: off
+import fem_lb  # noqa: F401  (first: dolfinx_solver, BLAS threads, PETSc argv)
 import pytest
-
-import fem_lb  # noqa: F401  (imports dolfinx_solver before mpi4py/petsc4py)
 from mpi4py import MPI
+
+# isort: on
 
 
 @pytest.fixture(autouse=True)

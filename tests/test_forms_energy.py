@@ -19,6 +19,7 @@ import fem_lb  # noqa: F401  (imports dolfinx_solver before dolfinx)
 # isort: split
 from dolfinx import fem, la
 from dolfinx import mesh as dmesh
+
 from fem_lb.forms import contact, control, elasticity, inertia
 
 COMM = MPI.COMM_WORLD
@@ -721,7 +722,9 @@ def test_summed_default_energies_match_separate_assembly(V, lame, bottom_top_tag
 # ---------------------------------------------------------------------------------------
 # stand-alone compilation of each form file
 # ---------------------------------------------------------------------------------------
-@pytest.mark.parametrize("name", ["laplace_beltrami", "elasticity", "control", "inertia", "contact"])
+@pytest.mark.parametrize(
+    "name", ["laplace_beltrami", "elasticity", "control", "inertia", "contact"]
+)
 def test_ffcx_standalone(name):
     result = None
     if COMM.rank == 0:
