@@ -254,6 +254,11 @@ class ExampleInterpolator:
         jacobian_dtype: Precision of the Jacobian in :math:`J^TJ` (``float32`` default).
         align_tol: The alignment stops when the Newton step is below this angle (radians).
         align_max_iter: Iteration bound of the alignment.
+        shell: ``(rows, triangles)``: the surface that carries the target energy is the basis
+            vertices ``rows`` with ``triangles`` in ``rows`` numbering (a volumetric basis,
+            :class:`~fem_lb.shape_space.VolumeBasis`: its boundary, positions
+            :math:`x_{rest}[rows] + (f/\lambda)[rows](t - c_{rest})`). Default: all the
+            basis vertices with ``basis.surface.corner_triangles``.
 
     Raises:
         ValueError: No examples, examples of the wrong shape, an empty set name.
@@ -285,6 +290,7 @@ class ExampleInterpolator:
         jacobian_dtype: type = np.float32,
         align_tol: float = 1e-7,
         align_max_iter: int = 30,
+        shell: tuple[ArrayLike, ArrayLike] | None = None,
     ) -> None:
         self.basis = basis
         self.m = basis.m
@@ -305,7 +311,12 @@ class ExampleInterpolator:
             "max_iter": max_iter,
             "jacobian_dtype": jacobian_dtype,
         }
-        self._tri = basis.surface.corner_triangles
+        if shell is None:
+            self._rows = None
+            self._tri = basis.surface.corner_triangles
+        else:
+            self._rows = np.asarray(shell[0], dtype=np.int64)
+            self._tri = np.asarray(shell[1], dtype=np.int64)
         lam, phi = basis.eigenvalues, basis.eigenvectors
         self._project = np.ascontiguousarray(lam[:, None] * (basis.mass.T @ phi).T)  # (m, n)
         self._ones_mass = np.asarray(basis.mass.sum(axis=0)).ravel()
@@ -366,11 +377,12 @@ class ExampleInterpolator:
         solver = None
         if not self._linear:
             b = self.basis
+            rows = slice(None) if self._rows is None else self._rows
             solver = TargetSolver(
-                b.x_rest,
+                b.x_rest[rows],
                 self._tri,
                 b.eigenvalues,
-                b.eigenvectors,
+                b.eigenvectors[rows],
                 b.rest_coefficients,
                 ex,
                 **self._solver_kw,

@@ -67,7 +67,13 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike
 
-from fem_lb.mesh import MeshError, SurfaceMesh, from_arrays, triangle_areas
+from fem_lb.mesh import (
+    MeshError,
+    SurfaceMesh,
+    boundary_of_tetrahedra,
+    from_arrays,
+    triangle_areas,
+)
 from fem_lb.spectra import Spectrum, clusters_of
 
 __all__ = [
@@ -76,6 +82,8 @@ __all__ = [
     "MaskedRegion",
     "RigidAlignment",
     "ShapeBasis",
+    "VolumeBasis",
+    "VolumeMesh",
     "align_to_examples",
     "as_spectrum",
     "check_positions",
@@ -86,6 +94,7 @@ __all__ = [
     "replace_eigenpairs",
     "rigid_weights",
     "rotate_back",
+    "tet_mass",
     "vertex_mass",
 ]
 
@@ -857,3 +866,95 @@ def replace_eigenpairs(spectrum: Spectrum, eigenvalues: np.ndarray, eigenvectors
         eigenvalues, eigenvectors, lumped=bool(getattr(spectrum, "lumped", False)),
         clusters=clusters,
     )  # fmt: skip
+
+
+# --------------------------------------------------------------------------- volumetric
+def tet_mass(points: ArrayLike, tets: ArrayLike, *, lumped: bool = False) -> sp.csr_matrix:
+    r"""The P1 mass matrix of a tetrahedral mesh (the s-inner product over the volume).
+
+    Consistent: :math:`M_{ij} = \sum_{T \ni i,j} |T|\,(1 + \delta_{ij})/20`; lumped: its row
+    sums :math:`\sum_{T \ni i}|T|/4` on the diagonal.
+    """
+    x = np.asarray(points, dtype=np.float64)
+    t = np.asarray(tets, dtype=np.int64)
+    n = x.shape[0]
+    p = x[t]
+    e = p[:, 1:] - p[:, :1]
+    vol = np.abs(np.einsum("ij,ij->i", np.cross(e[:, 0], e[:, 1]), e[:, 2])) / 6.0
+    if lumped:
+        return sp.diags(np.bincount(t.ravel(), weights=np.repeat(vol / 4.0, 4), minlength=n),
+                        format="csr")  # fmt: skip
+    rows = np.repeat(t, 4, axis=1).ravel()
+    cols = np.tile(t, (1, 4)).ravel()
+    local = (np.ones((4, 4)) + np.eye(4)).ravel() / 20.0
+    vals = (vol[:, None] * local[None, :]).ravel()
+    return sp.coo_matrix((vals, (rows, cols)), shape=(n, n)).tocsr()
+
+
+@dataclass
+class VolumeMesh:
+    """A tetrahedral mesh standing where :class:`ShapeBasis` keeps its surface.
+
+    Attributes:
+        vertices: ``(N, 3)`` rest positions.
+        tets: ``(C, 4)`` tetrahedra.
+        name: Used in messages.
+        boundary_rows: Volume vertex of each boundary vertex, ``(n_b,)``.
+        boundary_triangles: Boundary triangles in boundary numbering, ``(T, 3)``.
+    """
+
+    vertices: np.ndarray
+    tets: np.ndarray
+    name: str = "<tetra>"
+    boundary_rows: np.ndarray | None = None
+    boundary_triangles: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.boundary_rows is None or self.boundary_triangles is None:
+            b = boundary_of_tetrahedra(self.vertices, self.tets, name=self.name, check=False)
+            self.boundary_rows = np.asarray(b.volume_vertices, dtype=np.int64)
+            self.boundary_triangles = np.asarray(b.corner_triangles, dtype=np.int64)
+
+    @property
+    def n_vertices(self) -> int:
+        """Number of volume vertices."""
+        return int(self.vertices.shape[0])
+
+    @property
+    def corner_triangles(self) -> np.ndarray:
+        """Boundary triangles in volume numbering."""
+        return self.boundary_rows[self.boundary_triangles]
+
+
+class VolumeBasis(ShapeBasis):
+    r"""A :class:`ShapeBasis` of volumetric eigenfunctions (Sec. 5.3, last paragraph).
+
+    The eigenfunctions (:func:`fem_lb.volumetric.volume_eigenpairs`) live at all the tet
+    mesh's vertices and the s-inner product is over the volume (:func:`tet_mass`), so
+    :math:`c = \langle x, \lambda_i f_i\rangle` and the displacement
+    :math:`\sum_i d^i f_i/\lambda_i` is at every volume vertex -- no surface-to-volume
+    transfer. ``surface`` is a :class:`VolumeMesh`; its boundary (``boundary_rows``,
+    ``boundary_triangles``) carries the discrete-shells target energy.
+
+    Args:
+        points: ``(N, 3)`` rest positions of the tet mesh.
+        tets: ``(C, 4)`` tetrahedra.
+        spectrum: Its volume eigenpairs (eigenvectors ``(N, k)``, input order).
+        m: Number of modes used.
+        name: Used in messages.
+        mesh: A prepared :class:`VolumeMesh` (``points``/``tets`` then ignored).
+    """
+
+    def __init__(self, points, tets, spectrum: Spectrum, m: int | None = None, *,
+                 name: str = "<tetra>", mesh: VolumeMesh | None = None) -> None:  # fmt: skip
+        if mesh is None:
+            mesh = VolumeMesh(np.asarray(points, dtype=np.float64),
+                              np.asarray(tets, dtype=np.int64), name)  # fmt: skip
+        lumped = bool(getattr(spectrum, "lumped", False))
+        super().__init__(mesh, spectrum, m, mass=tet_mass(mesh.vertices, mesh.tets, lumped=lumped))
+        self.mass_kind = "lumped" if lumped else "consistent"
+
+    @property
+    def shell(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(rows, triangles)`` of the boundary surface (for the target energy)."""
+        return self.surface.boundary_rows, self.surface.boundary_triangles

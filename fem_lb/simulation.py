@@ -59,8 +59,18 @@ written: the run stops, the files hold the completed steps, the error is re-rais
 bar with ETA goes to standard error on rank 0 when it is a terminal; otherwise only a final
 summary line.
 
+``[shape_space] transfer = "volumetric"`` (Sec. 5.3, last paragraph): the eigenfunctions are
+those of the tet mesh (:func:`fem_lb.volumetric.volume_eigenpairs`,
+:class:`~fem_lb.shape_space.VolumeBasis`: coefficients with the P1 volume mass), the
+discrete-shells target energy lives on the tet boundary (positions
+:math:`X_s + (f/\lambda)[\text{boundary}](t - c_{rest})`), and the control displacement
+:math:`\sum_i d^i f_i/\lambda_i` is evaluated at every volume vertex (no kernel transfer, no
+:class:`SurfaceCoupling`). Examples are tet meshes posed by their ``deform``; the object's
+own mesh uses the object's basis, another mesh needs ``registration = "none"`` (its own
+volume eigenfunctions; the registration works on surfaces).
+
 Not supported yet (refused with one line, or warned about): ``[[regions]]`` (local examples,
-Sec. 7), ``transfer = "volumetric"``, ``[material] damping`` and ``[ground] friction`` (the
+Sec. 7), ``[material] damping`` and ``[ground] friction`` (the
 body has neither; warned and ignored).
 
 :data:`DEMO_SCENE` is the built-in demo of ``fem-lb demo`` (paper Fig. 6, middle: the clamped
@@ -613,8 +623,9 @@ class Simulation:
         progress: Show a progress bar (``None``: when standard error is a terminal).
 
     Raises:
-        ValueError: Parts of a scene this class does not support (local example regions,
-            the volumetric transfer), an example that needs correspondences and has none.
+        ValueError: Parts of a scene this class does not support (local example regions;
+            with the volumetric transfer ``surface_h`` and registered examples on another
+            mesh), an example that needs correspondences and has none.
 
     Attributes:
         scene: The scene.
@@ -654,10 +665,11 @@ class Simulation:
                 f"{scene.path}: [[regions]] (local examples, Sec. 7) are not supported by "
                 "fem_lb.simulation yet"
             )
-        if scene.examples and scene.shape_space.transfer != "kernel":
+        self.volumetric = bool(scene.examples) and scene.shape_space.transfer == "volumetric"
+        if self.volumetric and scene.object.surface_h is not None:
             raise ValueError(
-                f"{scene.path}: [shape_space] transfer = {scene.shape_space.transfer!r} is "
-                "not supported yet; use 'kernel'"
+                f"{scene.path}: [object] surface_h does not apply to transfer = 'volumetric' "
+                "(the eigenfunctions are computed on the tet mesh); remove it"
             )
         self.points, self.tets = object_mesh(scene.object.source)
         self.terms: list[str] = []
@@ -763,6 +775,9 @@ class Simulation:
         from fem_lb.spectra import eigenpairs
 
         sc, ss = self.scene, self.scene.shape_space
+        if self.volumetric:
+            self._build_volume_space()
+            return
         src = sc.object.source
         if sc.object.surface_h is not None:
             kw = dict(src.kwargs(), h=sc.object.surface_h)
@@ -790,6 +805,96 @@ class Simulation:
             {k: [self.examples[i] for i in sets[k]] for k in order},
             rotation_invariant=ss.rotation_invariant,
         )
+
+    def _build_volume_space(self) -> None:
+        """``transfer = "volumetric"``: eigenfunctions of the tet mesh (Sec. 5.3, last
+        paragraph). Coefficients with the volume mass, the target energy on the tet
+        boundary, the displacement at every volume vertex (no kernel transfer)."""
+        from fem_lb.interpolation import ExampleInterpolator
+        from fem_lb.shape_space import VolumeBasis, VolumeMesh
+        from fem_lb.volumetric import volume_eigenpairs
+
+        sc, ss = self.scene, self.scene.shape_space
+        boundary = self.body.surface
+        self.surface = boundary
+        if ss.m >= len(self.points) - 1:
+            raise ValueError(f"{sc.path}: m = {ss.m} needs a tet mesh with more vertices")
+        self.spectrum = volume_eigenpairs(
+            self.points, self.tets, ss.m, comm=self.comm, lumped=ss.lumped,
+            name=f"{sc.name} tet mesh", complete_clusters=True,
+        )  # fmt: skip
+        mesh = VolumeMesh(
+            self.points,
+            self.tets,
+            f"{sc.name} tet mesh",
+            boundary_rows=np.asarray(boundary.volume_vertices, dtype=np.int64),
+            boundary_triangles=np.asarray(boundary.corner_triangles, dtype=np.int64),
+        )
+        self.basis = VolumeBasis(None, None, self.spectrum, ss.m, mesh=mesh)
+        for i, ex in enumerate(sc.examples):
+            example, reg = self._volume_example(i, ex)
+            self.examples.append(example)
+            self.registrations.append(reg)
+        sets = sc.example_sets
+        order = [sc.initial_set] + [k for k in sets if k != sc.initial_set]
+        self.interpolator = ExampleInterpolator(
+            self.basis,
+            {k: [self.examples[i] for i in sets[k]] for k in order},
+            rotation_invariant=ss.rotation_invariant,
+            shell=self.basis.shell,
+        )
+
+    def _volume_example(self, i: int, ex):
+        """The :class:`Example` of scene example ``i`` for ``transfer = "volumetric"``: a
+        tet mesh (generator built with ``volume=True``, or a ``.msh``/``.vtu`` file) posed by
+        its ``deform`` and projected on volumetric eigenfunctions. The object's own tet mesh
+        uses the object's basis (identity); another mesh needs ``registration = "none"``
+        (its own eigenfunctions, unregistered: the surface registration does not apply to
+        volume eigenfunctions)."""
+        from fem_lb.shape_space import Example, VolumeBasis
+        from fem_lb.volumetric import volume_eigenpairs
+
+        sc, ss = self.scene, self.scene.shape_space
+        where = f"{sc.path}: [examples[{i}]]"
+        name = f"example {i} ({ex.source.describe()})"
+        rest_src = ex.rest if ex.mode == "relative" else ex.source
+        base_pts, base_tets = object_mesh(rest_src)
+        scale = rest_src.deform if _is_scale(rest_src.deform) else None
+        src_pts = base_pts
+        if ex.mode == "relative" and _mesh_key(ex.source) != _mesh_key(rest_src):
+            src_pts, _ = object_mesh(ex.source)
+            if len(src_pts) != len(base_pts):
+                raise ValueError(
+                    f"{where}: a relative example needs the same mesh for the pose and its rest "
+                    f"({len(src_pts)} and {len(base_pts)} vertices)"
+                )
+
+        def posed(pts, deform, source):
+            return pts if deform is None else deform.apply(pts, _length(source))
+
+        pose = posed(src_pts, ex.source.deform, ex.source)
+        rest_pose = posed(base_pts, rest_src.deform, rest_src) if ex.mode == "relative" else None
+        same = (
+            scale is None
+            and base_pts.shape == self.points.shape
+            and np.array_equal(base_tets, self.tets)
+            and np.allclose(base_pts, self.points, rtol=0.0, atol=1e-12 * self.size)
+        )
+        if same:
+            return Example(self.basis, positions=pose, rest=rest_pose, name=name), None
+        if ss.registration != "none":
+            raise ValueError(
+                f"{where}: with transfer = 'volumetric' an example on another tet mesh than "
+                f"the object's cannot be registered (registration = {ss.registration!r} "
+                "works on surface eigenfunctions); use the object's mesh (same generator and "
+                "params) or set [shape_space] registration = 'none'"
+            )
+        basis_pts = posed(base_pts, scale, rest_src)
+        k = min(ss.m + EXAMPLE_EXTRA_MODES, len(basis_pts) - 2)
+        spec = volume_eigenpairs(basis_pts, base_tets, k, comm=self.comm, lumped=ss.lumped,
+                                 name=name, complete_clusters=True)  # fmt: skip
+        basis = VolumeBasis(basis_pts, base_tets, spec, ss.m, name=name)
+        return Example(basis, positions=pose, rest=rest_pose, name=name), None
 
     def _example(self, i: int, ex):
         """The :class:`Example` of scene example ``i`` and its registration (or ``None``)."""
@@ -935,9 +1040,14 @@ class Simulation:
         t_interp, its, set_name, weights = 0.0, 0, "", ()
         if self.interpolator is not None:
             ti = time.perf_counter()
-            res = self.interpolator.step(self.coupling.sample(u))
-            t_interp = time.perf_counter() - ti
-            d = self.coupling.spread(res.displacement)
+            if self.volumetric:  # volume eigenfunctions: the displacement is volumetric
+                res = self.interpolator.step(self.points + u)
+                t_interp = time.perf_counter() - ti
+                d = res.displacement
+            else:
+                res = self.interpolator.step(self.coupling.sample(u))
+                t_interp = time.perf_counter() - ti
+                d = self.coupling.spread(res.displacement)
             self.body.set_target_displacement(u + d)
             its, set_name = res.iterations, res.example_set
             weights = tuple(float(w) for w in res.weights)

@@ -349,3 +349,82 @@ def test_demo_smoke(tmp_path):
     assert vtx_frames(out / "displacement.bp") >= 1
     with open(out / "steps.csv") as f:
         assert len(list(csv.DictReader(f))) == 4
+
+
+# ---------------------------------------------------------------------------------------
+# transfer = "volumetric" (Sec. 5.3, last paragraph: volume eigenfunctions, no transfer)
+# ---------------------------------------------------------------------------------------
+def volumetric_scene(steps: int = 60, angle: float = 90.0) -> str:
+    return (
+        bar(0.5)
+        + '[material]\nmodel = "stable_neo_hookean"\nE = 1.0e6\n'
+        + '[shape_space]\nm = 10\nalpha = 2.0\ntransfer = "volumetric"\n'
+        + twisted_example(0.5, angle)
+        + f"[time]\nh = 0.01\nsteps = {steps}\n"
+        + CLAMP
+    )
+
+
+def test_volumetric_transfer_twists_the_free_end(tmp_path):
+    from fem_lb.shape_space import VolumeBasis, tet_mass
+
+    sim = Simulation(scene_from(volumetric_scene()), COMM, cache_dir=rank_dir(tmp_path))
+    assert sim.volumetric and sim.coupling is None
+    assert isinstance(sim.basis, VolumeBasis)
+    assert sim.basis.eigenvectors.shape == (len(sim.points), 10)
+    np.testing.assert_allclose(  # M-orthonormal in the P1 volume mass
+        sim.basis.eigenvectors.T @ tet_mass(sim.points, sim.tets) @ sim.basis.eigenvectors,
+        np.eye(10), atol=1e-8,
+    )  # fmt: skip
+    assert sim.registrations == [None] and sim.examples[0].basis is sim.basis
+    end = np.flatnonzero(sim.points[:, 0] > 4.0 - 1e-9)
+    for _ in range(sim.scene.time.n_steps):
+        rec = sim.step()
+    angle = twist_angle(sim.points, sim.positions(), end)
+    if COMM.rank == 0:
+        print(f"volumetric transfer: free-end twist {angle:.2f} deg")
+    assert rec.t_interp_ms > 0.0
+    assert 5.0 < angle < 95.0, angle
+    # the opposite example twists the other way
+    neg = Simulation(scene_from(volumetric_scene(20, -90.0)), COMM, cache_dir=rank_dir(tmp_path))
+    for _ in range(20):
+        neg.step()
+    assert twist_angle(neg.points, neg.positions(), end) < -1.0
+
+
+def test_volumetric_fixed_point_and_rest(tmp_path):
+    sim = Simulation(scene_from(volumetric_scene()), COMM, cache_dir=rank_dir(tmp_path))
+    interp = sim.interpolator
+    interp.warm_start = False
+    pose = sim.examples[0].positions
+    res = interp.step(pose)  # current = example: the target is the current shape
+    assert res.weights[0] == pytest.approx(1.0)
+    assert np.abs(res.displacement).max() <= 1e-6 * sim.size
+    assert res.displacement.shape == sim.points.shape  # at every volume vertex
+    # and the rest state of a scene whose example is the rest shape stays at rest
+    rest = Simulation(scene_from(volumetric_scene(3, 0.0)), COMM, cache_dir=rank_dir(tmp_path))
+    for _ in range(3):
+        rest.step()
+    assert np.abs(rest.displacement()).max() <= 1e-8 * rest.size
+
+
+def test_volumetric_refuses_unregistrable_examples(tmp_path):
+    text = volumetric_scene().replace("h = 0.5 }\ndeform", "h = 0.45 }\ndeform")
+    with pytest.raises(ValueError, match="registration = 'none'"):
+        Simulation(scene_from(text), COMM, cache_dir=rank_dir(tmp_path))
+    text = text.replace('transfer = "volumetric"', 'transfer = "volumetric"\nregistration = "none"')
+    sim = Simulation(scene_from(text), COMM, cache_dir=rank_dir(tmp_path))
+    assert sim.examples[0].basis is not sim.basis
+    sim.step()
+
+
+def test_volumetric_parallel_trajectory_matches_serial(tmp_path):
+    scene = scene_from(volumetric_scene(10))
+    par = Simulation(scene, COMM, cache_dir=rank_dir(tmp_path))
+    ser = Simulation(scene, MPI.COMM_SELF, cache_dir=rank_dir(tmp_path))
+    for _ in range(scene.time.n_steps):
+        par.step()
+        ser.step()
+    diff = float(np.abs(par.positions() - ser.positions()).max())
+    assert float(np.abs(ser.displacement()).max()) > 1e-3
+    assert diff <= 1e-6 * par.size, diff
