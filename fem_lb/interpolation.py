@@ -80,7 +80,13 @@ from fem_lb.shape_space import Example, ShapeBasis, check_positions, example_mat
 from fem_lb.target import TargetSolver
 from fem_lb.weights import ExampleWeights
 
-__all__ = ["DEFAULT_SET", "ExampleInterpolator", "InterpResult"]
+__all__ = [
+    "DEFAULT_SET",
+    "ExampleInterpolator",
+    "InterpResult",
+    "RegionalInterpolator",
+    "RegionalResult",
+]
 
 #: name of the example set given as a plain array or list
 DEFAULT_SET = "default"
@@ -615,3 +621,180 @@ class ExampleInterpolator:
             if float(np.sqrt(omega @ omega)) <= tol:
                 return rot, it
         return rot, self.align_max_iter
+
+
+# --------------------------------------------------------------------------- local regions
+@dataclass(frozen=True)
+class RegionalResult:
+    """Result of :meth:`RegionalInterpolator.step`.
+
+    Attributes:
+        displacement: ``(n, 3)`` on the whole surface: every region's displacement
+            scattered back (zero outside all regions, averaged where regions overlap).
+        results: ``name -> InterpResult`` of every region (its ``displacement`` lives on
+            the region's submesh vertices).
+        seconds: Wall time of the whole step.
+    """
+
+    displacement: np.ndarray
+    results: dict[str, InterpResult]
+    seconds: float
+
+    @property
+    def region_weights(self) -> dict[str, np.ndarray]:
+        """``name -> (k_r,)`` weights of every region."""
+        return {k: r.weights for k, r in self.results.items()}
+
+    @property
+    def weights(self) -> np.ndarray:
+        """All regions' weights, concatenated in region order."""
+        return np.concatenate([r.weights for r in self.results.values()])
+
+    @property
+    def iterations(self) -> int:
+        """Target-solve iterations, summed over the regions."""
+        return int(sum(r.iterations for r in self.results.values()))
+
+    @property
+    def converged(self) -> bool:
+        """Whether every region's target solve converged."""
+        return all(r.converged for r in self.results.values())
+
+    @property
+    def example_set(self) -> str:
+        """``region:set`` of every region, ``;``-separated."""
+        return ";".join(f"{k}:{r.example_set}" for k, r in self.results.items())
+
+
+class RegionalInterpolator:
+    r"""Local examples (paper Section 7): separate weights and targets per region.
+
+    Every region is a :class:`~fem_lb.shape_space.LocalRegion` (local-support
+    eigenfunctions on the region's submesh) with its own examples; each region gets its own
+    :class:`ExampleInterpolator` on the region's submesh basis, so weights (Eq. 7), targets
+    (Eq. 6, the discrete-shells energy of the submesh) and the displacement (Section 5.3)
+    are those of the region alone. :meth:`step` projects the region's part of the current
+    surface, and scatters every region's displacement back to the whole surface: zero
+    outside all regions, the mean of the regions' displacements where regions overlap.
+
+    Regions projected on the object's *global* eigenfunctions
+    (:class:`~fem_lb.shape_space.MaskedRegion`, Section 7 first paragraph) are refused: the
+    example interpolator's projection, target energy and reconstruction would all need the
+    mask (its target energy lives on the whole surface).
+
+    Args:
+        regions: ``name -> LocalRegion`` (all on the same surface), or a sequence of
+            ``(name, LocalRegion)``.
+        examples: ``name -> examples`` of every region. An example is one of: a ``(m_r, 3)``
+            coefficient matrix in the region's basis; a ``(k, m_r, 3)`` stack of them; a
+            ``(n, 3)`` array of positions of the *whole* surface (same-mesh example: its
+            region is projected, :meth:`LocalRegion.coefficients`); an
+            :class:`~fem_lb.shape_space.Example` whose basis is registered to the region's
+            submesh basis (e.g. the counterpart region's local basis on another mesh).
+        **kwargs: Passed to every region's :class:`ExampleInterpolator`
+            (``rotation_invariant``, ``linear``, ``tol``, ...).
+
+    Raises:
+        TypeError: A region that is not a :class:`~fem_lb.shape_space.LocalRegion`.
+        ValueError: No regions, regions on different surfaces, a region without examples
+            or with examples of the wrong shape.
+    """
+
+    def __init__(
+        self,
+        regions: Mapping[str, Any] | Sequence[tuple[str, Any]],
+        examples: Mapping[str, Any],
+        **kwargs: Any,
+    ) -> None:
+        from fem_lb.shape_space import LocalRegion, MaskedRegion
+
+        items = list(regions.items() if isinstance(regions, Mapping) else regions)
+        if not items:
+            raise ValueError("RegionalInterpolator needs at least one region")
+        self.regions: dict[str, LocalRegion] = {}
+        self.interpolators: dict[str, ExampleInterpolator] = {}
+        n = None
+        for name, region in items:
+            if isinstance(region, MaskedRegion):
+                raise TypeError(
+                    f"region {name!r}: masked regions on the global eigenfunctions "
+                    "(MaskedRegion) are not supported by RegionalInterpolator; use a "
+                    "LocalRegion (local_eigenfunctions = true)"
+                )
+            if not isinstance(region, LocalRegion):
+                raise TypeError(f"region {name!r}: expected a LocalRegion, got {type(region)}")
+            if name in self.regions:
+                raise ValueError(f"region name {name!r} is used twice")
+            nv = region.surface.n_vertices
+            if n is not None and nv != n:
+                raise ValueError(f"region {name!r}: its surface has {nv} vertices, the others' {n}")
+            n = nv
+            if name not in examples:
+                raise ValueError(f"region {name!r} has no examples")
+            self.regions[name] = region
+            ex = self._region_examples(name, region, examples[name])
+            self.interpolators[name] = ExampleInterpolator(region.basis, ex, **kwargs)
+        self.n_vertices = int(n)
+        count = np.zeros(self.n_vertices)
+        for region in self.regions.values():
+            count[region.vertex_map] += 1.0
+        self.mask = count > 0
+        self._inv_count = np.where(self.mask, 1.0 / np.maximum(count, 1.0), 0.0)
+
+    @staticmethod
+    def _region_examples(name: str, region: Any, examples: Any) -> Any:
+        m, n = region.m, region.surface.n_vertices
+        if isinstance(examples, np.ndarray) and examples.ndim == 3 and examples.shape[1:] == (m, 3):
+            return examples
+        if isinstance(examples, Example) or (
+            isinstance(examples, np.ndarray) and examples.ndim == 2
+        ):
+            examples = [examples]
+        out: list[Any] = []
+        for i, ex in enumerate(examples):
+            if isinstance(ex, Example):
+                out.append(ex)
+                continue
+            a = np.asarray(ex, dtype=np.float64)
+            if a.shape == (n, 3):
+                out.append(region.coefficients(a))
+            elif a.shape == (m, 3):
+                out.append(a)
+            else:
+                raise ValueError(
+                    f"region {name!r}: example {i} has shape {a.shape}; expected whole-surface "
+                    f"positions ({n}, 3) or region coefficients ({m}, 3)"
+                )
+        if not out:
+            raise ValueError(f"region {name!r}: no examples given")
+        return out
+
+    @property
+    def names(self) -> list[str]:
+        """Region names, in order."""
+        return list(self.regions)
+
+    def reset(self) -> None:
+        """Forget every region's warm-start state."""
+        for it in self.interpolators.values():
+            it.reset()
+
+    def step(self, x_surface: ArrayLike) -> RegionalResult:
+        """One time step of every region.
+
+        Args:
+            x_surface: ``(n, 3)`` current positions of the whole surface.
+
+        Returns:
+            The :class:`RegionalResult`.
+        """
+        t0 = time.perf_counter()
+        x = check_positions(x_surface, self.n_vertices, name="regions: current positions")
+        disp = np.zeros((self.n_vertices, 3))
+        results: dict[str, InterpResult] = {}
+        for name, region in self.regions.items():
+            res = self.interpolators[name].step(x[region.vertex_map])
+            disp[region.vertex_map] += res.displacement
+            results[name] = res
+        disp *= self._inv_count[:, None]
+        return RegionalResult(disp, results, time.perf_counter() - t0)

@@ -69,8 +69,17 @@ discrete-shells target energy lives on the tet boundary (positions
 own mesh uses the object's basis, another mesh needs ``registration = "none"`` (its own
 volume eigenfunctions; the registration works on surfaces).
 
-Not supported yet (refused with one line, or warned about): ``[[regions]]`` (local examples,
-Sec. 7), ``[material] damping`` and ``[ground] friction`` (the
+Local examples (``[[regions]]``, Sec. 7): every region is a
+:class:`~fem_lb.shape_space.LocalRegion` of the eigen-surface (the eigenpairs of its
+submesh) with its own examples, interpolated separately
+(:class:`~fem_lb.interpolation.RegionalInterpolator`: weights and target per region); the
+surface displacement is every region's, scattered back (zero outside all regions, averaged
+where they overlap), then transferred as above. The global example manifold is not used.
+
+Not supported yet (refused with one line, or warned about): ``[[regions]]`` with
+``local_eigenfunctions = false`` (masked regions on the global eigenfunctions), with
+examples on another mesh than the object's eigen-surface, with ``[[triggers]]`` or with
+``transfer = "volumetric"``; ``[material] damping`` and ``[ground] friction`` (the
 body has neither; warned and ignored).
 
 :data:`DEMO_SCENE` is the built-in demo of ``fem-lb demo`` (paper Fig. 6, middle: the clamped
@@ -623,7 +632,8 @@ class Simulation:
         progress: Show a progress bar (``None``: when standard error is a terminal).
 
     Raises:
-        ValueError: Parts of a scene this class does not support (local example regions;
+        ValueError: Parts of a scene this class does not support (local example regions
+            without local eigenfunctions, with triggers or with examples on other meshes;
             with the volumetric transfer ``surface_h`` and registered examples on another
             mesh), an example that needs correspondences and has none.
 
@@ -637,7 +647,9 @@ class Simulation:
         examples: The :class:`~fem_lb.shape_space.Example` of every scene example.
         registrations: The :class:`~fem_lb.registration.Registration` of every example
             (``None`` where none was run).
-        interpolator: The :class:`~fem_lb.interpolation.ExampleInterpolator` (``None``
+        regions: ``name -> LocalRegion`` of the scene's ``[[regions]]`` (empty without).
+        interpolator: The :class:`~fem_lb.interpolation.ExampleInterpolator` (a
+            :class:`~fem_lb.interpolation.RegionalInterpolator` with ``[[regions]]``; ``None``
             without examples).
         terms: What was added to the body, in order.
         records: :class:`StepRecord` of every step taken.
@@ -660,12 +672,9 @@ class Simulation:
         self.comm = comm or MPI.COMM_WORLD
         self.progress = progress
         self._cache_dir = cache_dir
-        if scene.regions:
-            raise ValueError(
-                f"{scene.path}: [[regions]] (local examples, Sec. 7) are not supported by "
-                "fem_lb.simulation yet"
-            )
         self.volumetric = bool(scene.examples) and scene.shape_space.transfer == "volumetric"
+        if scene.regions:
+            self._check_regions()
         if self.volumetric and scene.object.surface_h is not None:
             raise ValueError(
                 f"{scene.path}: [object] surface_h does not apply to transfer = 'volumetric' "
@@ -680,6 +689,7 @@ class Simulation:
             self.tets.ravel(), weights=np.repeat(vol / 4.0, 4), minlength=len(self.points)
         )
         self.coupling = self.surface = self.basis = self.interpolator = None
+        self.regions: dict = {}
         self.examples: list = []
         self.registrations: list = []
         if scene.examples:
@@ -794,6 +804,9 @@ class Simulation:
             surface, ss.m, comm=self.comm, lumped=ss.lumped, complete_clusters=True
         )
         self.basis = ShapeBasis(surface, self.spectrum, ss.m)
+        if sc.regions:
+            self._build_regions()
+            return
         for i, ex in enumerate(sc.examples):
             example, reg = self._example(i, ex)
             self.examples.append(example)
@@ -805,6 +818,110 @@ class Simulation:
             {k: [self.examples[i] for i in sets[k]] for k in order},
             rotation_invariant=ss.rotation_invariant,
         )
+
+    # ------------------------------------------------------------------ local regions
+    def _check_regions(self) -> None:
+        """Refuse (one line) what the local regions (Sec. 7) do not support."""
+        sc = self.scene
+        if self.volumetric:
+            raise ValueError(
+                f"{sc.path}: [[regions]] (local examples, Sec. 7) need transfer = 'kernel' "
+                "(the local eigenfunctions live on the surface)"
+            )
+        if sc.triggers:
+            raise ValueError(
+                f"{sc.path}: [[triggers]] do not apply to [[regions]] (every region has its "
+                "own fixed examples); remove one of them"
+            )
+        for r in sc.regions:
+            if not r.local_eigenfunctions:
+                raise ValueError(
+                    f"{sc.path}: region {r.name!r}: regions on the object's global "
+                    "eigenfunctions (masked, Sec. 7 first paragraph) are not supported yet; "
+                    "set local_eigenfunctions = true"
+                )
+
+    def _build_regions(self) -> None:
+        """Local examples (Sec. 7): every ``[[regions]]`` entry is a
+        :class:`~fem_lb.shape_space.LocalRegion` of the eigen-surface (eigenpairs of its
+        submesh) with its own examples, interpolated separately
+        (:class:`~fem_lb.interpolation.RegionalInterpolator`). Examples must be on the
+        object's eigen-surface mesh (same generator and params, no scale): their region is
+        projected on the region's local eigenfunctions (no registration)."""
+        from fem_lb.interpolation import RegionalInterpolator
+        from fem_lb.shape_space import LocalRegion
+
+        sc, ss = self.scene, self.scene.shape_space
+        obj = self.surface
+        poses = [self._same_mesh_pose(i, ex) for i, ex in enumerate(sc.examples)]
+        if self.coupling.identity:
+            index_of = np.full(len(self.points), -1, dtype=np.int64)
+            index_of[obj.volume_vertices] = np.arange(obj.n_vertices)
+        else:
+            index_of = None
+        regions, examples = {}, {}
+        for r in sc.regions:
+            where = f"{sc.path}: region {r.name!r}"
+            if r.region.vertices is not None and not self.coupling.identity:
+                raise ValueError(
+                    f"{where}: vertex files need the tet boundary as eigen-surface "
+                    "(no surface_h); use a box"
+                )
+            idx = _region_on(r.region, obj.vertices, index_of, where)
+            region = LocalRegion(obj, idx, ss.m, comm=self.comm, lumped=ss.lumped,
+                                 name=f"{sc.name} region {r.name}")  # fmt: skip
+            if region.basis.n_vertices <= ss.m:
+                raise ValueError(
+                    f"{where}: m = {ss.m} needs a region with more than "
+                    f"{region.basis.n_vertices} vertices"
+                )
+            coeffs = []
+            for i in r.indices:
+                pose, rest = poses[i]
+                c = region.coefficients(pose)
+                if rest is not None:  # relative: the deformation, applied to the object
+                    c = region.rest_coefficients + (c - region.coefficients(rest))
+                coeffs.append(c)
+            regions[r.name] = region
+            examples[r.name] = np.stack(coeffs)
+        self.regions = regions
+        self.interpolator = RegionalInterpolator(
+            regions, examples, rotation_invariant=ss.rotation_invariant
+        )
+
+    def _same_mesh_pose(self, i: int, ex) -> tuple[np.ndarray, np.ndarray | None]:
+        """``(pose, rest pose or None)`` on the eigen-surface's vertices of scene example
+        ``i``, which must be the object's eigen-surface mesh (a region example)."""
+        sc = self.scene
+        where = f"{sc.path}: [examples[{i}]]"
+        name = f"example {i} ({ex.source.describe()})"
+        rest_src = ex.rest if ex.mode == "relative" else ex.source
+        base = _source_surface(rest_src, name)
+        obj = self.surface
+        same = (
+            not _is_scale(rest_src.deform)
+            and base.n_vertices == obj.n_vertices
+            and np.allclose(base.vertices, obj.vertices, rtol=0.0, atol=1e-12 * self.size)
+        )
+        if not same:
+            raise ValueError(
+                f"{where}: examples of [[regions]] must be on the object's eigen-surface mesh "
+                "(same generator and params, no scale); examples on other meshes (registered "
+                "local eigenfunctions) are not supported yet"
+            )
+        src_base = base
+        if ex.mode == "relative" and _mesh_key(ex.source) != _mesh_key(rest_src):
+            src_base = _source_surface(ex.source, name)
+            if src_base.n_vertices != base.n_vertices:
+                raise ValueError(
+                    f"{where}: a relative example needs the same mesh for the pose and its rest "
+                    f"({src_base.n_vertices} and {base.n_vertices} vertices)"
+                )
+        pose = _posed(src_base, ex.source.deform, _length(ex.source), name).vertices
+        rest = None
+        if ex.mode == "relative":
+            rest = _posed(base, rest_src.deform, _length(rest_src), name).vertices
+        return pose, rest
 
     def _build_volume_space(self) -> None:
         """``transfer = "volumetric"``: eigenfunctions of the tet mesh (Sec. 5.3, last

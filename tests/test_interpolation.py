@@ -11,10 +11,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fem_lb.interpolation import DEFAULT_SET, ExampleInterpolator, InterpResult
+from fem_lb.interpolation import (
+    DEFAULT_SET,
+    ExampleInterpolator,
+    InterpResult,
+    RegionalInterpolator,
+    RegionalResult,
+)
 from fem_lb.mesh import MeshError, from_meshio
 from fem_lb.meshes import bars
-from fem_lb.shape_space import Example, ShapeBasis, rigid_weights
+from fem_lb.shape_space import Example, LocalRegion, MaskedRegion, ShapeBasis, rigid_weights
 from fem_lb.spectra import eigenpairs
 
 LENGTH = 4.0
@@ -272,3 +278,122 @@ def test_bad_input(basis, examples):
         ExampleInterpolator(basis, {})
     with pytest.raises(ValueError):
         ExampleInterpolator(basis, [])
+
+
+# ------------------------------------------------------------------ local regions (Sec. 7)
+@pytest.fixture(scope="module")
+def halves(basis):
+    """Two disjoint local regions (x <= 1.5, x >= 2.5) with a gap in between, and one
+    overlapping the right one (1.5 <= x <= 3)."""
+    x = basis.x_rest
+    left = LocalRegion(basis.surface, np.flatnonzero(x[:, 0] <= 1.5 + 1e-9), 14, name="left")
+    right = LocalRegion(basis.surface, np.flatnonzero(x[:, 0] >= 2.5 - 1e-9), 14, name="right")
+    mid = np.flatnonzero((x[:, 0] >= 1.5 - 1e-9) & (x[:, 0] <= 3.0 + 1e-9))
+    middle = LocalRegion(basis.surface, mid, 14, name="middle")
+    return left, right, middle
+
+
+def region_poses(basis):
+    x = basis.x_rest
+    return [pose(x, *p) for p in POSES]
+
+
+def test_regional_fixed_point_per_region(basis, halves):
+    """The current region = example k restricted to it: that region's weight is delta_k, its
+    displacement zero; another region's example j at the same time: delta_j there."""
+    left, right, _ = halves
+    poses = region_poses(basis)
+    x = basis.x_rest
+    scale = float(np.abs(x).max())
+    interp = RegionalInterpolator({"left": left, "right": right},
+                                  {"left": poses, "right": poses})  # fmt: skip
+    k = len(poses)
+    for i in range(k):
+        j = (i + 1) % k
+        y = x.copy()
+        y[left.vertex_map] = poses[i][left.vertex_map]
+        y[right.vertex_map] = poses[j][right.vertex_map]
+        interp.reset()
+        res = interp.step(y)
+        assert isinstance(res, RegionalResult)
+        w = res.region_weights
+        assert np.max(np.abs(w["left"] - np.eye(k)[i])) <= 1e-8, w
+        assert np.max(np.abs(w["right"] - np.eye(k)[j])) <= 1e-8, w
+        # two regions with different current shapes get different weights
+        assert np.abs(w["left"] - w["right"]).max() > 0.5
+        assert res.weights.shape == (2 * k,)
+        assert np.abs(res.displacement).max() <= 1e-8 * scale
+        for name, region in (("left", left), ("right", right)):
+            r = res.results[name]
+            assert r.converged and r.iterations <= 1
+            assert r.displacement.shape == (region.basis.n_vertices, 3)
+
+
+def test_regional_displacement_zero_outside_and_local(basis, halves):
+    """Off the example manifold: nonzero inside the regions, exactly zero outside; each
+    region's displacement is that of its own interpolator on its submesh."""
+    left, right, _ = halves
+    poses = region_poses(basis)
+    x_cur = current(basis, 0.4)
+    interp = RegionalInterpolator(
+        [("left", left), ("right", right)], {"left": poses[:2], "right": poses[1:]}
+    )
+    res = interp.step(x_cur)
+    outside = ~(left.mask | right.mask)
+    assert outside.sum() > 0
+    assert np.all(res.displacement[outside] == 0.0)
+    for name, region in (("left", left), ("right", right)):
+        assert np.abs(res.displacement[region.vertex_map]).max() > 1e-3
+        alone = ExampleInterpolator(region.basis, region_examples(region, poses, name))
+        ref = alone.step(x_cur[region.vertex_map])
+        assert np.allclose(res.displacement[region.vertex_map], ref.displacement,
+                           rtol=0, atol=1e-10)  # fmt: skip
+        assert np.allclose(res.region_weights[name], ref.weights, atol=1e-10)
+    # different examples per region: different weights (and a different number of them)
+    assert res.region_weights["left"].shape == (2,) and res.region_weights["right"].shape == (2,)
+    assert np.abs(res.region_weights["left"] - res.region_weights["right"]).max() > 1e-2
+
+
+def region_examples(region, poses, name):
+    sel = poses[:2] if name == "left" else poses[1:]
+    return np.stack([region.coefficients(p) for p in sel])
+
+
+def test_regional_overlap_is_averaged(basis, halves):
+    _, right, middle = halves
+    poses = region_poses(basis)
+    interp = RegionalInterpolator({"right": right, "middle": middle},
+                                  {"right": poses, "middle": poses[::-1]})  # fmt: skip
+    res = interp.step(current(basis, 0.7))
+    n = basis.n_vertices
+    full = {}
+    for name, region in (("right", right), ("middle", middle)):
+        d = np.zeros((n, 3))
+        d[region.vertex_map] = res.results[name].displacement
+        full[name] = d
+    both = right.mask & middle.mask
+    assert both.sum() > 0
+    assert np.allclose(res.displacement[both], 0.5 * (full["right"] + full["middle"])[both])
+    only = right.mask & ~middle.mask
+    assert np.allclose(res.displacement[only], full["right"][only])
+
+
+def test_regional_bad_input(basis, halves):
+    left, _, _ = halves
+    poses = region_poses(basis)
+    masked = MaskedRegion(basis, left.vertex_map)
+    with pytest.raises(TypeError, match="LocalRegion"):
+        RegionalInterpolator({"a": masked}, {"a": poses})
+    with pytest.raises(ValueError, match="no examples"):
+        RegionalInterpolator({"a": left}, {})
+    with pytest.raises(ValueError, match="at least one region"):
+        RegionalInterpolator({}, {})
+    with pytest.raises(ValueError, match="expected whole-surface"):
+        RegionalInterpolator({"a": left}, {"a": [np.zeros((5, 3))]})
+    # (m, 3) coefficients and Example objects on the region's basis are accepted
+    e = left.coefficients(poses[0])
+    ex = Example(left.basis, positions=poses[1][left.vertex_map])
+    interp = RegionalInterpolator({"a": left}, {"a": [e, ex]})
+    res = interp.step(basis.x_rest.copy())
+    assert res.region_weights["a"].shape == (2,)
+    assert interp.names == ["a"]

@@ -428,3 +428,99 @@ def test_volumetric_parallel_trajectory_matches_serial(tmp_path):
     diff = float(np.abs(par.positions() - ser.positions()).max())
     assert float(np.abs(ser.displacement()).max()) > 1e-3
     assert diff <= 1e-6 * par.size, diff
+
+
+# ---------------------------------------------------------------------------------------
+# local examples: [[regions]] (Sec. 7)
+# ---------------------------------------------------------------------------------------
+def own_mesh_example(deform: str, h: float = 0.35) -> str:
+    return (
+        '[[examples]]\ngenerator = "cuboid_bar"\n'
+        f"params = {{ length = 4.0, width = 1.0, height = 1.0, h = {h} }}\n"
+        f"deform = {deform}\n"
+    )
+
+
+def two_regions_scene(steps: int = 120, local: bool = True) -> str:
+    flag = "true" if local else "false"
+    return (
+        bar(0.35)
+        + '[material]\nmodel = "stable_neo_hookean"\nE = 1.0e6\n'
+        + "[shape_space]\nm = 14\nalpha = 2.0\n"
+        + own_mesh_example('{ type = "twist", angle = 90.0 }')
+        + own_mesh_example('{ type = "bend", angle = 60.0, axis = "y" }')
+        + '[[regions]]\nname = "left"\nbox = [[-0.01, -1.0, -1.0], [2.01, 1.0, 1.0]]\n'
+        + f"examples = [0]\nlocal_eigenfunctions = {flag}\n"
+        + '[[regions]]\nname = "right"\nbox = [[1.99, -1.0, -1.0], [4.01, 1.0, 1.0]]\n'
+        + f"examples = [1]\nlocal_eigenfunctions = {flag}\n"
+        + f"[time]\nh = 0.01\nsteps = {steps}\n"
+        + CLAMP
+    )
+
+
+def section_centroid(x0: np.ndarray, p: np.ndarray, a: float) -> np.ndarray:
+    xs = np.unique(np.round(x0[:, 0], 9))
+    s = xs[np.argmin(np.abs(xs - a))]
+    return p[np.abs(x0[:, 0] - s) < 1e-9].mean(axis=0)
+
+
+def sagitta(x0: np.ndarray, p: np.ndarray, a: float, b: float) -> np.ndarray:
+    """Deviation of the centre line's midpoint (between x = a and b) from the chord."""
+    ca, cm, cb = (section_centroid(x0, p, s) for s in (a, 0.5 * (a + b), b))
+    chord = cb - ca
+    sag = cm - 0.5 * (ca + cb)
+    return sag - chord * (sag @ chord) / (chord @ chord)
+
+
+def test_two_region_bar_follows_each_halfs_example(tmp_path):
+    """Left half guided by a twisted example, right half by a bent one (Fig. 9 idea): the
+    left half twists with the example's sign and does not bend, the right half bends."""
+    sim = Simulation(scene_from(two_regions_scene()), COMM, cache_dir=False)
+    assert set(sim.regions) == {"left", "right"} and sim.basis is not None
+    x0 = sim.points
+    for _ in range(sim.scene.time.n_steps):
+        rec = sim.step()
+    assert rec.weights == (1.0, 1.0) and rec.example_set == "left:default;right:default"
+    p = sim.positions()
+    xs = np.unique(np.round(x0[:, 0], 9))
+    quarter = np.flatnonzero(np.abs(x0[:, 0] - xs[np.argmin(np.abs(xs - 1.0))]) < 1e-9)
+    half = np.flatnonzero(np.abs(x0[:, 0] - xs[np.argmin(np.abs(xs - 2.0))]) < 1e-9)
+    tw_quarter, tw_half = twist_angle(x0, p, quarter), twist_angle(x0, p, half)
+    sag_left, sag_right = sagitta(x0, p, 0.0, 2.0), sagitta(x0, p, 2.0, 4.0)
+    if COMM.rank == 0:
+        print(
+            f"two regions: twist at x=1 {tw_quarter:.1f}, x=2 {tw_half:.1f} deg; sagitta "
+            f"left {np.linalg.norm(sag_left):.3f}, right {np.linalg.norm(sag_right):.3f}"
+        )
+    assert 5.0 < tw_quarter < tw_half < 60.0  # the example's twist: +22.5 and +45 deg
+    # the right half bends (60 deg over the whole bar: sagitta ~0.13 over a half), far more
+    # than the (twist-only) left half
+    assert np.linalg.norm(sag_right) > 0.03
+    assert np.linalg.norm(sag_right) > 2.0 * np.linalg.norm(sag_left)
+    # towards -z of the bend, carried by the twist (a rotation about x of the half)
+    th = np.radians(tw_half)
+    convex = np.array([0.0, -np.sin(th), np.cos(th)])  # R_x(th) e_z: away from the centre
+    assert sag_right @ convex > 0.8 * np.linalg.norm(sag_right)
+    # every rank holds the same trajectory
+    assert COMM.allreduce(float(np.abs(p - COMM.bcast(p)).max()), MPI.MAX) == 0.0
+
+
+def test_regions_refusals():
+    with pytest.raises(ValueError, match="local_eigenfunctions = true"):
+        Simulation(scene_from(two_regions_scene(local=False)), COMM, cache_dir=False)
+    other = two_regions_scene().replace("h = 0.35 }\ndeform", "h = 0.3 }\ndeform")
+    with pytest.raises(ValueError, match="object's eigen-surface mesh"):
+        Simulation(scene_from(other), COMM, cache_dir=False)
+
+
+def test_two_regions_scene_file_runs():
+    from fem_lb.scene import load_scene
+
+    scene = load_scene(Path(__file__).resolve().parents[1] / "scenes" / "bar_two_regions.toml")
+    assert [r.name for r in scene.regions] == ["left", "right"]
+    sim = Simulation(scene, COMM, cache_dir=False)
+    assert sim.terms == ["dirichlet", "control"]
+    for _ in range(3):
+        rec = sim.step()
+    assert rec.t_interp_ms > 0.0 and len(rec.weights) == 2
+    assert np.abs(sim.displacement()).max() > 0.0
