@@ -909,19 +909,7 @@ class Simulation:
                 "(same generator and params, no scale); examples on other meshes (registered "
                 "local eigenfunctions) are not supported yet"
             )
-        src_base = base
-        if ex.mode == "relative" and _mesh_key(ex.source) != _mesh_key(rest_src):
-            src_base = _source_surface(ex.source, name)
-            if src_base.n_vertices != base.n_vertices:
-                raise ValueError(
-                    f"{where}: a relative example needs the same mesh for the pose and its rest "
-                    f"({src_base.n_vertices} and {base.n_vertices} vertices)"
-                )
-        pose = _posed(src_base, ex.source.deform, _length(ex.source), name).vertices
-        rest = None
-        if ex.mode == "relative":
-            rest = _posed(base, rest_src.deform, _length(rest_src), name).vertices
-        return pose, rest
+        return _example_poses(ex, base, rest_src, name, where)
 
     def _build_volume_space(self) -> None:
         """``transfer = "volumetric"``: eigenfunctions of the tet mesh (Sec. 5.3, last
@@ -1030,18 +1018,7 @@ class Simulation:
         # current configuration is projected on its rest eigenfunctions
         scale = rest_src.deform if _is_scale(rest_src.deform) else None
         basis_surface = _posed(base, scale, _length(rest_src), name)
-        src_base = base
-        if ex.mode == "relative" and _mesh_key(ex.source) != _mesh_key(rest_src):
-            src_base = _source_surface(ex.source, name)
-            if src_base.n_vertices != base.n_vertices:
-                raise ValueError(
-                    f"{where}: a relative example needs the same mesh for the pose and its rest "
-                    f"({src_base.n_vertices} and {base.n_vertices} vertices)"
-                )
-        pose = _posed(src_base, ex.source.deform, _length(ex.source), name).vertices
-        rest_pose = None
-        if ex.mode == "relative":
-            rest_pose = _posed(base, rest_src.deform, _length(rest_src), name).vertices
+        pose, rest_pose = _example_poses(ex, base, rest_src, name, where)
 
         # identity: the example's mesh is the object's eigen-surface (no scale in between)
         obj = self.surface
@@ -1438,3 +1415,24 @@ class _Progress:
             sys.stderr.write("\n")
         sys.stderr.write(line + "\n")
         sys.stderr.flush()
+
+
+def _example_poses(ex, base, rest_src, name: str, where: str):
+    """``(pose, rest pose or None)`` vertices of a scene example on its rest mesh ``base``.
+
+    A relative example's pose may come from another description of the same mesh; both must
+    have the same vertices.
+    """
+    src_base = base
+    if ex.mode == "relative" and _mesh_key(ex.source) != _mesh_key(rest_src):
+        src_base = _source_surface(ex.source, name)
+        if src_base.n_vertices != base.n_vertices:
+            raise ValueError(
+                f"{where}: a relative example needs the same mesh for the pose and its rest "
+                f"({src_base.n_vertices} and {base.n_vertices} vertices)"
+            )
+    pose = _posed(src_base, ex.source.deform, _length(ex.source), name).vertices
+    rest = None
+    if ex.mode == "relative":
+        rest = _posed(base, rest_src.deform, _length(rest_src), name).vertices
+    return pose, rest
