@@ -779,7 +779,6 @@ class Simulation:
         return {"cache_dir": self._cache_dir}
 
     def _build_shape_space(self) -> None:
-        from fem_lb.interpolation import ExampleInterpolator
         from fem_lb.mesh import from_meshio
         from fem_lb.shape_space import ShapeBasis
         from fem_lb.spectra import eigenpairs
@@ -807,8 +806,16 @@ class Simulation:
         if sc.regions:
             self._build_regions()
             return
+        self._build_interpolator(self._example)
+
+    def _build_interpolator(self, make_example, shell=None) -> None:
+        """Examples of every scene example (``make_example(i, ex) -> (Example, reg)``) and the
+        interpolator over the scene's example sets (initial set first)."""
+        from fem_lb.interpolation import ExampleInterpolator
+
+        sc = self.scene
         for i, ex in enumerate(sc.examples):
-            example, reg = self._example(i, ex)
+            example, reg = make_example(i, ex)
             self.examples.append(example)
             self.registrations.append(reg)
         sets = sc.example_sets
@@ -816,7 +823,8 @@ class Simulation:
         self.interpolator = ExampleInterpolator(
             self.basis,
             {k: [self.examples[i] for i in sets[k]] for k in order},
-            rotation_invariant=ss.rotation_invariant,
+            rotation_invariant=sc.shape_space.rotation_invariant,
+            shell=shell,
         )
 
     # ------------------------------------------------------------------ local regions
@@ -915,7 +923,6 @@ class Simulation:
         """``transfer = "volumetric"``: eigenfunctions of the tet mesh (Sec. 5.3, last
         paragraph). Coefficients with the volume mass, the target energy on the tet
         boundary, the displacement at every volume vertex (no kernel transfer)."""
-        from fem_lb.interpolation import ExampleInterpolator
         from fem_lb.shape_space import VolumeBasis, VolumeMesh
         from fem_lb.volumetric import volume_eigenpairs
 
@@ -936,18 +943,7 @@ class Simulation:
             boundary_triangles=np.asarray(boundary.corner_triangles, dtype=np.int64),
         )
         self.basis = VolumeBasis(None, None, self.spectrum, ss.m, mesh=mesh)
-        for i, ex in enumerate(sc.examples):
-            example, reg = self._volume_example(i, ex)
-            self.examples.append(example)
-            self.registrations.append(reg)
-        sets = sc.example_sets
-        order = [sc.initial_set] + [k for k in sets if k != sc.initial_set]
-        self.interpolator = ExampleInterpolator(
-            self.basis,
-            {k: [self.examples[i] for i in sets[k]] for k in order},
-            rotation_invariant=ss.rotation_invariant,
-            shell=self.basis.shell,
-        )
+        self._build_interpolator(self._volume_example, shell=self.basis.shell)
 
     def _volume_example(self, i: int, ex):
         """The :class:`Example` of scene example ``i`` for ``transfer = "volumetric"``: a
