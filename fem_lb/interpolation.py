@@ -235,7 +235,8 @@ class ExampleInterpolator:
     r"""Example interpolation of one object, once per time step (module docstring).
 
     Args:
-        basis: The object's :class:`~fem_lb.shape_space.ShapeBasis` (its ``m`` modes).
+        basis: The object's :class:`~fem_lb.shape_space.ShapeBasis` (its ``m`` modes), or a
+            masked region's :class:`~fem_lb.shape_space.MaskedBasis` (with its ``shell``).
         examples: The examples in the object's shape space: a ``(k, m, 3)`` coefficient
             matrix, a list of :class:`~fem_lb.shape_space.Example` (registered to the object)
             or ``(m, 3)`` matrices, or a mapping ``name -> such examples`` for several sets
@@ -324,9 +325,8 @@ class ExampleInterpolator:
             self._rows = np.asarray(shell[0], dtype=np.int64)
             self._tri = np.asarray(shell[1], dtype=np.int64)
         lam, phi = basis.eigenvalues, basis.eigenvectors
-        self._project = np.ascontiguousarray(lam[:, None] * (basis.mass.T @ phi).T)  # (m, n)
-        self._ones_mass = np.asarray(basis.mass.sum(axis=0)).ravel()
-        self._area = float(self._ones_mass.sum())
+        # c = P (x - 1 w^T x): lambda f^T M and the centroid weights (a masked region's own)
+        self._project, self._center = basis.projector()  # (m, n), (n,)
         self._reconstruct = np.ascontiguousarray(phi / lam)  # (n, m)
         self._sets: dict[str, _ExampleSet] = {}
         self._current: str | None = None
@@ -451,7 +451,7 @@ class ExampleInterpolator:
         b = self.basis
         x = check_positions(x_current, b.n_vertices, name=f"{b.name}: current positions")
         # = b.coefficients(x): lambda_i f_i^T M (x - centroid), with lambda f^T M precomputed
-        c = self._project @ (x - (self._ones_mass @ x) / self._area)
+        c = self._project @ (x - self._center @ x)
         st = self._sets[self.current_set]
         warm = self.warm_start
         if self.rotation_invariant:
@@ -632,7 +632,7 @@ class RegionalResult:
         displacement: ``(n, 3)`` on the whole surface: every region's displacement
             scattered back (zero outside all regions, averaged where regions overlap).
         results: ``name -> InterpResult`` of every region (its ``displacement`` lives on
-            the region's submesh vertices).
+            the region's vertices: a local region's submesh, a masked region's vertices).
         seconds: Wall time of the whole step.
     """
 
@@ -669,35 +669,48 @@ class RegionalResult:
 class RegionalInterpolator:
     r"""Local examples (paper Section 7): separate weights and targets per region.
 
-    Every region is a :class:`~fem_lb.shape_space.LocalRegion` (local-support
-    eigenfunctions on the region's submesh) with its own examples; each region gets its own
-    :class:`ExampleInterpolator` on the region's submesh basis, so weights (Eq. 7), targets
-    (Eq. 6, the discrete-shells energy of the submesh) and the displacement (Section 5.3)
-    are those of the region alone. :meth:`step` projects the region's part of the current
-    surface, and scatters every region's displacement back to the whole surface: zero
-    outside all regions, the mean of the regions' displacements where regions overlap.
+    Every region has its own examples and its own :class:`ExampleInterpolator`, so weights
+    (Eq. 7), targets (Eq. 6) and the displacement (Section 5.3) are those of the region
+    alone. Two kinds of regions, mixed freely in one interpolator:
 
-    Regions projected on the object's *global* eigenfunctions
-    (:class:`~fem_lb.shape_space.MaskedRegion`, Section 7 first paragraph) are refused: the
-    example interpolator's projection, target energy and reconstruction would all need the
-    mask (its target energy lives on the whole surface).
+    * :class:`~fem_lb.shape_space.LocalRegion` (Sec. 7, second paragraph): local-support
+      eigenfunctions of the region's submesh; the interpolator works on the submesh basis
+      and its target energy is the discrete-shells energy of the submesh.
+    * :class:`~fem_lb.shape_space.MaskedRegion` (Sec. 7, first paragraph): the region's
+      geometry, zero outside it (centred on the region's centroid), projected onto the
+      object's *global* (registered) eigenfunctions,
+      :math:`c^R = \lambda f^T M \chi_R(x - \bar x^R)`; the interpolator works on the
+      :class:`~fem_lb.shape_space.MaskedBasis` (the global eigenfunctions at the region's
+      vertices). Target energy: the discrete-shells energy (:mod:`fem_lb.target`) of the
+      region's triangles only (all three corners in the region; an open surface, so no
+      volume term), evaluated on the region's Eq. (9) reconstruction
+      :math:`x_R(t) = x_{rest,R} + (f/\lambda)_R(t - c^R_{rest})`. The energy outside the
+      region is left out on purpose: there the masked coefficients carry no geometry (it
+      is zero), and the region's displacement is not applied there either. The
+      displacement :math:`(f/\lambda)_R(t - c^R)` is restricted to the region's vertices.
+
+    :meth:`step` projects each region's part of the current surface and scatters every
+    region's displacement back to the whole surface: zero outside all regions, the mean
+    of the regions' displacements where regions overlap.
 
     Args:
-        regions: ``name -> LocalRegion`` (all on the same surface), or a sequence of
-            ``(name, LocalRegion)``.
+        regions: ``name -> region`` (all on the same surface), or a sequence of
+            ``(name, region)``.
         examples: ``name -> examples`` of every region. An example is one of: a ``(m_r, 3)``
             coefficient matrix in the region's basis; a ``(k, m_r, 3)`` stack of them; a
             ``(n, 3)`` array of positions of the *whole* surface (same-mesh example: its
-            region is projected, :meth:`LocalRegion.coefficients`); an
+            region is projected with the region's ``coefficients``); a
+            :class:`~fem_lb.shape_space.RegionExample` (the counterpart region on another
+            mesh, registered, and that mesh's pose); for a ``LocalRegion``, an
             :class:`~fem_lb.shape_space.Example` whose basis is registered to the region's
-            submesh basis (e.g. the counterpart region's local basis on another mesh).
+            submesh basis.
         **kwargs: Passed to every region's :class:`ExampleInterpolator`
-            (``rotation_invariant``, ``linear``, ``tol``, ...).
+            (``rotation_invariant``, ``linear``, ``tol``, ...; not ``shell``).
 
     Raises:
-        TypeError: A region that is not a :class:`~fem_lb.shape_space.LocalRegion`.
+        TypeError: A region that is neither a ``LocalRegion`` nor a ``MaskedRegion``.
         ValueError: No regions, regions on different surfaces, a region without examples
-            or with examples of the wrong shape.
+            or with examples of the wrong shape or kind, a masked region without triangles.
     """
 
     def __init__(
@@ -711,18 +724,17 @@ class RegionalInterpolator:
         items = list(regions.items() if isinstance(regions, Mapping) else regions)
         if not items:
             raise ValueError("RegionalInterpolator needs at least one region")
-        self.regions: dict[str, LocalRegion] = {}
+        if "shell" in kwargs:
+            raise ValueError("RegionalInterpolator sets every region's shell itself")
+        self.regions: dict[str, LocalRegion | MaskedRegion] = {}
         self.interpolators: dict[str, ExampleInterpolator] = {}
         n = None
         for name, region in items:
-            if isinstance(region, MaskedRegion):
+            if not isinstance(region, LocalRegion | MaskedRegion):
                 raise TypeError(
-                    f"region {name!r}: masked regions on the global eigenfunctions "
-                    "(MaskedRegion) are not supported by RegionalInterpolator; use a "
-                    "LocalRegion (local_eigenfunctions = true)"
+                    f"region {name!r}: expected a LocalRegion or a MaskedRegion, got "
+                    f"{type(region).__name__}"
                 )
-            if not isinstance(region, LocalRegion):
-                raise TypeError(f"region {name!r}: expected a LocalRegion, got {type(region)}")
             if name in self.regions:
                 raise ValueError(f"region name {name!r} is used twice")
             nv = region.surface.n_vertices
@@ -733,7 +745,15 @@ class RegionalInterpolator:
                 raise ValueError(f"region {name!r} has no examples")
             self.regions[name] = region
             ex = self._region_examples(name, region, examples[name])
-            self.interpolators[name] = ExampleInterpolator(region.basis, ex, **kwargs)
+            shell = None
+            if isinstance(region, MaskedRegion):
+                try:
+                    shell = region.shell
+                except Exception as exc:
+                    raise ValueError(f"region {name!r}: {exc}") from None
+            self.interpolators[name] = ExampleInterpolator(
+                region.region_basis, ex, shell=shell, **kwargs
+            )
         self.n_vertices = int(n)
         count = np.zeros(self.n_vertices)
         for region in self.regions.values():
@@ -743,16 +763,27 @@ class RegionalInterpolator:
 
     @staticmethod
     def _region_examples(name: str, region: Any, examples: Any) -> Any:
+        from fem_lb.shape_space import MaskedRegion, RegionExample
+
         m, n = region.m, region.surface.n_vertices
         if isinstance(examples, np.ndarray) and examples.ndim == 3 and examples.shape[1:] == (m, 3):
             return examples
-        if isinstance(examples, Example) or (
+        if isinstance(examples, Example | RegionExample) or (
             isinstance(examples, np.ndarray) and examples.ndim == 2
         ):
             examples = [examples]
         out: list[Any] = []
         for i, ex in enumerate(examples):
+            if isinstance(ex, RegionExample):
+                out.append(ex.coefficients(region))
+                continue
             if isinstance(ex, Example):
+                if isinstance(region, MaskedRegion):
+                    raise ValueError(
+                        f"region {name!r}: example {i} is an Example; a masked region takes "
+                        "whole-surface positions, coefficients or a RegionExample (its "
+                        "counterpart MaskedRegion on the example's registered global basis)"
+                    )
                 out.append(ex)
                 continue
             a = np.asarray(ex, dtype=np.float64)

@@ -79,7 +79,9 @@ from fem_lb.spectra import Spectrum, clusters_of
 __all__ = [
     "Example",
     "LocalRegion",
+    "MaskedBasis",
     "MaskedRegion",
+    "RegionExample",
     "RigidAlignment",
     "ShapeBasis",
     "VolumeBasis",
@@ -392,6 +394,15 @@ class ShapeBasis:
         xc = xs - self.centroid(xs)
         return self.eigenvalues[:, None] * (self.eigenvectors.T @ (self.mass @ xc))
 
+    def projector(self) -> tuple[np.ndarray, np.ndarray]:
+        r"""The linear map of :meth:`coefficients`: ``(P, w)`` with :math:`c = P(x - 1 w^Tx)`.
+
+        :math:`P = \mathrm{diag}(\lambda) f^T M` (``(m, n)``) and :math:`w = M1/1^TM1`
+        (``(n,)``, the centroid's weights).
+        """
+        proj = self.eigenvalues[:, None] * (self.mass.T @ self.eigenvectors).T
+        return np.ascontiguousarray(proj), self._ones_mass / self._total
+
     def displacement(self, d: ArrayLike) -> np.ndarray:
         r"""Displacement :math:`\sum_i d^i f_i/\lambda_i` at the vertices (Section 5.3).
 
@@ -498,7 +509,7 @@ def example_matrix(obj: ShapeBasis, examples: Sequence[Example | ArrayLike]) -> 
         raise ValueError("no examples given: at least one example is required")
     out = []
     for i, ex in enumerate(examples):
-        if isinstance(ex, Example):
+        if isinstance(ex, Example | RegionExample):
             out.append(ex.coefficients(obj))
         else:
             out.append(_check_matrix(ex, obj.m, f"example {i}"))
@@ -659,13 +670,28 @@ class MaskedRegion:
     region depend on where the shape is (an example region at another position would
     look different). ``center=False`` masks the raw coordinates as the paper describes.
     The displacement :math:`\sum_i d^i f_i/\lambda_i` is restricted to the region (zero
-    elsewhere).
+    elsewhere). Both are linear in the region's positions: :math:`c^R(xQ) = c^R(x)Q` for
+    orthogonal :math:`Q`, and (centred) independent of a translation, so the example
+    interpolation's rotation alignment applies unchanged.
+
+    :attr:`region_basis` is the region's view used by
+    :class:`fem_lb.interpolation.RegionalInterpolator` (:class:`MaskedBasis`: the global
+    eigenfunctions at the region's vertices); the region's triangles (all three corners in
+    the region, :attr:`triangles`) carry its target energy.
 
     Args:
-        basis: The object's (or an example's) global basis.
+        basis: The object's (or an example's, registered) global basis.
         vertices: Vertex indices (or a boolean mask) of the region on that mesh.
         center: Subtract the region's centroid before masking.
         name: Used in messages.
+
+    Attributes:
+        basis: The global basis.
+        surface: Its mesh.
+        vertices: ``(n_R,)`` sorted region vertices (also :attr:`vertex_map`).
+        mask: ``(n,)`` boolean indicator of the region.
+        triangles: ``(T_R, 3)`` the triangles with all corners in the region, in region
+            numbering (indices into :attr:`vertices`); may be empty.
     """
 
     def __init__(
@@ -679,7 +705,14 @@ class MaskedRegion:
         self.center = center
         self._chi_mass = basis.mass @ self.mask.astype(np.float64)  # M chi
         self._weight = float(self._chi_mass[self.mask].sum())
+        if not self._weight > 0:
+            raise MeshError(f"{self.name}: the region has zero area (no triangle touches it)")
+        tri = np.asarray(basis.surface.corner_triangles, dtype=np.int64)
+        local = np.full(basis.n_vertices, -1, dtype=np.int64)
+        local[self.vertices] = np.arange(self.vertices.size)
+        self.triangles = local[tri[self.mask[tri].all(axis=1)]]
         self._rest: np.ndarray | None = None
+        self._region_basis: MaskedBasis | None = None
 
     @property
     def m(self) -> int:
@@ -687,11 +720,58 @@ class MaskedRegion:
         return self.basis.m
 
     @property
+    def surface(self) -> Any:
+        """The global basis' mesh."""
+        return self.basis.surface
+
+    @property
+    def vertex_map(self) -> np.ndarray:
+        """The region's vertices on the whole mesh (as :attr:`LocalRegion.vertex_map`)."""
+        return self.vertices
+
+    @property
+    def shell(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(rows, triangles)`` of the target energy in :attr:`region_basis` numbering.
+
+        ``rows``: the region vertices that belong to a region triangle; ``triangles`` in
+        ``rows`` numbering (the ``shell`` argument of
+        :class:`fem_lb.interpolation.ExampleInterpolator`).
+
+        Raises:
+            MeshError: No triangle lies entirely in the region.
+        """
+        if self.triangles.size == 0:
+            raise MeshError(f"{self.name}: no triangle has all three vertices in the region")
+        rows = np.unique(self.triangles)
+        local = np.full(self.vertices.size, -1, dtype=np.int64)
+        local[rows] = np.arange(rows.size)
+        return rows, local[self.triangles]
+
+    @property
     def rest_coefficients(self) -> np.ndarray:
         """Coefficients of the region of the rest configuration, ``(m, 3)``."""
         if self._rest is None:
             self._rest = self.coefficients()
         return self._rest
+
+    @property
+    def region_basis(self) -> MaskedBasis:
+        """The region's view of the global basis (:class:`MaskedBasis`)."""
+        if self._region_basis is None:
+            self._region_basis = MaskedBasis(self)
+        return self._region_basis
+
+    def projector(self) -> tuple[np.ndarray, np.ndarray]:
+        r"""``(P, w)`` with :math:`c^R = P(x_R - 1 w^T x_R)` for the region's positions
+        :math:`x_R`: :math:`P = \mathrm{diag}(\lambda)\,((Mf)_R)^T` (``(m, n_R)``) and
+        :math:`w = (M\chi_R)_R/\chi_R^TM1` (zero without centring)."""
+        b = self.basis
+        proj = b.eigenvalues[:, None] * (b.mass @ b.eigenvectors)[self.vertices].T
+        if self.center:
+            w = self._chi_mass[self.vertices] / self._weight
+        else:
+            w = np.zeros(self.vertices.size)
+        return np.ascontiguousarray(proj), w
 
     def coefficients(self, x: ArrayLike | None = None) -> np.ndarray:
         """The region's coefficients, ``(m, 3)``; ``x`` is the whole mesh's ``(n, 3)``."""
@@ -712,6 +792,57 @@ class MaskedRegion:
         """Eq. (9) for the region: rest positions plus the region's displacement."""
         ee = _check_matrix(e, self.m, "example coefficients")
         return self.basis.x_rest + self.displacement(ee - self.rest_coefficients)
+
+
+class MaskedBasis:
+    r"""The global eigenfunctions seen from a :class:`MaskedRegion` (its vertices only).
+
+    Duck-types the parts of :class:`ShapeBasis` that
+    :class:`fem_lb.interpolation.ExampleInterpolator` and :func:`example_matrix` use:
+    positions are the region's ``(n_R, 3)``; :meth:`coefficients` is the masked projection
+    (:meth:`MaskedRegion.projector`); :meth:`displacement` is
+    :math:`\sum_i d^i f_i/\lambda_i` at the region's vertices; Eq. (9) on the region is
+    :math:`x_R(t) = x_{rest,R} + (f/\lambda)_R(t - c^R_{rest})`.
+
+    Args:
+        region: The masked region.
+    """
+
+    def __init__(self, region: MaskedRegion) -> None:
+        b = region.basis
+        self.region = region
+        self.name = region.name
+        self.m = b.m
+        self.eigenvalues = b.eigenvalues
+        self.eigenvectors = np.ascontiguousarray(b.eigenvectors[region.vertices])
+        self.x_rest = b.x_rest[region.vertices]
+        self._proj, self._w = region.projector()
+
+    @property
+    def n_vertices(self) -> int:
+        """Number of region vertices."""
+        return int(self.x_rest.shape[0])
+
+    @property
+    def rest_coefficients(self) -> np.ndarray:
+        """:math:`c^R_{rest}`, ``(m, 3)``."""
+        return self.region.rest_coefficients
+
+    def projector(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(P, w)`` of :meth:`MaskedRegion.projector`."""
+        return self._proj, self._w
+
+    def coefficients(self, x: ArrayLike | None = None, *, name: str | None = None) -> np.ndarray:
+        """The region's coefficients of its ``(n_R, 3)`` positions (default: rest)."""
+        if x is None:
+            return self.rest_coefficients
+        xs = check_positions(x, self.n_vertices, name=name or f"{self.name}: positions")
+        return self._proj @ (xs - self._w @ xs)
+
+    def displacement(self, d: ArrayLike) -> np.ndarray:
+        r"""``(n_R, 3)`` displacement :math:`\sum_i d^i f_i/\lambda_i` at the region."""
+        dd = _check_matrix(d, self.m, "displacement coefficients")
+        return (self.eigenvectors / self.eigenvalues) @ dd
 
 
 def region_submesh(
@@ -807,6 +938,11 @@ class LocalRegion:
         return self.basis.m
 
     @property
+    def region_basis(self) -> ShapeBasis:
+        """The basis the region is interpolated in: the submesh's (:attr:`basis`)."""
+        return self.basis
+
+    @property
     def rest_coefficients(self) -> np.ndarray:
         """Coefficients of the region of the rest configuration, ``(m, 3)``."""
         return self.basis.rest_coefficients
@@ -849,6 +985,56 @@ class LocalRegion:
         """Eq. (9) for the region: rest positions plus the region's displacement."""
         ee = _check_matrix(e, self.m, "example coefficients")
         return self.surface.vertices + self.displacement(ee - self.rest_coefficients)
+
+
+@dataclass
+class RegionExample:
+    r"""An example of a local region given on its own mesh (Section 7).
+
+    The example's counterpart region (a :class:`MaskedRegion` on the example's global
+    basis registered to the object's, or a :class:`LocalRegion` of the example mesh whose
+    submesh spectrum is registered to the object region's, e.g. with
+    :func:`fem_lb.registration.register_region`) projects the example's whole-mesh pose.
+    Absolute: :math:`e = c^R_{ex}(\text{positions})`; relative (``rest`` given):
+    :math:`e = c^R_{rest,obj} + c^R_{ex}(\text{positions}) - c^R_{ex}(\text{rest})`.
+
+    Attributes:
+        region: The counterpart region on the example mesh (mode :math:`i` of its basis
+            corresponds to mode :math:`i` of the object region's).
+        positions: ``(n_ex, 3)`` pose of the whole example mesh (default its rest vertices).
+        rest: ``(n_ex, 3)`` rest pose of a relative example (``None``: absolute).
+        name: Used in messages.
+    """
+
+    region: MaskedRegion | LocalRegion
+    positions: ArrayLike | None = None
+    rest: ArrayLike | None = None
+    name: str = ""
+
+    def coefficients(self, obj: MaskedRegion | LocalRegion | Any) -> np.ndarray:
+        """This example's point in the object region's shape space, ``(obj.m, 3)``.
+
+        Raises:
+            ValueError: The example region has fewer modes than the object region's, or
+                the two regions are of different kinds.
+        """
+        label = f"region example {self.name or self.region.name!r}"
+        if self.region.m < obj.m:
+            raise ValueError(
+                f"{label}: its region basis has {self.region.m} modes, the object region "
+                f"uses m = {obj.m}"
+            )
+        kind = getattr(obj, "region", obj)  # a MaskedBasis stands for its region
+        if isinstance(kind, MaskedRegion | LocalRegion) and type(kind) is not type(self.region):
+            raise ValueError(
+                f"{label}: a {type(self.region).__name__} example for a "
+                f"{type(kind).__name__} object region"
+            )
+        e_def = self.region.coefficients(self.positions)[: obj.m]
+        if self.rest is None:
+            return e_def
+        e_rest = self.region.coefficients(self.rest)[: obj.m]
+        return obj.rest_coefficients + (e_def - e_rest)
 
 
 def replace_eigenpairs(spectrum: Spectrum, eigenvalues: np.ndarray, eigenvectors: np.ndarray,
