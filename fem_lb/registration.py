@@ -5,11 +5,14 @@ The example's eigenfunctions :math:`\Phi_{ex}` (``n_ex x p``) are replaced by
 orthogonal group for :math:`p = m`, the Stiefel manifold when the example has more
 eigenpairs than the :math:`m` registered ones, which lets an object mode match an example
 mode further up the spectrum), so that column :math:`i` corresponds to the object's
-:math:`f_i`. Correspondences are region pairs (vertex-index arrays on both meshes).
+:math:`f_i`. Correspondences are region pairs on both meshes: vertex-index arrays (or
+boolean masks), or indicator functions given directly (:class:`Indicator`: real
+non-negative per-vertex values, e.g. smooth weights).
 
-Data. Each region gives an indicator :math:`\chi_r` (1 at its vertices, 0 elsewhere,
-P1-interpolated), normalised to :math:`\|\chi_r\|_s = 1` so that every region counts the
-same whatever its size and the data do not depend on the shapes' scales. They form the
+Data. Each region gives an indicator :math:`\chi_r` (1 at its vertices, 0 elsewhere, or an
+:class:`Indicator`'s values; P1-interpolated), normalised to :math:`\|\chi_r\|_s = 1` so
+that every region counts the same whatever its size (or an indicator's overall scale) and
+the data do not depend on the shapes' scales. They form the
 columns of :math:`F` (object, ``n_obj x q``) and :math:`G` (example, ``n_ex x q``); the
 projected correspondences are :math:`a = F^T M \Phi_{obj}` (``q x m``) and
 :math:`b = G^T M \Phi_{ex}` (``q x p``). A good registration has :math:`bA \approx a`.
@@ -117,6 +120,7 @@ from fem_lb.spectra import Spectrum
 
 __all__ = [
     "DEFAULT_CACHE_DIR",
+    "Indicator",
     "METHODS",
     "SOLVERS",
     "Registration",
@@ -124,7 +128,9 @@ __all__ = [
     "correspondence_coefficients",
     "indicator_functions",
     "register",
+    "register_region",
     "registration_key",
+    "restrict_correspondences",
     "transfer_correlation",
 ]
 
@@ -136,14 +142,88 @@ _ARMIJO = 1e-4
 
 
 # --------------------------------------------------------------------------- data
+@dataclass(frozen=True)
+class Indicator:
+    r"""A correspondence given directly as a real-valued per-vertex function.
+
+    Instead of a vertex set (whose indicator is 1 on it, 0 elsewhere), any non-negative
+    function :math:`\chi` with one value per vertex -- a smooth weight, a soft or fuzzy
+    selection -- P1-interpolated and, like a vertex set's indicator, normalised to
+    :math:`\|\chi\|_s = 1` (so its overall scale does not matter). Wrap the values in
+    this class to mark them as function values: a plain float array is read as vertex
+    indices.
+
+    Attributes:
+        values: ``(n,)`` non-negative finite values, not all zero, one per vertex of the
+            mesh it is given on.
+        name: What it is (e.g. its file), used in messages.
+    """
+
+    values: ArrayLike
+    name: str = ""
+
+    def check(self, n_vertices: int, what: str = "indicator") -> np.ndarray:
+        """The validated values as float64 ``(n,)``.
+
+        Args:
+            n_vertices: Number of vertices of the mesh.
+            what: The correspondence it belongs to (e.g. ``"correspondence 2: object
+                region"``), used in messages.
+
+        Raises:
+            ValueError: Not one real value per vertex, NaN/inf, a negative value, or zero
+                everywhere (each message names ``what`` and :attr:`name`).
+        """
+        label = f"{what} (indicator {self.name})" if self.name else f"{what} (indicator)"
+        arr = np.asarray(self.values)
+        if np.iscomplexobj(arr) or not (np.issubdtype(arr.dtype, np.number) or arr.dtype == bool):
+            raise ValueError(f"{label}: values must be real numbers, got dtype {arr.dtype}")
+        arr = np.asarray(arr, dtype=np.float64).reshape(-1) if arr.ndim <= 1 else arr
+        if arr.shape != (n_vertices,):
+            raise ValueError(
+                f"{label}: {arr.size if arr.ndim == 1 else arr.shape} values, but the mesh "
+                f"has {n_vertices} vertices (one value per vertex)"
+            )
+        bad = np.flatnonzero(~np.isfinite(arr))
+        if bad.size:
+            raise ValueError(
+                f"{label}: value at vertex {bad[0]} is {arr[bad[0]]} ({bad.size} NaN/inf values)"
+            )
+        neg = np.flatnonzero(arr < 0)
+        if neg.size:
+            raise ValueError(
+                f"{label}: negative value {arr[neg[0]]:.6g} at vertex {neg[0]} ({neg.size} "
+                "negative values; indicator functions must be >= 0)"
+            )
+        if not np.any(arr > 0):
+            raise ValueError(f"{label}: zero everywhere (no vertex has a positive value)")
+        return arr
+
+
+def _region_values(region: Any, n_vertices: int, what: str) -> np.ndarray:
+    """``(n,)`` values of a region: its indicator (0/1), or an :class:`Indicator`'s."""
+    if isinstance(region, Indicator):
+        return region.check(n_vertices, what)
+    out = np.zeros(n_vertices)
+    out[region_vertices(region, n_vertices, name=what)] = 1.0
+    return out
+
+
+def _region_key(region: Any, n_vertices: int) -> np.ndarray:
+    """What the cache key holds of a region: its sorted vertices or indicator values."""
+    if isinstance(region, Indicator):
+        return region.check(n_vertices)
+    return region_vertices(region, n_vertices)
+
+
 def indicator_functions(
-    n_vertices: int, regions: Sequence[ArrayLike], mass: Any, *, name: str = "mesh"
+    n_vertices: int, regions: Sequence[ArrayLike | Indicator], mass: Any, *, name: str = "mesh"
 ) -> np.ndarray:
-    r"""Indicator functions of vertex regions, normalised to :math:`\|\chi_r\|_s = 1`.
+    r"""Indicator functions of regions, normalised to :math:`\|\chi_r\|_s = 1`.
 
     Args:
         n_vertices: Number of vertices of the mesh.
-        regions: ``q`` vertex-index arrays (or boolean masks).
+        regions: ``q`` vertex-index arrays, boolean masks or :class:`Indicator` functions.
         mass: ``(n, n)`` vertex mass matrix.
         name: Used in messages (``"object"``, ``"example 'cyl'"``).
 
@@ -151,12 +231,12 @@ def indicator_functions(
         ``(n, q)`` dense matrix.
 
     Raises:
-        ValueError: A region is empty or names a vertex outside ``0..n-1``.
+        ValueError: A region is empty or names a vertex outside ``0..n-1``; an invalid
+            :class:`Indicator` (:meth:`Indicator.check`).
     """
     out = np.zeros((n_vertices, len(regions)))
     for r, reg in enumerate(regions):
-        idx = region_vertices(reg, n_vertices, name=f"correspondence {r}: {name} region")
-        out[idx, r] = 1.0
+        out[:, r] = _region_values(reg, n_vertices, f"correspondence {r}: {name} region")
     norms = np.sqrt(np.einsum("ir,ir->r", out, mass @ out))
     bad = np.flatnonzero(~(norms > 0))
     if bad.size:
@@ -588,8 +668,9 @@ def register(
         example_surface: The example's mesh.
         example_spectrum: Its eigenpairs; at least ``m`` of them (a few more let object
             modes match example modes further up, e.g. ``m + 8``).
-        correspondences: ``q`` pairs ``(object_vertices, example_vertices)`` of
-            corresponding regions (index arrays or boolean masks).
+        correspondences: ``q`` pairs ``(object_region, example_region)`` of
+            corresponding regions: vertex-index arrays, boolean masks, or real-valued
+            per-vertex functions wrapped in :class:`Indicator` (any mix).
         m: Number of object modes registered (default all the object's).
         method: ``"signs"`` (a), ``"procrustes"`` (b) or ``"coupled"`` (c); see the module.
         mu: Weight :math:`\mu` of the data term in (c).
@@ -700,8 +781,8 @@ def register(
         phi_e,
     ]
     for ro, re in zip(obj_regions, ex_regions, strict=True):
-        arrays.append(region_vertices(ro, object_surface.n_vertices))
-        arrays.append(region_vertices(re, example_surface.n_vertices))
+        arrays.append(_region_key(ro, object_surface.n_vertices))
+        arrays.append(_region_key(re, example_surface.n_vertices))
     key = registration_key(arrays, params)
 
     result = None
@@ -763,6 +844,91 @@ def register(
         reg.transfer_correlation_before = transfer_correlation(phi_o, mass_o, phi_e[:, :m], vmap)
     reg.seconds = time.perf_counter() - t0
     return reg
+
+
+# --------------------------------------------------------------------------- local regions
+def restrict_correspondences(
+    correspondences: Sequence[tuple[Any, Any]], object_region: Any, example_region: Any
+) -> list[tuple[Any, Any]]:
+    """Region pairs on two whole meshes, restricted to a local region on each.
+
+    Each side is intersected with its :class:`~fem_lb.shape_space.LocalRegion` and renumbered
+    to the region's submesh (an :class:`Indicator` keeps its values at the submesh's
+    vertices); pairs with an empty (or all-zero) side are dropped.
+
+    Args:
+        correspondences: ``(object_region, example_region)`` pairs in whole-mesh numbering
+            (vertex indices, boolean masks or :class:`Indicator`).
+        object_region: The object's local region.
+        example_region: The example's counterpart region.
+
+    Returns:
+        The pairs in submesh numbering.
+
+    Raises:
+        ValueError: No pair meets both regions.
+    """
+
+    def restrict(reg: Any, region: Any, what: str) -> Any:
+        n = region.surface.n_vertices
+        if isinstance(reg, Indicator):
+            vals = reg.check(n, what)[region.vertex_map]
+            return Indicator(vals, reg.name) if np.any(vals > 0) else None
+        idx = np.asarray(reg)
+        if idx.dtype == bool or idx.size:
+            sub = region.to_submesh(region_vertices(reg, n, name=what))
+            return sub if sub.size else None
+        return None
+
+    out = []
+    for r, (ro, re) in enumerate(correspondences):
+        a = restrict(ro, object_region, f"correspondence {r}: object region")
+        b = restrict(re, example_region, f"correspondence {r}: example region")
+        if a is not None and b is not None:
+            out.append((a, b))
+    if not out:
+        raise ValueError(
+            f"no correspondence meets both {object_region.name!r} and {example_region.name!r} "
+            f"({len(correspondences)} given): give correspondences inside the regions"
+        )
+    return out
+
+
+def register_region(
+    object_region: Any,
+    example_region: Any,
+    correspondences: Sequence[tuple[Any, Any]],
+    **kwargs: Any,
+) -> tuple[Any, Registration]:
+    r"""Register an example region's local eigenfunctions to the object region's. Collective.
+
+    Both are :class:`~fem_lb.shape_space.LocalRegion` (eigenpairs of their submeshes; give
+    the example's a few more modes than the object's ``m``, e.g. ``m + 8``). The
+    correspondences (whole meshes) are restricted to the regions
+    (:func:`restrict_correspondences`) and :func:`register` runs on the submeshes.
+
+    Args:
+        object_region: The object's local region (its ``m`` modes are registered).
+        example_region: The counterpart region on the example mesh.
+        correspondences: Region pairs on the whole meshes.
+        **kwargs: Passed to :func:`register` (``method``, ``mu``, ``cache``, ``comm``, ...).
+
+    Returns:
+        ``(registered example region, Registration)``: the example region with the
+        registered submesh spectrum (``m`` modes, mode :math:`i` corresponding to the object
+        region's mode :math:`i`).
+    """
+    pairs = restrict_correspondences(correspondences, object_region, example_region)
+    kwargs.setdefault("m", object_region.m)
+    reg = register(
+        object_region.submesh,
+        object_region.spectrum,
+        example_region.submesh,
+        example_region.spectrum,
+        pairs,
+        **kwargs,
+    )
+    return example_region.with_spectrum(reg.spectrum), reg
 
 
 def _compute(a: np.ndarray, b: np.ndarray, lam_o: np.ndarray, lam_e: np.ndarray, prm: dict) -> dict:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from mpi4py import MPI
 
 from fem_lb.interpolation import (
     DEFAULT_SET,
@@ -20,10 +21,20 @@ from fem_lb.interpolation import (
 )
 from fem_lb.mesh import MeshError, from_meshio
 from fem_lb.meshes import bars
-from fem_lb.shape_space import Example, LocalRegion, MaskedRegion, ShapeBasis, rigid_weights
+from fem_lb.shape_space import (
+    Example,
+    LocalRegion,
+    MaskedBasis,
+    MaskedRegion,
+    RegionExample,
+    ShapeBasis,
+    rigid_weights,
+)
+from fem_lb.simulation import twist_angle
 from fem_lb.spectra import eigenpairs
 
 LENGTH = 4.0
+COMM = MPI.COMM_WORLD
 
 
 def rotation(axis, angle: float) -> np.ndarray:
@@ -381,9 +392,15 @@ def test_regional_overlap_is_averaged(basis, halves):
 def test_regional_bad_input(basis, halves):
     left, _, _ = halves
     poses = region_poses(basis)
-    masked = MaskedRegion(basis, left.vertex_map)
-    with pytest.raises(TypeError, match="LocalRegion"):
-        RegionalInterpolator({"a": masked}, {"a": poses})
+    with pytest.raises(TypeError, match="LocalRegion or a MaskedRegion, got ShapeBasis"):
+        RegionalInterpolator({"a": basis}, {"a": poses})
+    masked = MaskedRegion(basis, left.vertex_map, name="masked left")
+    with pytest.raises(ValueError, match="a masked region takes whole-surface positions"):
+        RegionalInterpolator({"a": masked}, {"a": [Example(basis, positions=poses[0])]})
+    with pytest.raises(ValueError, match="no triangle has all three vertices"):
+        RegionalInterpolator({"a": MaskedRegion(basis, [0, 1])}, {"a": poses})
+    with pytest.raises(ValueError, match="sets every region's shell"):
+        RegionalInterpolator({"a": masked}, {"a": poses}, shell=masked.shell)
     with pytest.raises(ValueError, match="no examples"):
         RegionalInterpolator({"a": left}, {})
     with pytest.raises(ValueError, match="at least one region"):
@@ -397,3 +414,197 @@ def test_regional_bad_input(basis, halves):
     res = interp.step(basis.x_rest.copy())
     assert res.region_weights["a"].shape == (2,)
     assert interp.names == ["a"]
+
+
+# ------------------------------------------------------------------ masked regions (Sec. 7)
+def masked_halves(basis, kinds=("masked", "masked")):
+    """The disjoint halves of :func:`halves` (x <= 1.5, x >= 2.5) as regions of ``kinds``."""
+    x = basis.x_rest
+    sel = (np.flatnonzero(x[:, 0] <= 1.5 + 1e-9), np.flatnonzero(x[:, 0] >= 2.5 - 1e-9))
+    out = []
+    for kind, idx, name in zip(kinds, sel, ("left", "right"), strict=True):
+        if kind == "masked":
+            out.append(MaskedRegion(basis, idx, name=name))
+        else:
+            out.append(LocalRegion(basis.surface, idx, basis.m, name=name))
+    return out
+
+
+@pytest.mark.parametrize("kinds", [("masked", "masked"), ("masked", "local")])
+def test_masked_regional_fixed_point_per_region(basis, kinds):
+    """Masked regions on the global basis (mixed with a local one): the current region =
+    example k there gives that region's weight delta_k and zero displacement (1e-8)."""
+    left, right = masked_halves(basis, kinds)
+    poses = region_poses(basis)
+    x = basis.x_rest
+    interp = RegionalInterpolator({"left": left, "right": right},
+                                  {"left": poses, "right": poses})  # fmt: skip
+    assert isinstance(interp.interpolators["left"].basis, MaskedBasis)
+    k = len(poses)
+    for i in range(k):
+        j = (i + 2) % k
+        y = x.copy()
+        y[left.vertex_map] = poses[i][left.vertex_map]
+        y[right.vertex_map] = poses[j][right.vertex_map]
+        for rotated in (False, True):
+            yy = y @ Q.T + SHIFT if rotated else y
+            interp.reset()
+            res = interp.step(yy)
+            w = res.region_weights
+            assert np.max(np.abs(w["left"] - np.eye(k)[i])) <= 1e-8, w
+            assert np.max(np.abs(w["right"] - np.eye(k)[j])) <= 1e-8, w
+            assert np.abs(res.displacement).max() <= 1e-8 * LENGTH
+            assert all(r.converged and r.iterations <= 1 for r in res.results.values())
+        assert res.results["left"].displacement.shape == (left.vertices.size, 3)
+
+
+def test_masked_region_displacement_zero_outside_and_own_interpolator(basis):
+    """Off the example manifold: nonzero in the regions, exactly zero outside; a masked
+    region's part is its own ExampleInterpolator on the MaskedBasis (region triangles as
+    the shell), whose coefficients are the masked projection; rotation equivariant."""
+    left, right = masked_halves(basis)
+    poses = region_poses(basis)
+    x_cur = current(basis, 0.4)
+    ex = {"left": poses[:2], "right": poses[1:]}
+    interp = RegionalInterpolator([("left", left), ("right", right)], ex)
+    res = interp.step(x_cur)
+    outside = ~(left.mask | right.mask)
+    assert outside.sum() > 0 and np.all(res.displacement[outside] == 0.0)
+    for name, region in (("left", left), ("right", right)):
+        rb = region.region_basis
+        assert np.allclose(rb.coefficients(x_cur[region.vertices]), region.coefficients(x_cur),
+                           rtol=0, atol=1e-12)  # fmt: skip
+        assert np.abs(res.displacement[region.vertices]).max() > 1e-3
+        alone = ExampleInterpolator(rb, [region.coefficients(p) for p in ex[name]],
+                                    shell=region.shell)  # fmt: skip
+        ref = alone.step(x_cur[region.vertices])
+        assert np.allclose(res.displacement[region.vertices], ref.displacement, rtol=0, atol=1e-10)
+        assert np.allclose(ref.coefficients, region.coefficients(x_cur), rtol=0, atol=1e-12)
+        # the region's displacement is the global reconstruction of t - c, restricted
+        full = region.displacement(ref.t - ref.coefficients)
+        assert np.allclose(full[region.vertices], ref.displacement, rtol=0, atol=1e-12)
+        assert np.all(full[~region.mask] == 0.0)
+    assert np.abs(res.region_weights["left"] - res.region_weights["right"]).max() > 1e-2
+    # a rigid motion of the whole configuration: same weights, rotated displacement
+    rot = RegionalInterpolator([("left", left), ("right", right)], ex).step(x_cur @ Q.T + SHIFT)
+    assert np.allclose(rot.weights, res.weights, rtol=0, atol=1e-8)
+    scale = np.abs(res.displacement).max()
+    assert np.abs(rot.displacement - res.displacement @ Q.T).max() <= 1e-7 * scale
+
+
+def test_masked_two_half_bar_follows_each_example(basis):
+    """Left half (x <= 2) guided by the bar twisted by 90 deg, right half (x >= 2) by the
+    bar bent by 60 deg, both masked on the global 14 modes: the rest bar's displacement
+    twists the left half like its example (relative twist between x = 0.5 and 1.5: 22.7
+    deg measured, the example's 22.5) and leaves the right half untwisted (0.02 deg at
+    x = 3); it bends the right half (sagitta 0.076 of the example's 0.131 over x in 2..4)
+    far more than the left one (0.021; the twisted example's own is 0.018)."""
+    x = basis.x_rest
+    left = MaskedRegion(basis, np.flatnonzero(x[:, 0] <= 2.0 + 1e-9), name="left")
+    right = MaskedRegion(basis, np.flatnonzero(x[:, 0] >= 2.0 - 1e-9), name="right")
+    twisted, bent = pose(x, np.pi / 2, 0.0), pose(x, 0.0, np.pi / 3)
+    res = RegionalInterpolator({"left": left, "right": right},
+                               {"left": [twisted], "right": [bent]}).step(x)  # fmt: skip
+    y = x + res.displacement
+    assert res.converged
+
+    def sec(a):
+        return np.flatnonzero(np.abs(x[:, 0] - a) < 1e-9)
+
+    def sag(p, a, b):  # centre-line midpoint off the chord, x in a..b
+        ca, cm, cb = (p[sec(s)].mean(axis=0) for s in (a, 0.5 * (a + b), b))
+        d, chord = cm - 0.5 * (ca + cb), cb - ca
+        return float(np.linalg.norm(d - chord * (d @ chord) / (chord @ chord)))
+
+    twist = twist_angle(x, y, sec(1.5)) - twist_angle(x, y, sec(0.5))
+    assert twist == pytest.approx(22.5, abs=3.0)  # measured 22.67
+    assert abs(twist_angle(x, y, sec(3.0))) < 1.0  # measured 0.02
+    assert abs(twist_angle(x, y, sec(3.5)) - twist_angle(x, y, sec(2.5))) < 1.0
+    s_left, s_right = sag(y, 0.0, 2.0), sag(y, 2.0, 4.0)
+    assert sag(bent, 2.0, 4.0) == pytest.approx(0.1307, abs=1e-3)
+    assert 0.05 < s_right < 0.14  # measured 0.076
+    assert s_right > 3.0 * s_left  # measured 0.021
+
+
+# ------------------------------------------------------------------ region examples on other meshes
+def bar_pairs(x: np.ndarray, xo: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Corresponding regions of two 4 x 1 x 1 bars: 12 slabs along x and, in each third of
+    the length, 8 angular sectors of the rim (they break the square section's symmetry)."""
+
+    def regions(p):
+        out = []
+        edges = np.linspace(0.0, LENGTH, 13)
+        edges[-1] += 1e-9
+        out += [
+            np.flatnonzero((p[:, 0] >= a) & (p[:, 0] < b))
+            for a, b in zip(edges[:-1], edges[1:], strict=True)
+        ]
+        theta = np.arctan2(p[:, 2], p[:, 1])
+        rim = np.linalg.norm(p[:, 1:], axis=1) > 0.2
+        thirds = np.linspace(0.0, LENGTH + 1e-9, 4)
+        for a, b in zip(thirds[:-1], thirds[1:], strict=True):
+            for s in range(8):
+                lo = -np.pi + np.pi * s / 4
+                sel = (
+                    (p[:, 0] >= a) & (p[:, 0] < b) & rim & (theta >= lo) & (theta < lo + np.pi / 4)
+                )
+                out.append(np.flatnonzero(sel))
+        return out
+
+    return [(a, b) for a, b in zip(regions(x), regions(xo), strict=True) if a.size and b.size]
+
+
+@pytest.mark.parametrize("kind", ["local", "masked"])
+def test_region_example_on_another_resolution(basis, kind):
+    """The left half's examples given on a bar of another resolution (h = 0.2, 663
+    vertices, against the object's 0.25, 386): the counterpart region -- a LocalRegion
+    of the other bar registered to the object region's submesh basis with the bar
+    correspondences restricted to the halves (register_region), or a MaskedRegion on the
+    other bar's global basis registered to the object's -- gives nearly the same per-region
+    result as the same poses on the object's mesh. Measured (local / masked): relative
+    examples' coefficients within 3.6% / 4.9%, absolute ones 8.7% / 8.5% (the rest shapes
+    of the two resolutions differ, as for global examples); weights of an off-manifold
+    configuration within 0.007 / 0.0013; its displacement within 0.65% / 1.1% of the
+    region's deformation."""
+    from fem_lb.registration import register, register_region
+
+    surface, x = basis.surface, basis.x_rest
+    other = from_meshio(bars.cuboid_bar(LENGTH, 1.0, 1.0, h=0.2), name="finer bar")
+    xo = other.vertices
+    corr = bar_pairs(x, xo)
+    half = lambda p: np.flatnonzero(p[:, 0] <= 2.0 + 1e-9)  # noqa: E731
+    if kind == "local":
+        obj = LocalRegion(surface, half(x), 14, name="left")
+        counterpart, reg = register_region(
+            obj, LocalRegion(other, half(xo), 22, name="left, finer"), corr, cache=False
+        )
+        assert reg.converged and reg.correlation.min() > 0.9
+        assert counterpart.basis.m == 14 and counterpart.surface is other
+    else:
+        reg = register(surface, basis.spectrum, other, eigenpairs(other, 22), corr, m=14,
+                       cache=False)  # fmt: skip
+        obj = MaskedRegion(basis, half(x), name="left")
+        counterpart = MaskedRegion(ShapeBasis(other, reg.spectrum), half(xo), name="left, finer")
+    same = np.stack([obj.coefficients(pose(x, *p)) for p in POSES])
+    absolute = [RegionExample(counterpart, positions=pose(xo, *p)) for p in POSES]
+    relative = [RegionExample(counterpart, positions=pose(xo, *p), rest=xo) for p in POSES]
+    e_abs = np.stack([e.coefficients(obj) for e in absolute])
+    e_rel = np.stack([e.coefficients(obj) for e in relative])
+    err_rel = max(rel(e_rel[i], same[i]) for i in range(len(POSES)))
+    err_abs = max(rel(e_abs[i], same[i]) for i in range(len(POSES)))
+    x_cur = current(basis, 0.4)
+    a = RegionalInterpolator({"left": obj}, {"left": same}).step(x_cur)
+    b = RegionalInterpolator({"left": obj}, {"left": relative}).step(x_cur)
+    dw = float(np.abs(a.weights - b.weights).max())
+    amp = float(np.abs(x_cur - x)[obj.vertex_map].max())
+    du = float(np.abs(a.displacement - b.displacement).max()) / amp
+    if COMM.rank == 0:
+        print(f"\n{kind}: relative {err_rel:.4f}, absolute {err_abs:.4f}, dw {dw:.4f}, du {du:.4f}")
+    assert err_rel <= 0.07 and err_abs <= 0.12
+    assert 0.3 < a.weights[0] < 0.7 and dw <= 0.02
+    assert du <= 0.02
+    assert np.all(b.displacement[~obj.mask] == 0.0)
+    # a RegionExample of the wrong kind is refused
+    wrong = MaskedRegion(basis, half(x)) if kind == "local" else LocalRegion(surface, half(x), 14)
+    with pytest.raises(ValueError, match="example for a"):
+        RegionExample(wrong, positions=x).coefficients(obj)
