@@ -270,3 +270,121 @@ def test_bad_input(icosphere):
         run(ex_surface=nan)
     with pytest.raises(MeshError, match="do not match"):
         run(ex_spec=as_spectrum(spec.eigenvalues, spec.eigenvectors[:-1]))
+
+
+# ------------------------------------------------------------------ indicator functions
+def smooth_bumps(surface: SurfaceMesh, q: int, width: float, seed: int) -> list[np.ndarray]:
+    """``q`` smooth non-negative functions: Gaussians of ``width`` around random vertices."""
+    rng = np.random.default_rng(seed)
+    x = surface.vertices
+    seeds = rng.choice(surface.n_vertices, q, replace=False)
+    return [np.exp(-np.sum((x - x[s]) ** 2, axis=1) / (2 * width**2)) for s in seeds]
+
+
+def test_indicator_of_a_region_equals_its_vertex_set(icosphere):
+    """Indicator(1 on the region, 0 elsewhere), at any scale, registers exactly like the
+    vertex set (same data matrix, same rotation to 1e-10); mixing the forms works too."""
+    surface, spec = icosphere
+    rng = np.random.default_rng(3)
+    mixed = as_spectrum(spec.eigenvalues, mix(spec.eigenvectors, spec.clusters, rng))
+    regions = random_regions(surface, 30, 12, seed=5)
+    n = surface.n_vertices
+
+    def chi(r, scale=1.0):
+        v = np.zeros(n)
+        v[r] = scale
+        return registration.Indicator(v, name="chi")
+
+    sets = register(surface, spec, surface, mixed, [(r, r) for r in regions], cache=False)
+    funcs = register(surface, spec, surface, mixed, [(chi(r), chi(r, 3.5)) for r in regions],
+                     cache=False)  # fmt: skip
+    both = register(surface, spec, surface, mixed,
+                    [(chi(r), r) if i % 2 else (r, chi(r)) for i, r in enumerate(regions)],
+                    cache=False)  # fmt: skip
+    assert np.abs(funcs.rotation - sets.rotation).max() <= 1e-10
+    assert np.abs(both.rotation - sets.rotation).max() <= 1e-10
+    assert np.linalg.norm(funcs.eigenvectors - spec.eigenvectors) <= 1e-8
+    M = vertex_mass(surface.vertices, surface.corner_triangles)
+    F = registration.indicator_functions(n, regions, M)
+    G = registration.indicator_functions(n, [chi(r, 0.1) for r in regions], M)
+    assert np.abs(F - G).max() <= 1e-12
+    # a bool mask is a vertex set; a float index array stays an index array
+    mask = np.zeros(n, dtype=bool)
+    mask[regions[0]] = True
+    idx = regions[0].astype(np.float64)
+    assert np.array_equal(registration.indicator_functions(n, [mask, idx], M)[:, 1], F[:, 0])
+
+
+@pytest.mark.parametrize("width", [0.15, 0.3])
+def test_smooth_indicators_recover_cluster_mixing(icosphere, width):
+    """Smooth correspondences (Gaussian bumps, as Indicator) recover random orthogonal
+    mixings inside the icosphere's exact eigenvalue clusters (and sign flips)."""
+    surface, spec = icosphere
+    rng = np.random.default_rng(11)
+    phi = spec.eigenvectors
+    mixed = as_spectrum(spec.eigenvalues, mix(phi, spec.clusters, rng))
+    bumps = smooth_bumps(surface, 40, width, seed=4)
+    corr = [(registration.Indicator(b), registration.Indicator(b)) for b in bumps]
+    for method in ("procrustes", "coupled"):
+        reg = register(surface, spec, surface, mixed, corr, method=method, cache=False)
+        assert np.linalg.norm(reg.eigenvectors - phi) <= 1e-8, method
+        assert np.min(reg.correlation) > 1 - 1e-12
+        assert np.min(np.abs(reg.correlation_before)) < 0.9
+
+
+def test_indicator_errors(icosphere, cache_dir):
+    surface, spec = icosphere
+    n = surface.n_vertices
+    ok = np.ones(n)
+    Ind = registration.Indicator
+
+    def run(obj, ex=ok):
+        return register(surface, spec, surface, spec, [(np.arange(10), np.arange(10)), (obj, ex)],
+                        cache=False)  # fmt: skip
+
+    with pytest.raises(ValueError, match=rf"correspondence 1: object region \(indicator a.npy\): "
+                       rf"{n - 1} values, but the mesh has {n} vertices"):  # fmt: skip
+        run(Ind(ok[:-1], "a.npy"))
+    bad = ok.copy()
+    bad[7] = np.nan
+    with pytest.raises(
+        ValueError, match=r"example .*\(indicator b.txt\): value at vertex 7 is nan"
+    ):
+        run(Ind(ok), Ind(bad, "b.txt"))
+    bad[7] = -0.25
+    with pytest.raises(ValueError, match=r"negative value -0.25 at vertex 7 .* must be >= 0"):
+        run(Ind(bad))
+    with pytest.raises(ValueError, match="zero everywhere"):
+        run(Ind(np.zeros(n), "zero.npy"))
+    with pytest.raises(ValueError, match="values must be real numbers"):
+        run(Ind(np.array(["a"] * n)))
+    # the cache tells an indicator from the vertex set of its support
+    a = register(surface, spec, surface, spec, [(Ind(ok), Ind(ok))], cache_dir=cache_dir)
+    b = register(surface, spec, surface, spec, [(np.arange(n), np.arange(n))], cache_dir=cache_dir)
+    assert a.key != b.key and not b.from_cache
+
+
+def test_restrict_correspondences_to_local_regions():
+    """Whole-mesh pairs restricted to a local region on each side, in submesh numbering;
+    indicator values follow the submesh's vertices; pairs outside a region are dropped."""
+    from fem_lb.shape_space import LocalRegion
+
+    surface = from_meshio(bars.cuboid_bar(4.0, 1.0, 1.0, h=0.5), name="coarse bar")
+    x = surface.vertices
+    left = np.flatnonzero(x[:, 0] <= 2.0 + 1e-9)
+    # the eigenpairs do not matter here, only the submesh numbering
+    dummy = as_spectrum(np.ones(1), np.ones((left.size, 1)))
+    region = LocalRegion(surface, left, 1, spectrum=dummy)
+    inside = np.flatnonzero(x[:, 0] <= 1.0 + 1e-9)
+    outside = np.flatnonzero(x[:, 0] >= 3.0 - 1e-9)
+    smooth = np.exp(-x[:, 0])
+    pairs = registration.restrict_correspondences(
+        [(inside, inside), (outside, outside), (registration.Indicator(smooth, "s"), inside)],
+        region, region,
+    )  # fmt: skip
+    assert len(pairs) == 2
+    assert np.array_equal(region.vertex_map[pairs[0][0]], inside)
+    assert isinstance(pairs[1][0], registration.Indicator)
+    assert np.allclose(pairs[1][0].values, smooth[region.vertex_map])
+    with pytest.raises(ValueError, match="no correspondence meets both"):
+        registration.restrict_correspondences([(outside, outside)], region, region)
