@@ -26,7 +26,10 @@ Schema (every table optional unless marked *required*; ``float`` accepts a TOML 
 ``generator = "<name>"`` with ``params = {...}``; a *region* is either
 ``{vertices = "file.txt"}``, a text file of 0-based vertex indices, or
 ``{box = [[xmin, ymin, zmin], [xmax, ymax, zmax]]}``, an axis-aligned box in rest
-coordinates with min <= max):
+coordinates with min <= max; in ``correspondences`` also ``{indicator = "file.npy"}``, an
+indicator function given directly: a ``.npy`` (or text) file of one non-negative value per
+vertex, not all zero -- per vertex of the object's tet mesh / of the example's mesh, in the
+numbering of vertex files):
 
 =================  ========================  =======================================================
 Table              Key                       Type, range and default
@@ -70,12 +73,16 @@ Table              Key                       Type, range and default
                    ``rest``                  source table (with its own ``deform``); required by
                                              ``"relative"``, refused by ``"absolute"``
                    ``correspondences``       array of ``{object = <region>, example = <region>}``
+                                             (regions may be ``indicator`` files)
                    ``set``                   string, example-set name, default ``"default"``
 ``[[regions]]``    ``name``                  string (*required*, unique): a local region (Sec. 7)
                    ``box`` | ``vertices``    the region (exactly one)
                    ``examples``              array of example indices, or a set name (default
                                              ``"default"``)
-                   ``local_eigenfunctions``  bool, eigenfunctions of the region, default false
+                   ``local_eigenfunctions``  bool, eigenfunctions of the region (true) or the
+                                             region masked on the global ones (false, default)
+                   ``example_region``        region on the examples' own meshes (examples not on
+                                             the object's mesh); default: the region's box
 ``[time]``         ``h``                     float > 0, step (s), default 0.005
                    ``duration``              float > 0 (s); or
                    ``steps``                 int > 0; at most one of the two (default
@@ -456,15 +463,19 @@ class ShapeSpace:
 
 @dataclass(frozen=True)
 class Region:
-    """A vertex selection: a box in rest coordinates or a vertex-index file.
+    """A vertex selection: a box in rest coordinates or a vertex-index file; in
+    correspondences also an indicator file (real per-vertex values, a soft region).
 
     Attributes:
         box: ``((xmin, ymin, zmin), (xmax, ymax, zmax))`` or ``None``.
         vertices: Resolved path of a text file of 0-based vertex indices, or ``None``.
+        indicator: Resolved path of a ``.npy`` or text file of one non-negative value per
+            vertex, or ``None`` (only in ``correspondences``).
     """
 
     box: tuple[Vec3, Vec3] | None = None
     vertices: Path | None = None
+    indicator: Path | None = None
 
     def contains(self, points: np.ndarray) -> np.ndarray:
         """Boolean mask of the ``(N, 3)`` points inside the box (bounds included).
@@ -488,6 +499,18 @@ class Region:
             raise ValueError("indices() needs a vertices region")
         return _read_indices(self.vertices)
 
+    def values(self) -> np.ndarray:
+        """The per-vertex values of an indicator-file region (``float64``, validated).
+
+        Raises:
+            ValueError: For a box or vertex-file region.
+            SceneError: An unreadable file, or values that are not finite, negative or
+                all zero (the message names the file).
+        """
+        if self.indicator is None:
+            raise ValueError("values() needs an indicator region")
+        return _read_values(self.indicator)
+
     def selection(self) -> Callable[[np.ndarray], np.ndarray] | np.ndarray:
         """What :meth:`fem_lb.body.SoftBody.vertex_mask` takes: a callable or indices."""
         return self.contains if self.box is not None else self.indices()
@@ -496,12 +519,16 @@ class Region:
         """The region table."""
         if self.box is not None:
             return {"box": [list(self.box[0]), list(self.box[1])]}
+        if self.indicator is not None:
+            return {"indicator": self.indicator.as_posix()}
         return {"vertices": self.vertices.as_posix()}
 
     def describe(self) -> str:
         """Short text."""
         if self.box is not None:
             return f"box {_fmt_vec(self.box[0])}..{_fmt_vec(self.box[1])}"
+        if self.indicator is not None:
+            return f"indicator {self.indicator.name}"
         return f"vertices {self.vertices.name}"
 
 
@@ -561,7 +588,11 @@ class LocalRegion:
         region: The region on the object.
         examples: Example indices or a set name, as written.
         indices: The example indices (resolved from a set name).
-        local_eigenfunctions: Use the region's own LB eigenfunctions.
+        local_eigenfunctions: Use the region's own LB eigenfunctions (else the region is
+            masked on the object's global eigenfunctions).
+        example_region: The counterpart region on the examples' meshes that are not the
+            object's (a box in their rest coordinates, or a vertex file in their numbering);
+            ``None``: :attr:`region`'s box.
     """
 
     name: str
@@ -569,12 +600,15 @@ class LocalRegion:
     examples: tuple[int, ...] | str
     indices: tuple[int, ...]
     local_eigenfunctions: bool = False
+    example_region: Region | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The region table."""
         out: dict[str, Any] = {"name": self.name, **self.region.to_dict()}
         out["examples"] = self.examples if isinstance(self.examples, str) else list(self.examples)
         out["local_eigenfunctions"] = self.local_eigenfunctions
+        if self.example_region is not None:
+            out["example_region"] = self.example_region.to_dict()
         return out
 
 
@@ -1017,6 +1051,41 @@ def _read_indices(path: Path) -> np.ndarray:
     return idx
 
 
+def _read_values(path: Path) -> np.ndarray:
+    """Per-vertex indicator values from a ``.npy`` file or a text file (whitespace/comma
+    separated, ``#`` comments): finite, >= 0, not all zero."""
+    try:
+        if path.suffix.lower() == ".npy":
+            vals = np.load(path, allow_pickle=False)
+        else:
+            text = path.read_text()
+            lines = [line.split("#")[0].replace(",", " ") for line in text.splitlines()]
+            tokens = [t for line in lines for t in line.split()]
+            vals = np.array([float(t) for t in tokens], dtype=np.float64)
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise SceneError(f"cannot read indicator values from {path}: {exc}") from None
+    if vals.dtype.kind not in "biuf" or vals.ndim != 1:
+        raise SceneError(
+            f"{path}: indicator values must be a 1-D array of real numbers, got "
+            f"shape {vals.shape} of dtype {vals.dtype}"
+        )
+    vals = vals.astype(np.float64)
+    if vals.size == 0:
+        raise SceneError(f"{path}: no indicator values")
+    bad = np.flatnonzero(~np.isfinite(vals))
+    if bad.size:
+        raise SceneError(f"{path}: indicator value {bad[0]} is {vals[bad[0]]} (NaN/inf)")
+    neg = np.flatnonzero(vals < 0)
+    if neg.size:
+        raise SceneError(
+            f"{path}: indicator value {neg[0]} is negative ({vals[neg[0]]:.6g}); "
+            "indicator values must be >= 0"
+        )
+    if not np.any(vals > 0):
+        raise SceneError(f"{path}: indicator values are all zero")
+    return vals
+
+
 # ---------------------------------------------------------------------------------------
 # parsing
 # ---------------------------------------------------------------------------------------
@@ -1194,14 +1263,24 @@ def _resolve(t: _Table, key: str, raw: str, suffixes: tuple[str, ...] | None) ->
     return path
 
 
-def _region(t: _Table) -> Region:
-    """A region from a table that has exactly one of ``box`` / ``vertices``."""
-    has = [k for k in ("box", "vertices") if k in t]
+def _region(t: _Table, *, indicator: bool = False) -> Region:
+    """A region from a table that has exactly one of ``box`` / ``vertices`` (/ ``indicator``
+    where allowed: in correspondences)."""
+    kinds = ("box", "vertices", "indicator") if indicator else ("box", "vertices")
+    has = [k for k in kinds if k in t]
     if len(has) != 1:
+        names = " or ".join(repr(k) for k in kinds)
         raise t.error(
-            "a region needs exactly one of 'box' or 'vertices'"
-            + (" (both given)" if len(has) == 2 else "")
+            f"a region needs exactly one of {names}"
+            + (f" ({' and '.join(has)} given)" if len(has) >= 2 else "")
         )
+    if has[0] == "indicator":
+        path = _resolve(t, "indicator", t.str_("indicator"), None)
+        try:
+            _read_values(path)
+        except SceneError as exc:
+            raise t.error(f"indicator: {exc}") from None
+        return Region(indicator=path)
     if has[0] == "vertices":
         path = _resolve(t, "vertices", t.str_("vertices"), None)
         try:
@@ -1220,8 +1299,9 @@ def _region(t: _Table) -> Region:
     return Region(box=(lo, hi))
 
 
-def _region_table(parent: _Table, key: str) -> Region:
-    return _region(parent.table(key, ("box", "vertices")))
+def _region_table(parent: _Table, key: str, *, indicator: bool = False) -> Region:
+    keys = ("box", "vertices", "indicator") if indicator else ("box", "vertices")
+    return _region(parent.table(key, keys), indicator=indicator)
 
 
 def _generator_params(t: _Table, name: str, *, volume: bool) -> FrozenMap:
@@ -1365,7 +1445,12 @@ def _example(ctx: _Ctx, where: str, data: Any) -> Example:
     corr = []
     for i, item in enumerate(t.array("correspondences", [])):
         ct = _Table(ctx, f"{where}.correspondences[{i}]", item, ("object", "example"))
-        corr.append(Correspondence(_region_table(ct, "object"), _region_table(ct, "example")))
+        corr.append(
+            Correspondence(
+                _region_table(ct, "object", indicator=True),
+                _region_table(ct, "example", indicator=True),
+            )
+        )
     name = t.str_("set", DEFAULT_SET)
     if not name:
         raise t.error("set must be a nonempty string")
@@ -1375,7 +1460,12 @@ def _example(ctx: _Ctx, where: str, data: Any) -> Example:
 def _local_region(
     ctx: _Ctx, where: str, data: Any, n_examples: int, sets: dict[str, tuple[int, ...]]
 ) -> LocalRegion:
-    t = _Table(ctx, where, data, ("name", "box", "vertices", "examples", "local_eigenfunctions"))
+    t = _Table(
+        ctx,
+        where,
+        data,
+        ("name", "box", "vertices", "examples", "local_eigenfunctions", "example_region"),
+    )
     name = t.str_("name")
     region = _region(t)
     raw = t._get("examples", DEFAULT_SET)
@@ -1399,7 +1489,10 @@ def _local_region(
         examples = indices = tuple(raw)
     else:
         raise t._type_error("examples", "a set name or a nonempty array of integers", raw)
-    return LocalRegion(name, region, examples, indices, t.bool_("local_eigenfunctions", False))
+    example_region = _region_table(t, "example_region") if "example_region" in t else None
+    return LocalRegion(
+        name, region, examples, indices, t.bool_("local_eigenfunctions", False), example_region
+    )
 
 
 def _time(ctx: _Ctx, data: Any) -> Time:

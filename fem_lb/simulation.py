@@ -70,17 +70,23 @@ own mesh uses the object's basis, another mesh needs ``registration = "none"`` (
 volume eigenfunctions; the registration works on surfaces).
 
 Local examples (``[[regions]]``, Sec. 7): every region is a
-:class:`~fem_lb.shape_space.LocalRegion` of the eigen-surface (the eigenpairs of its
-submesh) with its own examples, interpolated separately
-(:class:`~fem_lb.interpolation.RegionalInterpolator`: weights and target per region); the
-surface displacement is every region's, scattered back (zero outside all regions, averaged
-where they overlap), then transferred as above. The global example manifold is not used.
+:class:`~fem_lb.shape_space.LocalRegion` of the eigen-surface (``local_eigenfunctions =
+true``: the eigenpairs of its submesh) or a :class:`~fem_lb.shape_space.MaskedRegion`
+(``false``: the region's geometry, zero outside, projected on the object's global
+eigenfunctions; target energy on the region's triangles) with its own examples,
+interpolated separately (:class:`~fem_lb.interpolation.RegionalInterpolator`: weights and
+target per region); the surface displacement is every region's, scattered back (zero
+outside all regions, averaged where they overlap), then transferred as above. The global
+example manifold is not used. A region example on the object's eigen-surface mesh is
+projected directly; one on another mesh (another resolution, a file) is projected with
+its counterpart region there (``example_region``, default the region's box, on the
+example's undeformed mesh): masked on the example's registered global basis, or with the
+example region's local eigenfunctions registered to the object region's (the
+correspondences restricted to the regions).
 
 Not supported yet (refused with one line, or warned about): ``[[regions]]`` with
-``local_eigenfunctions = false`` (masked regions on the global eigenfunctions), with
-examples on another mesh than the object's eigen-surface, with ``[[triggers]]`` or with
-``transfer = "volumetric"``; ``[material] damping`` and ``[ground] friction`` (the
-body has neither; warned and ignored).
+``[[triggers]]`` or with ``transfer = "volumetric"``; ``[material] damping`` and
+``[ground] friction`` (the body has neither; warned and ignored).
 
 :data:`DEMO_SCENE` is the built-in demo of ``fem-lb demo`` (paper Fig. 6, middle: the clamped
 bar under gravity guided by a twisted example), embedded so that it works from an installed
@@ -564,6 +570,27 @@ def _region_on(region: Region, x: np.ndarray, index_of: np.ndarray | None, what:
     return np.unique(idx)
 
 
+def _indicator_on(region: Region, rows: np.ndarray, n_file: int, what: str, mesh: str):
+    """The :class:`~fem_lb.registration.Indicator` of an indicator-file region on a surface.
+
+    ``rows``: the file's vertex number of each surface vertex; the file must hold ``n_file``
+    values (one per vertex of ``mesh``) and be positive somewhere on the surface.
+    """
+    from fem_lb.registration import Indicator
+
+    vals = region.values()
+    name = region.indicator.name
+    if vals.size != n_file:
+        raise ValueError(
+            f"{what} indicator {name}: {vals.size} values, but {mesh} has {n_file} vertices "
+            "(one value per vertex)"
+        )
+    on_surface = vals[np.asarray(rows, dtype=np.int64)]
+    if not np.any(on_surface > 0):
+        raise ValueError(f"{what} indicator {name}: zero at every surface vertex")
+    return Indicator(on_surface, name=name)
+
+
 def _file_index(surface) -> np.ndarray | None:
     """File vertex number -> surface vertex (inverse of ``input_index``), ``-1`` if none."""
     if surface.input_index is None:
@@ -633,7 +660,7 @@ class Simulation:
 
     Raises:
         ValueError: Parts of a scene this class does not support (local example regions
-            without local eigenfunctions, with triggers or with examples on other meshes;
+            with triggers or the volumetric transfer;
             with the volumetric transfer ``surface_h`` and registered examples on another
             mesh), an example that needs correspondences and has none.
 
@@ -647,7 +674,10 @@ class Simulation:
         examples: The :class:`~fem_lb.shape_space.Example` of every scene example.
         registrations: The :class:`~fem_lb.registration.Registration` of every example
             (``None`` where none was run).
-        regions: ``name -> LocalRegion`` of the scene's ``[[regions]]`` (empty without).
+        regions: ``name -> LocalRegion | MaskedRegion`` of the scene's ``[[regions]]``
+            (empty without).
+        region_registrations: ``(region name, example index, Registration or None)`` of
+            every region example on another mesh than the object's.
         interpolator: The :class:`~fem_lb.interpolation.ExampleInterpolator` (a
             :class:`~fem_lb.interpolation.RegionalInterpolator` with ``[[regions]]``; ``None``
             without examples).
@@ -690,6 +720,7 @@ class Simulation:
         )
         self.coupling = self.surface = self.basis = self.interpolator = None
         self.regions: dict = {}
+        self.region_registrations: list = []
         self.examples: list = []
         self.registrations: list = []
         if scene.examples:
@@ -834,40 +865,31 @@ class Simulation:
         if self.volumetric:
             raise ValueError(
                 f"{sc.path}: [[regions]] (local examples, Sec. 7) need transfer = 'kernel' "
-                "(the local eigenfunctions live on the surface)"
+                "(the region bases live on the surface)"
             )
         if sc.triggers:
             raise ValueError(
                 f"{sc.path}: [[triggers]] do not apply to [[regions]] (every region has its "
                 "own fixed examples); remove one of them"
             )
-        for r in sc.regions:
-            if not r.local_eigenfunctions:
-                raise ValueError(
-                    f"{sc.path}: region {r.name!r}: regions on the object's global "
-                    "eigenfunctions (masked, Sec. 7 first paragraph) are not supported yet; "
-                    "set local_eigenfunctions = true"
-                )
 
     def _build_regions(self) -> None:
         """Local examples (Sec. 7): every ``[[regions]]`` entry is a
         :class:`~fem_lb.shape_space.LocalRegion` of the eigen-surface (eigenpairs of its
-        submesh) with its own examples, interpolated separately
-        (:class:`~fem_lb.interpolation.RegionalInterpolator`). Examples must be on the
-        object's eigen-surface mesh (same generator and params, no scale): their region is
-        projected on the region's local eigenfunctions (no registration)."""
+        submesh, ``local_eigenfunctions = true``) or a
+        :class:`~fem_lb.shape_space.MaskedRegion` (the region masked on the object's global
+        eigenfunctions, ``false``), with its own examples, interpolated separately
+        (:class:`~fem_lb.interpolation.RegionalInterpolator`). An example on the object's
+        eigen-surface mesh is projected directly; one on another mesh gets a counterpart
+        region there (:meth:`_region_example`)."""
         from fem_lb.interpolation import RegionalInterpolator
-        from fem_lb.shape_space import LocalRegion
+        from fem_lb.shape_space import LocalRegion, MaskedRegion
 
         sc, ss = self.scene, self.scene.shape_space
         obj = self.surface
-        poses = [self._same_mesh_pose(i, ex) for i, ex in enumerate(sc.examples)]
-        if self.coupling.identity:
-            index_of = np.full(len(self.points), -1, dtype=np.int64)
-            index_of[obj.volume_vertices] = np.arange(obj.n_vertices)
-        else:
-            index_of = None
+        index_of = self._object_index()
         regions, examples = {}, {}
+        self._region_cache: dict[int, Any] = {}
         for r in sc.regions:
             where = f"{sc.path}: region {r.name!r}"
             if r.region.vertices is not None and not self.coupling.identity:
@@ -876,48 +898,121 @@ class Simulation:
                     "(no surface_h); use a box"
                 )
             idx = _region_on(r.region, obj.vertices, index_of, where)
-            region = LocalRegion(obj, idx, ss.m, comm=self.comm, lumped=ss.lumped,
-                                 name=f"{sc.name} region {r.name}")  # fmt: skip
-            if region.basis.n_vertices <= ss.m:
-                raise ValueError(
-                    f"{where}: m = {ss.m} needs a region with more than "
-                    f"{region.basis.n_vertices} vertices"
-                )
-            coeffs = []
-            for i in r.indices:
-                pose, rest = poses[i]
-                c = region.coefficients(pose)
-                if rest is not None:  # relative: the deformation, applied to the object
-                    c = region.rest_coefficients + (c - region.coefficients(rest))
-                coeffs.append(c)
+            label = f"{sc.name} region {r.name}"
+            if r.local_eigenfunctions:
+                region = LocalRegion(obj, idx, ss.m, comm=self.comm, lumped=ss.lumped, name=label)
+                if region.basis.n_vertices <= ss.m:
+                    raise ValueError(
+                        f"{where}: m = {ss.m} needs a region with more than "
+                        f"{region.basis.n_vertices} vertices"
+                    )
+            else:
+                region = MaskedRegion(self.basis, idx, name=label)
+                if region.triangles.size == 0:
+                    raise ValueError(
+                        f"{where}: no triangle of the eigen-surface lies in the region"
+                    )
             regions[r.name] = region
-            examples[r.name] = np.stack(coeffs)
+            examples[r.name] = [self._region_example(i, r, region, where) for i in r.indices]
         self.regions = regions
         self.interpolator = RegionalInterpolator(
             regions, examples, rotation_invariant=ss.rotation_invariant
         )
 
-    def _same_mesh_pose(self, i: int, ex) -> tuple[np.ndarray, np.ndarray | None]:
-        """``(pose, rest pose or None)`` on the eigen-surface's vertices of scene example
-        ``i``, which must be the object's eigen-surface mesh (a region example)."""
-        sc = self.scene
+    def _object_index(self) -> np.ndarray | None:
+        """Tet-mesh vertex -> eigen-surface vertex (``-1``: interior), or ``None`` when the
+        eigen-surface is a separate mesh."""
+        if not self.coupling.identity:
+            return None
+        obj = self.surface
+        index_of = np.full(len(self.points), -1, dtype=np.int64)
+        index_of[obj.volume_vertices] = np.arange(obj.n_vertices)
+        return index_of
+
+    def _example_geometry(self, i: int) -> dict[str, Any]:
+        """Scene example ``i``'s meshes and poses (cached): ``base`` (undeformed mesh),
+        ``basis_surface`` (its geometry: scaled by a ``scale`` deform), ``pose``, ``rest``
+        (relative examples' rest pose, else ``None``), ``rest_src`` and ``same`` (whether
+        it is the object's eigen-surface mesh, without a scale)."""
+        if i in self._region_cache:
+            return self._region_cache[i]
+        sc, ex = self.scene, self.scene.examples[i]
         where = f"{sc.path}: [examples[{i}]]"
         name = f"example {i} ({ex.source.describe()})"
         rest_src = ex.rest if ex.mode == "relative" else ex.source
         base = _source_surface(rest_src, name)
+        scale = rest_src.deform if _is_scale(rest_src.deform) else None
+        pose, rest_pose = _example_poses(ex, base, rest_src, name, where)
         obj = self.surface
         same = (
-            not _is_scale(rest_src.deform)
+            scale is None
             and base.n_vertices == obj.n_vertices
             and np.allclose(base.vertices, obj.vertices, rtol=0.0, atol=1e-12 * self.size)
         )
-        if not same:
+        out = {
+            "base": base,
+            "basis_surface": _posed(base, scale, _length(rest_src), name),
+            "pose": pose,
+            "rest": rest_pose,
+            "rest_src": rest_src,
+            "same": same,
+            "name": name,
+            "where": where,
+        }
+        self._region_cache[i] = out
+        return out
+
+    def _region_example(self, i: int, r, region, where: str):
+        """Scene example ``i`` for the region ``r``: its coefficients (the object's own
+        mesh: the region of the pose, projected), or a
+        :class:`~fem_lb.shape_space.RegionExample` on the example's mesh. There the
+        counterpart region is ``r.example_region`` (default ``r.region``'s box) on the
+        example's undeformed mesh; a masked region is masked on the example's global basis
+        registered to the object's (as a global example's); a local region's submesh
+        eigenpairs (``m + 8``) are registered to the object region's with the example's
+        correspondences restricted to the two regions
+        (:func:`fem_lb.registration.register_region`)."""
+        from fem_lb.registration import register_region
+        from fem_lb.shape_space import LocalRegion, MaskedRegion, RegionExample
+
+        sc, ss = self.scene, self.scene.shape_space
+        geo = self._example_geometry(i)
+        if geo["same"]:
+            c = region.coefficients(geo["pose"])
+            if geo["rest"] is not None:  # relative: the deformation, applied to the object
+                c = region.rest_coefficients + (c - region.coefficients(geo["rest"]))
+            return c
+        spec = r.example_region if r.example_region is not None else r.region
+        if spec.box is None and r.example_region is None:
             raise ValueError(
-                f"{where}: examples of [[regions]] must be on the object's eigen-surface mesh "
-                "(same generator and params, no scale); examples on other meshes (registered "
-                "local eigenfunctions) are not supported yet"
+                f"{where}: example {i} is on another mesh than the object's; a vertex-file "
+                "region needs 'example_region' (the region on the example's mesh)"
             )
-        return _example_poses(ex, base, rest_src, name, where)
+        base = geo["base"]
+        ex_idx = _region_on(spec, base.vertices, _file_index(base), f"{where}: example {i}")
+        label = f"{region.name}, {geo['name']}"
+        if isinstance(region, MaskedRegion):
+            example, reg = self._example(i, sc.examples[i])  # registered global basis
+            counterpart = MaskedRegion(example.basis, ex_idx, name=label)
+        else:
+            k = ss.m + EXAMPLE_EXTRA_MODES
+            counterpart = LocalRegion(geo["basis_surface"], ex_idx, k, comm=self.comm,
+                                      lumped=ss.lumped, name=label)  # fmt: skip
+            if counterpart.basis.n_vertices <= k:
+                raise ValueError(
+                    f"{where}: example {i}'s region has {counterpart.basis.n_vertices} "
+                    f"vertices; {k} local modes need more"
+                )
+            reg = None
+            if ss.registration != "none":
+                corr = self._correspondences(i, sc.examples[i], base, geo["rest_src"],
+                                             geo["where"])  # fmt: skip
+                counterpart, reg = register_region(
+                    region, counterpart, corr, m=ss.m, method=ss.registration, mu=ss.mu,
+                    comm=self.comm, **self._register_kwargs(),
+                )  # fmt: skip
+        self.region_registrations.append((r.name, i, reg))
+        return RegionExample(counterpart, positions=geo["pose"], rest=geo["rest"], name=label)
 
     def _build_volume_space(self) -> None:
         """``transfer = "volumetric"``: eigenfunctions of the tet mesh (Sec. 5.3, last
@@ -1054,23 +1149,33 @@ class Simulation:
         obj = self.surface
         obj_src = self.scene.object.source
         if ex.correspondences:
-            # object regions: on the eigen-surface's rest vertices; vertex files number the
-            # tet mesh's vertices (as [[dirichlet]]) when the eigen-surface is its boundary
-            if self.coupling.identity:
-                index_of = np.full(len(self.points), -1, dtype=np.int64)
-                index_of[obj.volume_vertices] = np.arange(obj.n_vertices)
-            else:
-                index_of = None
+            # object regions: on the eigen-surface's rest vertices; vertex (and indicator)
+            # files number the tet mesh's vertices (as [[dirichlet]]) when the eigen-surface
+            # is its boundary
+            index_of = self._object_index()
             out = []
             for j, c in enumerate(ex.correspondences):
-                if c.object.vertices is not None and not self.coupling.identity:
+                w = f"{where}.correspondences[{j}]"
+                if (c.object.vertices or c.object.indicator) is not None and index_of is None:
                     raise ValueError(
-                        f"{where}.correspondences[{j}]: object vertex files need the tet "
-                        "boundary as eigen-surface (no surface_h); use a box"
+                        f"{w}: object vertex/indicator files need the tet boundary as "
+                        "eigen-surface (no surface_h); use a box"
                     )
-                a = _region_on(c.object, obj.vertices, index_of, f"{where} object region {j}")
-                b = _region_on(c.example, base.vertices, _file_index(base),
-                               f"{where} example region {j}")  # fmt: skip
+                if c.object.indicator is not None:
+                    a = _indicator_on(c.object, obj.volume_vertices, len(self.points),
+                                      f"{w}: object", "the object's tet mesh")  # fmt: skip
+                else:
+                    a = _region_on(c.object, obj.vertices, index_of, f"{where} object region {j}")
+                if c.example.indicator is not None:
+                    n_file = base.n_vertices if base.input_index is None else (
+                        int(np.max(base.input_index)) + 1)  # fmt: skip
+                    rows = np.arange(base.n_vertices) if base.input_index is None else (
+                        np.asarray(base.input_index, dtype=np.int64))  # fmt: skip
+                    b = _indicator_on(c.example, rows, n_file, f"{w}: example",
+                                      "the example's mesh")  # fmt: skip
+                else:
+                    b = _region_on(c.example, base.vertices, _file_index(base),
+                                   f"{where} example region {j}")  # fmt: skip
                 out.append((a, b))
             return out
         if obj_src.generator is not None and rest_src.generator is not None:

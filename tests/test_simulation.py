@@ -433,22 +433,26 @@ def test_volumetric_parallel_trajectory_matches_serial(tmp_path):
 # ---------------------------------------------------------------------------------------
 # local examples: [[regions]] (Sec. 7)
 # ---------------------------------------------------------------------------------------
-def own_mesh_example(deform: str, h: float = 0.35) -> str:
-    return (
-        '[[examples]]\ngenerator = "cuboid_bar"\n'
-        f"params = {{ length = 4.0, width = 1.0, height = 1.0, h = {h} }}\n"
-        f"deform = {deform}\n"
-    )
+def own_mesh_example(deform: str, h: float = 0.35, relative: bool = False) -> str:
+    params = f"params = {{ length = 4.0, width = 1.0, height = 1.0, h = {h} }}"
+    out = f'[[examples]]\ngenerator = "cuboid_bar"\n{params}\ndeform = {deform}\n'
+    if relative:
+        out += f'mode = "relative"\nrest = {{ generator = "cuboid_bar", {params} }}\n'
+    return out
 
 
-def two_regions_scene(steps: int = 120, local: bool = True) -> str:
+def two_regions_scene(
+    steps: int = 120, local: bool = True, h: float = 0.35, relative: bool = False
+) -> str:
+    """The two-half bar (left: twisted example, right: bent one); examples of mesh size
+    ``h`` (0.35: the object's own mesh), absolute or relative to their undeformed mesh."""
     flag = "true" if local else "false"
     return (
         bar(0.35)
         + '[material]\nmodel = "stable_neo_hookean"\nE = 1.0e6\n'
         + "[shape_space]\nm = 14\nalpha = 2.0\n"
-        + own_mesh_example('{ type = "twist", angle = 90.0 }')
-        + own_mesh_example('{ type = "bend", angle = 60.0, axis = "y" }')
+        + own_mesh_example('{ type = "twist", angle = 90.0 }', h, relative)
+        + own_mesh_example('{ type = "bend", angle = 60.0, axis = "y" }', h, relative)
         + '[[regions]]\nname = "left"\nbox = [[-0.01, -1.0, -1.0], [2.01, 1.0, 1.0]]\n'
         + f"examples = [0]\nlocal_eigenfunctions = {flag}\n"
         + '[[regions]]\nname = "right"\nbox = [[1.99, -1.0, -1.0], [4.01, 1.0, 1.0]]\n'
@@ -472,11 +476,20 @@ def sagitta(x0: np.ndarray, p: np.ndarray, a: float, b: float) -> np.ndarray:
     return sag - chord * (sag @ chord) / (chord @ chord)
 
 
-def test_two_region_bar_follows_each_halfs_example(tmp_path):
+@pytest.mark.parametrize("local", [True, False], ids=["local", "masked"])
+def test_two_region_bar_follows_each_halfs_example(tmp_path, local):
     """Left half guided by a twisted example, right half by a bent one (Fig. 9 idea): the
-    left half twists with the example's sign and does not bend, the right half bends."""
-    sim = Simulation(scene_from(two_regions_scene()), COMM, cache_dir=False)
+    left half twists with the example's sign and does not bend, the right half bends.
+    Local eigenfunctions per half or the halves masked on the global basis; measured after
+    120 steps (local / masked): twist at x = 1 19.9 / 19.7 deg, at x = 2 41.3 / 41.5 (the
+    example's 22.5, 45); sagitta left 0.015 / 0.034, right 0.099 / 0.100."""
+    from fem_lb.shape_space import LocalRegion, MaskedRegion
+
+    sim = Simulation(scene_from(two_regions_scene(local=local)), COMM, cache_dir=False)
     assert set(sim.regions) == {"left", "right"} and sim.basis is not None
+    kind = LocalRegion if local else MaskedRegion
+    assert all(isinstance(r, kind) for r in sim.regions.values())
+    assert sim.region_registrations == []
     x0 = sim.points
     for _ in range(sim.scene.time.n_steps):
         rec = sim.step()
@@ -493,6 +506,7 @@ def test_two_region_bar_follows_each_halfs_example(tmp_path):
             f"left {np.linalg.norm(sag_left):.3f}, right {np.linalg.norm(sag_right):.3f}"
         )
     assert 5.0 < tw_quarter < tw_half < 60.0  # the example's twist: +22.5 and +45 deg
+    assert tw_quarter > 15.0 and tw_half > 35.0  # measured 19.7..19.9, 41.3..41.5
     # the right half bends (60 deg over the whole bar: sagitta ~0.13 over a half), far more
     # than the (twist-only) left half
     assert np.linalg.norm(sag_right) > 0.03
@@ -505,19 +519,77 @@ def test_two_region_bar_follows_each_halfs_example(tmp_path):
     assert COMM.allreduce(float(np.abs(p - COMM.bcast(p)).max()), MPI.MAX) == 0.0
 
 
-def test_regions_refusals():
-    with pytest.raises(ValueError, match="local_eigenfunctions = true"):
-        Simulation(scene_from(two_regions_scene(local=False)), COMM, cache_dir=False)
-    other = two_regions_scene().replace("h = 0.35 }\ndeform", "h = 0.3 }\ndeform")
-    with pytest.raises(ValueError, match="object's eigen-surface mesh"):
-        Simulation(scene_from(other), COMM, cache_dir=False)
+@pytest.mark.parametrize("local", [True, False], ids=["local", "masked"])
+def test_two_region_bar_with_examples_on_another_mesh(local):
+    """The region examples on a bar of another resolution (h = 0.3, relative to their
+    undeformed mesh): the counterpart halves are registered (local: the submesh bases,
+    correspondences restricted to the halves; masked: the global bases) and the left half
+    still twists the example's way. Measured after 120 steps (local / masked): twist at
+    x = 1 21.1 / 14.3 deg, at x = 2 51.2 / 56.4; sagitta right 0.158 / 0.180, left 0.066 /
+    0.065. The masked variant depends on the global registration (worst correspondence
+    cosine 0.70 here; with registration = "procrustes" the left half's twist is 20.2 / 50.9
+    and the right half turns 17 deg less), and the right half also turns about the axis
+    (twist at x = 3: 72 local, 110 masked, against 49 with the examples on the object's
+    mesh): registration errors inside the square section's degenerate bending pairs turn
+    the bend's direction."""
+    text = two_regions_scene(local=local, h=0.3, relative=True)
+    sim = Simulation(scene_from(text), COMM, cache_dir=False)
+    regs = sim.region_registrations
+    assert [(name, i) for name, i, _ in regs] == [("left", 0), ("right", 1)]
+    assert all(reg is not None and reg.converged for _, _, reg in regs)
+    assert min(reg.correlation.min() for _, _, reg in regs) > (0.85 if local else 0.6)
+    x0 = sim.points
+    for _ in range(sim.scene.time.n_steps):
+        sim.step()
+    p = sim.positions()
+    xs = np.unique(np.round(x0[:, 0], 9))
+
+    def sec(a):
+        return np.flatnonzero(np.abs(x0[:, 0] - xs[np.argmin(np.abs(xs - a))]) < 1e-9)
+
+    tw1, tw2 = twist_angle(x0, p, sec(1.0)), twist_angle(x0, p, sec(2.0))
+    s_left = np.linalg.norm(sagitta(x0, p, 0.0, 2.0))
+    s_right = np.linalg.norm(sagitta(x0, p, 2.0, 4.0))
+    if COMM.rank == 0:
+        print(f"other mesh: twist {tw1:.1f}, {tw2:.1f} deg; sagitta {s_left:.3f}, {s_right:.3f}")
+    assert 8.0 < tw1 < tw2 < 75.0
+    assert s_right > 0.1 and s_right > 2.0 * s_left
+    assert COMM.allreduce(float(np.abs(p - COMM.bcast(p)).max()), MPI.MAX) == 0.0
 
 
-def test_two_regions_scene_file_runs():
+def test_regions_refusals(tmp_path):
+    text = two_regions_scene(h=0.3).replace(
+        "box = [[-0.01, -1.0, -1.0], [2.01, 1.0, 1.0]]", 'vertices = "left.txt"'
+    )
+    from fem_lb.mesh import boundary_of_tetrahedra
+    from fem_lb.simulation import object_mesh
+
+    d = shared_dir(tmp_path)
+    if COMM.rank == 0:
+        points, tets = object_mesh(scene_from(text.replace('vertices = "left.txt"', "box = "
+                                   "[[0, 0, 0], [1, 1, 1]]")).object.source)  # fmt: skip
+        rows = boundary_of_tetrahedra(points, tets).volume_vertices  # surface vertices only
+        left = np.sort(rows[points[rows, 0] <= 2.01])
+        (d / "left.txt").write_text(" ".join(map(str, left)) + "\n")
+    COMM.barrier()
+    scene = parse_scene(tomllib.loads(text), d / "regions.toml")
+    with pytest.raises(ValueError, match="vertex-file region needs 'example_region'"):
+        Simulation(scene, COMM, cache_dir=False)
+    trig = two_regions_scene() + (
+        '[[triggers]]\nwhen = { centroid_axis = "x", crosses = 9.0 }\n'
+        'then = { example_set = "default" }\n'
+    )
+    with pytest.raises(ValueError, match="triggers"):
+        Simulation(scene_from(trig), COMM, cache_dir=False)
+
+
+@pytest.mark.parametrize("name", ["bar_two_regions", "bar_two_regions_masked"])
+def test_two_regions_scene_file_runs(name):
     from fem_lb.scene import load_scene
 
-    scene = load_scene(Path(__file__).resolve().parents[1] / "scenes" / "bar_two_regions.toml")
+    scene = load_scene(Path(__file__).resolve().parents[1] / "scenes" / f"{name}.toml")
     assert [r.name for r in scene.regions] == ["left", "right"]
+    assert all(r.local_eigenfunctions == (name == "bar_two_regions") for r in scene.regions)
     sim = Simulation(scene, COMM, cache_dir=False)
     assert sim.terms == ["dirichlet", "control"]
     for _ in range(3):
