@@ -393,3 +393,62 @@ def test_names_match_the_library():
 
     assert set(sc.MATERIAL_MODELS) <= set(MODELS)  # MODELS also has aliases
     assert set(sc.REGISTRATIONS) == {"none", *METHODS}
+
+
+def test_masked_regions_and_example_region(tmp):
+    """``local_eigenfunctions = false`` (the default: masked on the global basis) and the
+    counterpart region on the examples' meshes; round trip."""
+    text = (
+        BAR
+        + '[[examples]]\ngenerator = "cuboid_bar"\nparams = {h = 0.3}\n'
+        + '[[regions]]\nname = "left"\nbox = [[0,-1,-1],[2,1,1]]\nexamples = [0]\n'
+        + "example_region = {box = [[0,-1,-1],[2.1,1,1]]}\n"
+    )
+    s = load_scene(write(tmp, text))
+    r = s.regions[0]
+    assert not r.local_eigenfunctions
+    assert r.example_region == sc.Region(box=((0.0, -1.0, -1.0), (2.1, 1.0, 1.0)))
+    assert r.to_dict()["example_region"] == {"box": [[0.0, -1.0, -1.0], [2.1, 1.0, 1.0]]}
+    bad(tmp, text.replace("example_region = {box", "example_region = {bx"), r"valid keys")
+    # an indicator is a correspondence form only
+    bad(tmp, text.replace("{box = [[0,-1,-1],[2.1,1,1]]}", '{indicator = "a.npy"}'),
+        r"example_region.*valid keys")  # fmt: skip
+
+
+def test_indicator_correspondences(tmp):
+    """``{indicator = file}`` regions in correspondences: .npy or text values; each bad file
+    is refused with one line naming it."""
+    n = 12
+    np.save(tmp / "obj.npy", np.linspace(0.0, 1.0, n))
+    (tmp / "ex.txt").write_text("# soft region\n" + ", ".join(["0.5"] * n) + "\n")
+    corr = '{object = {indicator = "obj.npy"}, example = {indicator = "ex.txt"}}'
+    text = (
+        BAR + '[[examples]]\ngenerator = "cuboid_bar"\nparams = {h = 0.3}\n'
+        f"correspondences = [{corr}, {{object = {{box = [[0,0,0],[1,1,1]]}}, "
+        'example = {vertices = "v.txt"}}]\n'
+    )  # fmt: skip
+    (tmp / "v.txt").write_text("1 2 3\n")
+    s = load_scene(write(tmp, text))
+    c = s.examples[0].correspondences[0]
+    assert c.object.indicator == (tmp / "obj.npy").resolve()
+    assert np.allclose(c.object.values(), np.linspace(0.0, 1.0, n))
+    assert np.allclose(c.example.values(), 0.5) and c.example.describe() == "indicator ex.txt"
+    assert c.to_dict()["object"] == {"indicator": c.object.indicator.as_posix()}
+    for name, values, match in [
+        ("nan.npy", np.array([1.0, np.nan, 0.0]), r"nan.npy: indicator value 1 is nan"),
+        ("neg.npy", np.array([1.0, 0.0, -2.0]), r"neg.npy: indicator value 2 is negative"),
+        ("zero.npy", np.zeros(4), r"zero.npy: indicator values are all zero"),
+        ("2d.npy", np.ones((2, 2)), r"2d.npy: indicator values must be a 1-D array"),
+    ]:
+        np.save(tmp / name, values)
+        bad(tmp, text.replace("obj.npy", name),
+            rf"correspondences\[0\].object.*indicator: .*{match}")  # fmt: skip
+    (tmp / "words.txt").write_text("1.0 abc\n")
+    bad(tmp, text.replace("ex.txt", "words.txt"), r"cannot read indicator values .*words.txt")
+    bad(tmp, text.replace("obj.npy", "missing.npy"), r"file not found")
+    both = text.replace(
+        '{indicator = "obj.npy"}', '{indicator = "obj.npy", box = [[0,0,0],[1,1,1]]}'
+    )
+    bad(tmp, both, r"exactly one of 'box' or 'vertices' or 'indicator' \(box and indicator given")
+    # only correspondences take indicators
+    bad(tmp, BAR + '[[dirichlet]]\nregion = {indicator = "obj.npy"}\n', r"valid keys")

@@ -596,3 +596,54 @@ def test_two_regions_scene_file_runs(name):
         rec = sim.step()
     assert rec.t_interp_ms > 0.0 and len(rec.weights) == 2
     assert np.abs(sim.displacement()).max() > 0.0
+
+
+def test_indicator_file_correspondences_equal_boxes(tmp_path):
+    """Correspondences given as indicator files (.npy: 1 inside a box, 0 outside, one
+    value per vertex of the object's tet mesh / of the example mesh) register exactly like
+    the same boxes (rotation to 1e-10); a file of the wrong length is refused by name."""
+    from fem_lb.mesh import from_meshio
+    from fem_lb.meshes import bars
+    from fem_lb.simulation import object_mesh
+
+    edges = np.linspace(-0.01, 4.01, 9)
+    boxes = [([a, -1.0, -1.0], [b, 1.0, 1.0]) for a, b in zip(edges[:-1], edges[1:], strict=True)]
+    boxes += [
+        ([0.0, 0.2, -1.0], [2.0, 1.0, 1.0]),
+        ([0.0, -1.0, 0.2], [2.0, 1.0, 1.0]),
+        ([2.0, -1.0, -1.0], [4.0, -0.2, 1.0]),
+        ([2.0, -1.0, -1.0], [4.0, 1.0, -0.2]),
+    ]
+
+    def as_box(lo, hi):
+        return f"{{box = [{[float(v) for v in lo]}, {[float(v) for v in hi]}]}}"
+
+    def scene(pairs):
+        corr = ", ".join(f"{{object = {a}, example = {b}}}" for a, b in pairs)
+        return (
+            bar(0.35) + "[shape_space]\nm = 10\n" + twisted_example(0.3)
+            + f"correspondences = [{corr}]\n[time]\nh = 0.01\nsteps = 1\n" + CLAMP
+        )  # fmt: skip
+
+    d = shared_dir(tmp_path)
+    sc_box = scene([(as_box(lo, hi), as_box(lo, hi)) for lo, hi in boxes])
+    if COMM.rank == 0:
+        points, _ = object_mesh(scene_from(sc_box).object.source)
+        ex = from_meshio(bars.cuboid_bar(4.0, 1.0, 1.0, h=0.3)).vertices
+        for j, (lo, hi) in enumerate(boxes):
+            for name, x in (("obj", points), ("ex", ex)):
+                inside = np.all((x >= lo) & (x <= hi), axis=1)
+                np.save(d / f"{name}{j}.npy", inside.astype(np.float64))
+        np.save(d / "short.npy", np.ones(len(points) - 1))
+    COMM.barrier()
+    files = [(f'{{indicator = "obj{j}.npy"}}', f'{{indicator = "ex{j}.npy"}}') for j in range(12)]
+    a = Simulation(scene_from(sc_box), COMM, cache_dir=False).registrations[0]
+    text = scene(files)
+    b = Simulation(parse_scene(tomllib.loads(text), d / "ind.toml"), COMM, cache_dir=False)
+    b = b.registrations[0]
+    assert np.abs(a.rotation - b.rotation).max() <= 1e-10
+    assert a.key != b.key  # (the cache tells the two forms apart)
+    short = parse_scene(tomllib.loads(text.replace("obj3.npy", "short.npy")), d / "s.toml")
+    with pytest.raises(ValueError, match=r"correspondences\[3\]: object indicator short.npy: "
+                       r"\d+ values, but the object's tet mesh has \d+ vertices"):  # fmt: skip
+        Simulation(short, COMM, cache_dir=False)
