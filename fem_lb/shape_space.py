@@ -54,6 +54,10 @@ Local examples (Section 7): :class:`MaskedRegion` projects the geometry of a reg
 outside it) onto the object's global eigenfunctions; :class:`LocalRegion` projects it onto
 local-support eigenfunctions computed on the region's submesh (:func:`region_submesh`).
 Each has its own coefficients, and its reconstructed displacement is restricted to it.
+:class:`MaskedBasis` is a masked region's view of the global basis at its vertices (what
+:class:`fem_lb.interpolation.RegionalInterpolator` interpolates in), and
+:class:`RegionExample` an example of a region given on another mesh (its counterpart
+region there, on a registered basis).
 """
 
 from __future__ import annotations

@@ -25,7 +25,8 @@ Pre-computation (constructor, collective):
    or ``bend`` is a pose, projected on the eigenfunctions of the undeformed mesh, as the
    object's current configuration is projected on its rest eigenfunctions. Correspondences
    are the scene's region pairs (object regions on the eigen-surface's rest vertices; vertex
-   files number the tet mesh's vertices, as ``[[dirichlet]]``); without them, for generator
+   and indicator files number the tet mesh's vertices, as ``[[dirichlet]]``; an indicator
+   file's values become a :class:`~fem_lb.registration.Indicator`); without them, for generator
    examples of a generator object (bars along x), region pairs are made from the rest
    coordinates (:func:`bar_correspondences`: slabs along the axis and angular sectors of
    the cross-section). An example whose undeformed mesh *is* the object's eigen-surface is
