@@ -9,9 +9,17 @@ The equations of motion :math:`\mathbf M\ddot{\mathbf x} + \partial_{\mathbf x}W
 
 then :math:`\mathbf v_{n+1} = (\mathbf u_{n+1} - \mathbf u_n)/h`. The energies are those
 of :mod:`fem_lb.forms` (:mod:`~fem_lb.forms.inertia`, :mod:`~fem_lb.forms.elasticity`,
-:mod:`~fem_lb.forms.control`, :mod:`~fem_lb.forms.contact`); a :class:`SoftBody` contains
-only the terms that were added (``add_gravity``, ``add_ground``, ...), except the internal
-elasticity which is always present. Conventions: SI units, **z is up** (``add_ground``
+:mod:`~fem_lb.forms.control`, :mod:`~fem_lb.forms.contact`, :mod:`~fem_lb.forms.damping`);
+a :class:`SoftBody` contains only the terms that were added (``add_gravity``,
+``add_ground``, ``add_damping``, ...; :attr:`SoftBody.terms` names them), except the
+internal elasticity which is always present. Dissipation enters as potentials of the step
+too: Rayleigh damping :math:`\frac{1}{2h}\|\mathbf u - \mathbf u_n\|^2_{\mathbf D}`,
+:math:`\mathbf D = a_m\mathbf M + a_k\mathbf K` (:meth:`SoftBody.add_damping`), and
+smoothed Coulomb friction on planes with the normal force lagged at :math:`\mathbf u_n`
+(:meth:`SoftBody.add_wall`). Dirichlet vertices follow a prescribed displacement, fixed or
+moving at a constant velocity (:meth:`SoftBody.add_dirichlet`).
+
+Conventions: SI units, **z is up** (``add_ground``
 uses the last axis by default), displacements and positions are exchanged with the
 caller as ``(N, 3)`` arrays at the input vertices, in input order, on every rank.
 
@@ -27,12 +35,16 @@ constant is assembled twice:
   :math:`\mathbf K_c` (:math:`W_p` has the constant Hessian :math:`\alpha\mathbf K_c`); the
   nodal mass vector, from which gravity and drag loads follow exactly (a constant or P1
   force density times :math:`\mathbf M_1`); their combination
-  :math:`\mathbf C = \rho\mathbf M_1/h^2 + \mathbf K_{lin} + \alpha\mathbf K_c` is rebuilt
-  only when :math:`h` or :math:`\alpha` change;
+  :math:`\mathbf C = \rho\mathbf M_1/h^2 + \mathbf K_{lin} + \alpha\mathbf K_c` (plus the
+  Rayleigh damping :math:`(a_m\rho\mathbf M_1 + a_k\mathbf K_{lin})/h`, with the rest
+  stiffness :math:`\mathbf K_{lin}` assembled for it for a nonlinear material) is rebuilt
+  only when :math:`h`, :math:`\alpha` or the damping change;
 * per step: one right-hand side :math:`\mathbf r = \rho\mathbf M_1\tilde{\mathbf u}/h^2
-  + \alpha\mathbf K_c\mathbf u_{target} + \mathbf f_{ext}`; per residual evaluation one
+  + \alpha\mathbf K_c\mathbf u_{target} + \mathbf f_{ext}` (plus
+  :math:`\mathbf D\mathbf u_n/h` with damping); per residual evaluation one
   product :math:`\mathbf C\mathbf x - \mathbf r` plus the assembly of the nonlinear part only
-  (elastic energy of a nonlinear material at quadrature degree 0, contact penalties);
+  (elastic energy of a nonlinear material at quadrature degree 0, contact penalties,
+  friction);
 * Jacobian :math:`\mathbf C + \mathbf J_{nl}(\mathbf u)`. Without a nonlinear part (linear
   material, no contact) it is constant: assembled and factorised once per
   :math:`(h, \alpha)`. Otherwise it is *reused* (modified Newton, no assembly, no
@@ -77,6 +89,7 @@ from fem_lb.parallel import allreduce, info, petsc_options
 
 __all__ = [
     "DEFAULT_DT",
+    "DEFAULT_SLIP_VELOCITY",
     "MATERIALS",
     "SNES_PREFIX",
     "Energies",
@@ -94,6 +107,9 @@ DEFAULT_DT = 0.005
 MATERIALS = ("stable_neo_hookean", "linear", "stvk")
 #: Default number of step halvings before a step is given up.
 MAX_HALVINGS = 4
+#: Default regularisation velocity of the smoothed Coulomb friction (m/s), see
+#: :meth:`SoftBody.add_wall`.
+DEFAULT_SLIP_VELOCITY = 1e-3
 
 #: Library defaults under :data:`SNES_PREFIX` (``snes_atol`` is set from the body's mass).
 SNES_DEFAULTS: dict[str, Any] = {
@@ -189,6 +205,11 @@ class _Plane:
     offset: Any
     kappa: Any
     kwargs: dict
+    kind: str = "walls"  # "ground" or "walls" (for SoftBody.terms)
+    friction: float = 0.0  # Coulomb coefficient mu_f (0: frictionless, no friction form)
+    slip_velocity: float = 0.0  # regularisation velocity eps_v (m/s)
+    friction_c: Any = None  # Constant mu_f (0 in a static solve)
+    slip_c: Any = None  # Constant eps_s = eps_v h
 
 
 @dataclass
@@ -334,6 +355,11 @@ class SoftBody:
         self._spheres: list[_Sphere] = []
         self._drags: list[_Drag] = []
         self._fixed = np.zeros(self.n_vertices, dtype=bool)
+        # prescribed displacement g(t) = base + velocity t at the fixed local dofs
+        self._dirichlet_base = np.zeros(3 * n_local)
+        self._dirichlet_velocity = np.zeros(3 * n_local)
+        self._dirichlet_moving = False
+        self._damping: tuple[float, float] | None = None  # Rayleigh (a_m, a_k)
         self._alpha: float | None = None
         self.u_target = None
         self._options = dict(options or {})
@@ -392,8 +418,9 @@ class SoftBody:
     ) -> None:
         """Set the current displacement and/or velocity (``(N, 3)``, input order).
 
-        The displacement becomes both :math:`\\mathbf u` and :math:`\\mathbf u_n`. Clamped
-        vertices (:meth:`add_dirichlet`) keep their fixed values.
+        The displacement becomes both :math:`\\mathbf u` and :math:`\\mathbf u_n`.
+        Prescribed vertices (:meth:`add_dirichlet`) keep their prescribed displacement
+        and velocity.
         """
         if displacement is not None:
             arr = self._scatter(displacement, "displacement")
@@ -404,7 +431,7 @@ class SoftBody:
         if self._problem is not None and self._bcs:
             for f in (self.u, self.u_n):
                 self._bcs[0].set(f.x.array)
-            self._zero_fixed(self.v_n.x.array)
+            self._set_fixed_velocity(self.v_n.x.array)
 
     def vertex_mask(self, selection: VertexSelection) -> np.ndarray:
         """Boolean ``(N,)`` mask of a vertex selection.
@@ -451,31 +478,98 @@ class SoftBody:
             self._dirty = True
         return self
 
-    def add_wall(self, normal: Sequence[float], offset: float, kappa: float, **kwargs) -> SoftBody:
+    def add_wall(
+        self,
+        normal: Sequence[float],
+        offset: float,
+        kappa: float,
+        *,
+        friction: float = 0.0,
+        slip_velocity: float = DEFAULT_SLIP_VELOCITY,
+        **kwargs,
+    ) -> SoftBody:
         """Penalty contact with the half-space :math:`\\hat{\\mathbf n}\\cdot\\mathbf x \\ge d`.
+
+        Friction (``friction`` :math:`\\mu_f > 0`) is smoothed Coulomb friction with a
+        lagged normal force, :func:`fem_lb.forms.contact.plane_friction_energy` with
+        :math:`\\mathbf u_{lag} = \\mathbf u_n`: the normal pressure is that of the
+        step's start, the slip :math:`\\mathbf s` that of the step, and the Coulomb
+        law is regularised below the slip speed :math:`\\epsilon_v` (``slip_velocity``;
+        slip tolerance :math:`\\epsilon_s = \\epsilon_v h`). Why: with the normal force
+        lagged the friction force is the gradient of a convex potential in
+        :math:`\\mathbf u`, so the step stays the minimisation of an incremental
+        potential (symmetric Jacobian, Cholesky, line search) at the cost of an
+        :math:`O(h)` lag of the normal force; the regularisation makes that potential
+        smooth (at :math:`|\\mathbf v| \\ll \\epsilon_v` the friction is a viscous
+        force :math:`\\mu_f\\lambda_n\\mathbf v/\\epsilon_v`, so a body "at rest" creeps
+        at speeds below about :math:`\\epsilon_v` times its tangential load over
+        :math:`\\mu_f\\lambda_n`). A static solve has no friction.
 
         Args:
             normal: Plane normal pointing into the free side (normalised).
             offset: :math:`d`.
             kappa: Penalty stiffness (Pa/m), see :mod:`fem_lb.forms.contact`.
+            friction: Coulomb coefficient :math:`\\mu_f \\ge 0` (0: frictionless).
+            slip_velocity: Regularisation velocity :math:`\\epsilon_v > 0` (m/s).
             **kwargs: ``smoothing_width``, ``quadrature_degree``, ``vertex_quadrature`` of
-                :func:`fem_lb.forms.contact.plane_contact_energy`.
+                :func:`fem_lb.forms.contact.plane_contact_energy` (also used by the
+                friction term).
         """
+        return self._add_plane(normal, offset, kappa, "walls", friction, slip_velocity, kwargs)
+
+    def _add_plane(
+        self, normal, offset, kappa, kind: str, friction: float, slip_velocity: float, kwargs
+    ) -> SoftBody:
         n = np.asarray(normal, dtype=np.float64)
+        if n.shape != (3,) or not np.isfinite(n).all() or not np.any(n):
+            raise ValueError(f"{self.name}: plane normal must be a finite nonzero 3-vector")
+        if not (math.isfinite(kappa) and kappa > 0):
+            raise ValueError(f"{self.name}: penalty kappa must be > 0, got {kappa}")
+        if not (math.isfinite(friction) and friction >= 0):
+            raise ValueError(f"{self.name}: friction must be >= 0, got {friction}")
+        if not (math.isfinite(slip_velocity) and slip_velocity > 0):
+            raise ValueError(f"{self.name}: slip_velocity must be > 0, got {slip_velocity}")
         n = n / np.linalg.norm(n)
-        self._planes.append(
-            _Plane(self._vec_const(n, "normal"), self._const(offset), self._const(kappa), kwargs)
+        plane = _Plane(
+            self._vec_const(n, "normal"),
+            self._const(offset),
+            self._const(kappa),
+            kwargs,
+            kind,
+            float(friction),
+            float(slip_velocity),
         )
+        if friction > 0:
+            plane.friction_c = self._const(friction)
+            plane.slip_c = self._const(slip_velocity * DEFAULT_DT)
+        self._planes.append(plane)
         self._dirty = True
         return self
 
     def add_ground(
-        self, height: float = 0.0, kappa: float = 1e7, *, axis: int = 2, **kwargs
+        self,
+        height: float = 0.0,
+        kappa: float = 1e7,
+        *,
+        axis: int = 2,
+        friction: float = 0.0,
+        slip_velocity: float = DEFAULT_SLIP_VELOCITY,
+        **kwargs,
     ) -> SoftBody:
-        """Ground plane :math:`x_{axis} \\ge` ``height`` (default z up), see :meth:`add_wall`."""
+        """Ground plane :math:`x_{axis} \\ge` ``height`` (default z up), see :meth:`add_wall`.
+
+        Args:
+            height: Ground height.
+            kappa: Penalty stiffness (Pa/m).
+            axis: The "up" axis.
+            friction: Coulomb coefficient :math:`\\mu_f \\ge 0` (lagged normal force,
+                smoothed Coulomb law, see :meth:`add_wall`).
+            slip_velocity: Regularisation velocity :math:`\\epsilon_v` (m/s).
+            **kwargs: As in :meth:`add_wall`.
+        """
         n = np.zeros(3)
         n[axis] = 1.0
-        return self.add_wall(n, height, kappa, **kwargs)
+        return self._add_plane(n, height, kappa, "ground", friction, slip_velocity, kwargs)
 
     def add_sphere_obstacle(
         self,
@@ -546,17 +640,113 @@ class SoftBody:
         self._dirty = True
         return self
 
-    def add_dirichlet(self, vertices: VertexSelection) -> SoftBody:
-        """Clamp vertices at their current displacement (they do not move afterwards).
+    def add_dirichlet(
+        self,
+        vertices: VertexSelection,
+        value: Sequence[float] | np.ndarray | None = None,
+        *,
+        velocity: Sequence[float] | None = None,
+    ) -> SoftBody:
+        """Prescribe the displacement of vertices: fixed, or moving at a constant velocity.
+
+        The vertices follow :math:`\\mathbf g(t) = \\mathbf g_0 + \\mathbf w\\,
+        (t - t_0)` exactly (:math:`t_0` the body's time at this call, :math:`\\mathbf g_0`
+        = ``value``, :math:`\\mathbf w` = ``velocity``): each step (and
+        :meth:`solve_static`) imposes :math:`\\mathbf g` at its end time, and their
+        velocity is :math:`\\mathbf w`. The displacement of the selected vertices jumps to
+        ``value`` at the next step (or :meth:`solve_static`, or :meth:`set_state`).
 
         Args:
-            vertices: Selection, see :meth:`vertex_mask` (calls accumulate).
+            vertices: Selection, see :meth:`vertex_mask` (calls accumulate; a vertex
+                selected again takes the later prescription).
+            value: Displacement at :math:`t_0`: a 3-vector for all of them, an ``(N, 3)``
+                array (input order; only the selected rows are used), or ``None`` (default)
+                for their current displacement (a clamp where they are).
+            velocity: Constant velocity :math:`\\mathbf w` (m/s; default zero: fixed).
         """
         mask = self.vertex_mask(vertices)
+        local = mask[self._node_input]
+        dofs = (3 * np.flatnonzero(local)[:, None] + np.arange(3)).ravel()
+        if value is None:
+            g0 = self.u.x.array[dofs]
+        else:
+            arr = np.asarray(value, dtype=np.float64)
+            if arr.shape == (3,):
+                arr = np.tile(arr, (self.n_vertices, 1))
+            g0 = self._scatter(arr, "Dirichlet value")[dofs]
+            if not np.isfinite(g0).all():
+                raise ValueError(f"{self.name}: Dirichlet value must be finite")
+        w = np.zeros(3) if velocity is None else self._vec_const(velocity, "velocity").value
+        w_dofs = np.tile(w, dofs.size // 3)
+        self._dirichlet_velocity[dofs] = w_dofs
+        self._dirichlet_base[dofs] = g0 - w_dofs * self.t
+        self._dirichlet_moving = self._dirichlet_moving or bool(np.any(w))
         self._fixed |= mask
-        self._fixed_values = self.u.x.array.copy()
         self._dirty = True
         return self
+
+    def _dirichlet_values(self, t: float) -> np.ndarray:
+        """Prescribed displacement :math:`\\mathbf g(t)` at every local dof (0 where free)."""
+        if not self._dirichlet_moving:
+            return self._dirichlet_base.copy()
+        return self._dirichlet_base + self._dirichlet_velocity * t
+
+    def add_damping(self, mass: float = 0.0, stiffness: float = 0.0) -> SoftBody:
+        """Rayleigh damping :math:`\\mathbf D = a_m\\mathbf M + a_k\\mathbf K`.
+
+        Adds the dissipation potential :func:`fem_lb.forms.damping.rayleigh_damping_energy`
+        (:math:`\\mathbf K` the linear stiffness of the body's Lame parameters at rest,
+        for every material model) to each backward-Euler step; in the fast assembly both
+        parts are folded into the constant matrix. A later call changes the coefficients;
+        with both zero the term is removed. A static solve has no damping.
+
+        Args:
+            mass: Mass-proportional coefficient :math:`a_m \\ge 0` (1/s).
+            stiffness: Stiffness-proportional coefficient :math:`a_k \\ge 0` (s).
+        """
+        a_m, a_k = float(mass), float(stiffness)
+        if not (math.isfinite(a_m) and math.isfinite(a_k) and a_m >= 0 and a_k >= 0):
+            raise ValueError(
+                f"{self.name}: damping coefficients must be finite and >= 0, got {mass}, "
+                f"{stiffness}"
+            )
+        damping = (a_m, a_k) if (a_m > 0 or a_k > 0) else None
+        if (damping is None) != (self._damping is None):
+            self._dirty = True  # the term appears or disappears: new forms
+            if damping is not None:
+                self._damping_m = self._const(a_m)
+                self._damping_k = self._const(a_k)
+        self._damping = damping
+        return self
+
+    @property
+    def damping(self) -> tuple[float, float] | None:
+        """Rayleigh coefficients :math:`(a_m, a_k)`, ``None`` without damping."""
+        return self._damping
+
+    @property
+    def terms(self) -> tuple[str, ...]:
+        """Names of the terms in the incremental potential (read-only), in assembly order.
+
+        ``"elasticity"`` and ``"inertia"`` always; then, only when added, ``"damping"``,
+        ``"gravity"``, ``"ground"``, ``"walls"``, ``"friction"`` (a plane with
+        :math:`\\mu_f > 0`), ``"spheres"``, ``"forces"`` (drags), ``"dirichlet"``
+        (prescribed vertices) and ``"control"`` (:math:`W_p`).
+        """
+        out = ["elasticity", "inertia"]
+        kinds = {p.kind for p in self._planes}
+        checks = (
+            ("damping", self._damping is not None),
+            ("gravity", self._gravity is not None),
+            ("ground", "ground" in kinds),
+            ("walls", "walls" in kinds),
+            ("friction", any(p.friction > 0 for p in self._planes)),
+            ("spheres", bool(self._spheres)),
+            ("forces", bool(self._drags)),
+            ("dirichlet", bool(self._fixed.any())),
+            ("control", self._alpha is not None),
+        )
+        return tuple(out + [name for name, on in checks if on])
 
     def add_control(self, alpha: float, *, E: float | None = None, nu: float | None = None):
         """Example control :math:`W_p = \\alpha\\int\\psi_{lin}(\\mathbf u - \\mathbf u_{target})`.
@@ -614,6 +804,9 @@ class SoftBody:
         u = self.u
         Pi = inertia.inertia_energy(u, self.u_n, self.v_n, self._rho_inertia, self._dt)
         Pi += elasticity.elastic_energy(u, self._mu, self._lmbda, self.material)
+        damping_energy = self._damping_energy()
+        if damping_energy is not None:
+            Pi += damping_energy
         if self._gravity is not None:
             Pi += inertia.gravity_energy(u, self._rho, self._gravity)
         for d in self._drags:
@@ -626,7 +819,48 @@ class SoftBody:
         contact_energy = self._contact_energy()
         if contact_energy is not None:
             Pi += contact_energy
+        friction_energy = self._friction_energy()
+        if friction_energy is not None:
+            Pi += friction_energy
         return Pi
+
+    def _damping_energy(self):
+        """Rayleigh dissipation potential (UFL), ``None`` without damping."""
+        from fem_lb.forms import damping
+
+        if self._damping is None:
+            return None
+        return damping.rayleigh_damping_energy(
+            self.u,
+            self.u_n,
+            self._rho,
+            self._mu,
+            self._lmbda,
+            self._damping_m,
+            self._damping_k,
+            self._dt,
+        )
+
+    def _friction_energy(self):
+        """Lagged smoothed-Coulomb friction of the planes with friction, or ``None``."""
+        from fem_lb.forms import contact
+
+        terms = [
+            contact.plane_friction_energy(
+                self.u,
+                self.u_n,
+                self.u_n,
+                p.normal,
+                p.offset,
+                p.kappa,
+                p.friction_c,
+                p.slip_c,
+                **p.kwargs,
+            )
+            for p in self._planes
+            if p.friction > 0
+        ]
+        return sum(terms[1:], terms[0]) if terms else None
 
     def _contact_energy(self):
         from fem_lb.forms import contact
@@ -654,8 +888,9 @@ class SoftBody:
         self._bcs = []
         self._fixed_scalar = np.empty(0, dtype=np.int64)
         if self._fixed.any():  # global decision: the bc set-up below is collective
-            g = dolfinx.fem.Function(V, name="clamped")
-            g.x.array[:] = getattr(self, "_fixed_values", self.u.x.array)
+            g = dolfinx.fem.Function(V, name="prescribed")
+            g.x.array[:] = self._dirichlet_values(self.t)
+            self._bc_value = g
             self._bcs = [dolfinx.fem.dirichletbc(g, nodes)]
             self._fixed_scalar = (3 * nodes[:, None] + np.arange(3)).ravel()
             owned = nodes[nodes < self._n_owned].astype(np.int64)
@@ -663,7 +898,7 @@ class SoftBody:
             self._fixed_global_rows = (3 * (start + owned)[:, None] + np.arange(3)).ravel()
             for f in (self.u, self.u_n):
                 self._bcs[0].set(f.x.array)
-            self._zero_fixed(self.v_n.x.array)
+            self._set_fixed_velocity(self.v_n.x.array)
 
         Pi = self._potential()
         F = ufl.derivative(Pi, self.u, ufl.TestFunction(V))
@@ -700,6 +935,15 @@ class SoftBody:
         if self._alpha is not None and self._control_matrix is None:
             k = control.control_hessian(V, self._control_mu, self._control_lmbda, 1.0)
             self._control_matrix = self._assemble_like(dolfinx.fem.form(k))
+        self._damping_stiffness = None  # K of the stiffness-proportional damping
+        if self._damping is not None:
+            if self._stiffness is not None:
+                self._damping_stiffness = self._stiffness
+            else:
+                if getattr(self, "_rest_stiffness", None) is None:
+                    k = control.control_hessian(V, self._mu, self._lmbda, 1.0)
+                    self._rest_stiffness = self._assemble_like(dolfinx.fem.form(k))
+                self._damping_stiffness = self._rest_stiffness
         m1 = self._nodal_mass1.array_r.reshape(-1, 3)[:, 0].copy()
         for d in self._drags:
             if d.kind == "body":
@@ -720,6 +964,9 @@ class SoftBody:
         self._contact_energy_form = dolfinx.fem.form(cen) if cen is not None else None
         if cen is not None:
             nl = cen if nl is None else nl + cen
+        fen = self._friction_energy()
+        if fen is not None:
+            nl = fen if nl is None else nl + fen
         if nl is not None:
             R_nl = ufl.derivative(nl, self.u, v)
             self._R_nl = dolfinx.fem.form(R_nl)
@@ -800,26 +1047,32 @@ class SoftBody:
             snes.setFromOptions()
         self._tolerances = snes.getTolerances()
 
-    def _zero_fixed(self, arr: np.ndarray) -> None:
+    def _set_fixed_velocity(self, arr: np.ndarray) -> None:
+        """The prescribed velocity at the Dirichlet dofs of a local velocity array."""
         if self._fixed_scalar.size:
-            arr[self._fixed_scalar] = 0.0
+            arr[self._fixed_scalar] = self._dirichlet_velocity[self._fixed_scalar]
 
     # -----------------------------------------------------------------------------------
     # per-step data and SNES callbacks
     # -----------------------------------------------------------------------------------
     def _update_constant_matrix(self, w: float) -> None:
-        """``C = rho w M1 + K_lin + alpha K_c`` and its Dirichlet version, if changed."""
+        """``C = rho (w + a_m/h) M1 + K_lin + (a_k/h) K + alpha K_c`` and its Dirichlet
+        version, if changed (``w = 1/h^2``; static: no inertia, no damping)."""
         from petsc4py import PETSc
 
-        key = (w, self._alpha)
+        key = (w, self._alpha, self._damping)
         if key == self._C_key:
             return
         same = PETSc.Mat.Structure.SAME_NONZERO_PATTERN
+        a_m, a_k = self._damping if (self._damping is not None and w > 0) else (0.0, 0.0)
+        wd = math.sqrt(w)  # 1/h
         C = self._C_full
         self._mass_matrix.copy(C, same)
-        C.scale(self.rho * w)
+        C.scale(self.rho * (w + a_m * wd))
         if self._stiffness is not None:
             C.axpy(1.0, self._stiffness, same)
+        if a_k > 0:
+            C.axpy(a_k * wd, self._damping_stiffness, same)
         if self._alpha is not None:
             C.axpy(self._alpha, self._control_matrix, same)
         C.copy(self._C_bc, same)
@@ -834,6 +1087,15 @@ class SoftBody:
         self._w = w
         self._dt.value = 1.0 if static else h
         self._rho_inertia.value = 0.0 if static else self.rho
+        if self._damping is not None:  # no damping in a static solve
+            self._damping_m.value = 0.0 if static else self._damping[0]
+            self._damping_k.value = 0.0 if static else self._damping[1]
+        for p in self._planes:
+            if p.friction > 0:  # no friction in a static solve
+                p.friction_c.value = 0.0 if static else p.friction
+                p.slip_c.value = p.slip_velocity * (1.0 if static else h)
+        if self._dirichlet_moving and self._bcs:
+            self._bc_value.x.array[:] = self._dirichlet_values(t_next)
         for s in self._spheres:
             s.center.value[:] = np.asarray(s.center_fn(t_next), dtype=np.float64)
         t_mid = t_next if static else t_next - 0.5 * h
@@ -845,11 +1107,17 @@ class SoftBody:
         self._update_constant_matrix(w)
         n = self._n_owned
         rhs = self._rhs
-        # inertial prediction u~ = u_n + h v_n
+        # inertial prediction u~ = u_n + h v_n; mass damping a_m rho M1 u_n / h
         if w > 0.0:
-            self._work.array_w[:] = self.u_n.x.array[: 3 * n] + h * self.v_n.x.array[: 3 * n]
+            a_m, a_k = self._damping or (0.0, 0.0)
+            u_n = self.u_n.x.array[: 3 * n]
+            self._work.array_w[:] = (u_n + h * self.v_n.x.array[: 3 * n]) + a_m * h * u_n
             self._mass_matrix.mult(self._work, rhs)
             rhs.scale(self.rho * w)
+            if a_k > 0:  # stiffness damping a_k K u_n / h
+                self._work.array_w[:] = u_n
+                self._damping_stiffness.mult(self._work, self._w_vec())
+                rhs.axpy(a_k / h, self._w_vec())
         else:
             rhs.set(0.0)
         if self._alpha is not None:

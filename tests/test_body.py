@@ -238,6 +238,45 @@ def test_clamped_vertices_do_not_move(material):
     assert (x[~clamped, 2] - points[~clamped, 2]).min() < -1e-3  # the rest swings down
 
 
+def test_prescribed_end_displacement_stretches_a_bar_uniaxially():
+    length, a, E, stretch = 1.0, 0.3, 1e5, 0.02
+    points, tets = bar(length, a, a, 0.15)
+    body = SoftBody(COMM, points, tets, material="linear", E=E, nu=0.0, rho=RHO)
+    left, right = points[:, 0] < 1e-9, points[:, 0] > length - 1e-9
+    body.add_dirichlet(left).add_dirichlet(right, value=(stretch, 0.0, 0.0))
+    body.solve_static()
+    # nu = 0: u = (d x / L, 0, 0) is the exact solution, and P1 holds it exactly
+    u = body.displacement()
+    exact = np.column_stack([stretch * points[:, 0] / length, 0 * points[:, 0], 0 * points[:, 0]])
+    assert np.abs(u - exact).max() < 1e-12 * stretch
+    assert np.all(u[right] == [stretch, 0.0, 0.0])
+    energy = body.energies().elastic  # E A d^2 / (2 L)
+    assert energy == pytest.approx(E * a * a * stretch**2 / (2 * length), rel=1e-10)
+
+
+@pytest.mark.parametrize("material", ["linear", "stable_neo_hookean"])
+def test_moving_dirichlet_reaches_its_prescribed_position(material):
+    points, tets = bar(1.0, 0.3, 0.3, 0.15)
+    body = SoftBody(COMM, points, tets, material=material, E=1e5, nu=0.3, rho=RHO)
+    left, right = points[:, 0] < 1e-9, points[:, 0] > 1.0 - 1e-9
+    g0, w = np.array([0.01, 0.0, -0.02]), np.array([0.5, 0.0, 0.2])
+    body.add_dirichlet(left).add_dirichlet(right, value=g0, velocity=w)
+    for _ in range(40):
+        body.step(0.005)
+    t = body.t
+    assert t == pytest.approx(0.2, rel=1e-14)
+    u, v = body.displacement(), body.velocity()
+    assert np.abs(u[right] - (g0 + w * t)).max() < 1e-15
+    assert np.abs(v[right] - w).max() < 1e-12
+    assert np.all(u[left] == 0.0) and np.all(v[left] == 0.0)
+    assert (u[~left & ~right, 0] > 0).mean() > 0.9  # the bar follows, stretched
+    body.solve_static()  # at the current time, the end is still at g(t)
+    assert np.abs(body.displacement()[right] - (g0 + w * t)).max() < 1e-15
+    body.set_state(displacement=np.zeros_like(u))  # prescribed vertices keep g(t), w
+    assert np.abs(body.displacement()[right] - (g0 + w * t)).max() < 1e-15
+    assert np.abs(body.velocity()[right] - w).max() < 1e-12
+
+
 # ---------------------------------------------------------------------------------------
 # the fast callbacks agree with DOLFINx's assembly of the full UFL residual
 # ---------------------------------------------------------------------------------------
@@ -247,15 +286,16 @@ def test_fast_assembly_matches_ufl_reference(material):
     for assembly in ("fast", "ufl"):
         body = small_bar(material=material, assembly=assembly)
         x = body.points
-        body.add_gravity((0.0, 0.0, -G)).add_ground(-0.16, 1e7)
+        body.add_gravity((0.0, 0.0, -G)).add_ground(-0.16, 1e7, friction=0.3)
         body.add_wall([-1.0, 0.0, 0.0], -1.02, 1e6)
+        body.add_damping(mass=0.5, stiffness=2e-3)
         body.add_sphere_obstacle(lambda t: np.array([0.5, 0.0, 0.35 - 2.0 * t]), 0.2, 1e6)
         body.add_drag(lambda p: p[:, 0] > 0.8, [3e4, 0.0, 0.0], 0.0, 0.02)
         body.add_drag(lambda p: p[:, 1] > 0.14, [0.0, 1e3, 0.0], 0.01, 0.03, kind="traction")
         body.add_dirichlet(lambda p: p[:, 0] < 1e-9)
         body.add_control(0.5)
         body.set_target_displacement(0.05 * np.column_stack([x[:, 0] ** 2, 0 * x[:, 0], x[:, 0]]))
-        body.set_state(velocity=np.tile([0.0, 0.0, -1.0], (len(x), 1)))
+        body.set_state(velocity=np.tile([0.3, 0.2, -1.0], (len(x), 1)))
         for _ in range(8):
             body.step(0.005)
         results[assembly] = (body.displacement(), body.energies())
@@ -307,3 +347,184 @@ def test_kinematic_sphere_pushes_the_body():
     assert body.velocity()[:, 2].mean() > speed  # knocked up (elastic rebound)
     assert 0.0 < worst < 0.01 * radius  # vertices stay (nearly) outside the sphere
     assert contact > 0.0
+
+
+# ---------------------------------------------------------------------------------------
+# 8. Rayleigh damping
+# ---------------------------------------------------------------------------------------
+def p1_stiffness_and_mass(points, tets, E, nu, rho):
+    """Independent numpy assembly of the P1 linear-elastic ``K`` and consistent ``M``.
+
+    Dof ``3 v + i`` is component ``i`` of input vertex ``v`` (as ``displacement().ravel()``).
+    """
+    import scipy.sparse as sp
+
+    mu, lam = E / (2 * (1 + nu)), E * nu / ((1 + nu) * (1 - 2 * nu))
+    x = points[tets]  # (C, 4, 3)
+    J = np.transpose(x[:, 1:] - x[:, :1], (0, 2, 1))  # columns x_k - x_0
+    vol = np.abs(np.linalg.det(J)) / 6.0
+    g = np.linalg.inv(J)  # rows: grad lambda_1..3
+    grads = np.concatenate([-g.sum(axis=1, keepdims=True), g], axis=1)  # (C, 4, 3)
+    eye = np.eye(3)
+    # K[(a,i),(b,j)] = V (mu (d_ij ga.gb + ga_j gb_i) + lam ga_i gb_j)
+    gg = np.einsum("cak,cbk->cab", grads, grads)
+    Ke = mu * np.einsum("cab,ij->caibj", gg, eye)
+    Ke += mu * np.einsum("caj,cbi->caibj", grads, grads)
+    Ke += lam * np.einsum("cai,cbj->caibj", grads, grads)
+    Ke *= vol[:, None, None, None, None]
+    Me = (
+        rho
+        * vol[:, None, None, None, None]
+        / 20.0
+        * np.einsum("ab,ij->aibj", np.ones((4, 4)) + np.eye(4), eye)
+    )
+    dofs = (3 * tets[:, :, None] + np.arange(3)).reshape(len(tets), 12)
+    rows = np.repeat(dofs, 12, axis=1).ravel()
+    cols = np.tile(dofs, (1, 12)).ravel()
+    n = 3 * len(points)
+    K = sp.coo_matrix((Ke.reshape(len(tets), -1).ravel(), (rows, cols)), shape=(n, n)).toarray()
+    M = sp.coo_matrix((Me.reshape(len(tets), -1).ravel(), (rows, cols)), shape=(n, n)).toarray()
+    return K, M
+
+
+def test_damped_first_bending_mode_decays_by_the_discrete_amplification_factor():
+    import scipy.linalg
+
+    points, tets = bar(2.0, 0.3, 0.2, 0.15)  # rectangular: the bending modes are distinct
+    E, nu, h = 1e7, 0.3, 0.02
+    a_m, a_k = 0.5, 1e-3
+    clamped = points[:, 0] < 1e-9
+    K, M = p1_stiffness_and_mass(points, tets, E, nu, RHO)
+    free = np.flatnonzero(np.repeat(~clamped, 3))
+    omega2, modes = scipy.linalg.eigh(K[np.ix_(free, free)], M[np.ix_(free, free)])
+    phi = np.zeros(3 * len(points))
+    phi[free] = modes[:, 0]  # M-normalised
+    omega = np.sqrt(omega2[0])
+    assert np.abs(phi[2::3]).max() > 5 * np.abs(phi[1::3]).max()  # bending in z (thin)
+    # modal backward Euler: q' = A q for q = (amplitude, h * velocity)
+    zeta = a_m + a_k * omega**2
+    d = 1 + h * zeta + h**2 * omega**2
+    A = np.array([[1 + h * zeta, 1.0], [-(h**2) * omega**2, 1.0]]) / d
+    lam, W = np.linalg.eig(A)
+    k = int(np.argmax(lam.imag))
+    assert abs(abs(lam[k]) - 1 / np.sqrt(d)) < 1e-14  # |lambda|^2 = det A = 1/d
+    Winv = np.linalg.inv(W)
+
+    def run(damping):
+        body = SoftBody(COMM, points, tets, material="linear", E=E, nu=nu, rho=RHO)
+        body.add_dirichlet(clamped)
+        if damping:
+            body.add_damping(mass=a_m, stiffness=a_k)
+        body.set_state(displacement=0.01 * phi.reshape(-1, 3) / np.abs(phi).max())
+        states, energies = [], [body.energies().total]
+        for _ in range(30):
+            body.step(h)
+            u, v = body.displacement().ravel(), body.velocity().ravel()
+            states.append((u, v))
+            energies.append(body.energies().total)
+        return body, states, np.array(energies)
+
+    body, states, e_damped = run(True)
+    assert body.terms == ("elasticity", "inertia", "damping", "dirichlet")
+    ratios, residual = [], 0.0
+    u0 = 0.01 * phi / np.abs(phi).max()
+    z_prev = (Winv @ np.array([phi @ M @ u0, 0.0]))[k]
+    for u, v in states:
+        q = phi @ M @ u
+        residual = max(residual, np.abs(u - q * phi).max() / np.abs(u).max())
+        z = (Winv @ np.array([q, h * (phi @ M @ v)]))[k]
+        ratios.append(z / z_prev)
+        z_prev = z
+    ratios = np.array(ratios)
+    assert np.abs(ratios / lam[k] - 1).max() < 1e-6  # decay and phase of every step
+    assert np.abs(np.abs(ratios) * np.sqrt(d) - 1).max() < 1e-6
+    assert residual < 1e-6  # the trajectory stays in the mode
+    # discrete energy balance of damped backward Euler (quadratic energy, exact):
+    # E_{n+1} - E_n = -|dv|_M^2/2 - |du|_K^2/2 - h v_{n+1}^T D v_{n+1}, D = a_m M + a_k K
+    D = a_m * M + a_k * K
+    prev = (u0, np.zeros_like(u0))
+    balance, dissipated = 0.0, []
+    for n, (u, v) in enumerate(states):
+        du, dv = u - prev[0], v - prev[1]
+        damping_loss = h * v @ D @ v
+        dE = -0.5 * dv @ M @ dv - 0.5 * du @ K @ du - damping_loss
+        balance = max(balance, abs(e_damped[n + 1] - e_damped[n] - dE) / e_damped[0])
+        dissipated.append(damping_loss)
+        prev = (u, v)
+    assert balance < 1e-9
+    assert min(dissipated[1:]) > 0
+    # so with damping the energy drops strictly, and faster than backward Euler's own
+    _, _, e_plain = run(False)
+    assert np.all(np.diff(e_damped) < 0) and np.all(np.diff(e_plain) < 0)
+    assert np.all(e_damped[3:] < e_plain[3:])
+    assert e_damped[-1] < 0.8 * e_plain[-1]
+
+
+# ---------------------------------------------------------------------------------------
+# 9. ground friction
+# ---------------------------------------------------------------------------------------
+@pytest.mark.parametrize("mu_f", [0.5, 0.0])
+def test_block_sliding_on_the_ground_stops_after_v0_squared_over_2_mu_g(mu_f):
+    points, tets = bar(0.4, 0.4, 0.2, 0.1)  # block, bottom face at z = -0.1
+    x = points[tets]
+    vol = np.abs(np.linalg.det(x[:, 1:] - x[:, :1])) / 6.0
+    mass = np.bincount(tets.ravel(), np.repeat(vol / 4.0, 4), minlength=len(points))
+    mass /= mass.sum()  # (consistent-mass momentum = lumped nodal masses . velocities)
+    kappa, v0, h = 1e7, 1.0, 0.002
+    body = SoftBody(COMM, points, tets, material="linear", E=1e7, nu=0.3, rho=RHO)
+    delta = RHO * G * 0.2 / kappa  # start at the static penetration of the block
+    body.add_gravity((0.0, 0.0, -G)).add_ground(-0.1 + delta, kappa, friction=mu_f)
+    body.set_state(velocity=np.tile([v0, 0.0, 0.0], (len(points), 1)))
+    a = mu_f * G
+    t_stop = v0 / a if mu_f > 0 else 0.2
+    steps = int(round(1.5 * t_stop / h))
+    for _ in range(steps):
+        body.step(h)
+    distance = mass @ body.displacement()[:, 0]
+    vx = mass @ body.velocity()[:, 0]
+    if mu_f == 0.0:
+        assert "friction" not in body.terms
+        assert abs(vx - v0) < 1e-10  # no tangential force at all
+        assert distance == pytest.approx(v0 * body.t, rel=1e-10)
+        return
+    assert body.terms == ("elasticity", "inertia", "gravity", "ground", "friction")
+    # constant deceleration mu g under backward Euler: v_k = v0 - k h a, so the distance
+    # is h sum_k v_k = v0^2/(2a) - h v0/2 (+ O(h^2)); measured 0.09 % below that
+    # (normal force lagged by one step and oscillating vertically, elastic shear of the
+    # block; the regularisation adds only eps_v^2/(mu g) = 2e-7 m)
+    n_stop = int(v0 // (h * a))
+    discrete = h * sum(v0 - k * h * a for k in range(1, n_stop + 1))
+    assert distance == pytest.approx(discrete, rel=5e-3)
+    assert abs(distance - v0**2 / (2 * a)) < h * v0 / 2 + 5e-3 * distance
+    assert abs(vx) < 0.01 * v0  # stopped (up to the block's elastic vibration)
+
+
+# ---------------------------------------------------------------------------------------
+# 10. the terms a body assembles
+# ---------------------------------------------------------------------------------------
+def test_terms_name_only_what_was_added():
+    body = small_bar()
+    assert body.terms == ("elasticity", "inertia")
+    body.add_damping(0.0, 0.0)  # zero damping: no term
+    assert body.terms == ("elasticity", "inertia") and body.damping is None
+    body.add_ground(-1.0, 1e6)  # frictionless
+    assert body.terms == ("elasticity", "inertia", "ground")
+    body.add_wall([1.0, 0.0, 0.0], -1.0, 1e6, friction=0.2)
+    body.add_damping(stiffness=1e-3).add_gravity()
+    assert body.terms == ("elasticity", "inertia", "damping", "gravity", "ground", "walls",
+                          "friction")  # fmt: skip
+    assert body.damping == (0.0, 1e-3)
+    body.add_dirichlet(lambda p: p[:, 0] < 1e-9).add_control(1.0)
+    assert body.terms[-2:] == ("dirichlet", "control")
+    body.step(0.005)
+    with pytest.raises(AttributeError):
+        body.terms = ()
+    for bad in ({"mass": -1.0}, {"stiffness": float("nan")}):
+        with pytest.raises(ValueError, match="damping coefficients"):
+            body.add_damping(**bad)
+    with pytest.raises(ValueError, match="friction must be >= 0"):
+        body.add_ground(0.0, 1e6, friction=-0.1)
+    with pytest.raises(ValueError, match="slip_velocity must be > 0"):
+        body.add_ground(0.0, 1e6, friction=0.1, slip_velocity=0.0)
+    with pytest.raises(ValueError, match="velocity must be a finite 3-vector"):
+        body.add_dirichlet([0], velocity=[1.0, 2.0])

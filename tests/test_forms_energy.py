@@ -20,7 +20,7 @@ import fem_lb  # noqa: F401  (imports dolfinx_solver before dolfinx)
 from dolfinx import fem, la
 from dolfinx import mesh as dmesh
 
-from fem_lb.forms import contact, control, elasticity, inertia
+from fem_lb.forms import contact, control, damping, elasticity, inertia
 
 COMM = MPI.COMM_WORLD
 LX, LY, LZ = 2.0, 1.0, 1.5
@@ -514,6 +514,52 @@ def test_velocity_update(V):
 
 
 # ---------------------------------------------------------------------------------------
+# Rayleigh damping
+# ---------------------------------------------------------------------------------------
+def test_rayleigh_damping_values(V, lame):
+    msh = V.mesh
+    mu, lmbda = lame
+    u, u_n = fem.Function(V), fem.Function(V)
+    rho, a_m, a_k, h = (fem.Constant(msh, v) for v in (1100.0, 0.7, 2e-3, 0.01))
+    c = np.array([0.3, -0.1, 0.2])
+    u_n.interpolate(lambda x: smooth_field(x, 0.05))
+    u.x.array[:] = u_n.x.array + np.tile(c, len(u.x.array) // 3)  # u - u_n = c
+    D = fem.form(damping.rayleigh_damping_energy(u, u_n, rho, mu, lmbda, a_m, a_k, h))
+    assert gsum(D) == pytest.approx(0.7 * 1100.0 / (2 * 0.01) * (c @ c) * VOL, rel=1e-12)
+    # u - u_n = A X: the stiffness part is a_k/h psi_lin(A) vol
+    F = DEFORMATIONS["general"]
+    homogeneous(u, F)
+    u.x.array[:] += u_n.x.array
+    K = fem.form(damping.stiffness_damping_energy(u, u_n, mu, lmbda, a_k, h))
+    assert gsum(K) == pytest.approx(2e-3 / 0.01 * np_lin(F - np.eye(3)) * VOL, rel=1e-12)
+    a_m.value, a_k.value = 0.0, 0.0  # switched off
+    assert gsum(D) == 0.0
+
+
+def test_rayleigh_damping_derivatives_fd(V, lame):
+    msh = V.mesh
+    mu, lmbda = lame
+    u, u_n = fem.Function(V), fem.Function(V)
+    u.interpolate(smooth_field)
+    u_n.interpolate(lambda x: smooth_field(x, 0.1))
+    rho, a_m, a_k, h = (fem.Constant(msh, v) for v in (3.0, 0.5, 0.2, 0.1))
+    Pi = damping.rayleigh_damping_energy(u, u_n, rho, mu, lmbda, a_m, a_k, h)
+    R = elasticity.residual(Pi, u)
+    J = elasticity.jacobian(R, u)
+    w = fem.Function(V)
+    w.interpolate(direction)
+    check_derivatives(u, fem.form(Pi), fem.form(R), fem.form(J), w)
+    # the Hessian is (a_m M + a_k K) / h with the mass and linear stiffness of the inputs
+    v_n = fem.Function(V)
+    M = elasticity.jacobian(
+        elasticity.residual(inertia.inertia_energy(u, u_n, v_n, rho, 1.0), u), u
+    )
+    Kl = control.control_hessian(V, mu, lmbda, 1.0)
+    expected = (0.5 * matvec(fem.form(M), w) + 0.2 * matvec(fem.form(Kl), w)) / 0.1
+    assert gnorm(matvec(fem.form(J), w) - expected) <= 1e-12 * gnorm(expected)
+
+
+# ---------------------------------------------------------------------------------------
 # contact
 # ---------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
@@ -709,6 +755,7 @@ def test_summed_default_energies_match_separate_assembly(V, lame, bottom_top_tag
         contact.plane_contact_energy(u, n, C(0.1), C(100.0)),
         contact.sphere_contact_energy(u, C([1.0, 0.5, 1.7]), C(0.3), C(100.0)),
         contact.plane_friction_energy(u, u_n, u_n, n, C(0.1), C(100.0), C(0.3), C(1e-2)),
+        damping.rayleigh_damping_energy(u, u_n, C(2.0), mu, lmbda, C(0.4), C(0.01), C(0.1)),
     ]
     separate = [gsum(fem.form(t)) for t in terms]
     assert all(abs(v) > 0 for v in separate)
@@ -723,7 +770,7 @@ def test_summed_default_energies_match_separate_assembly(V, lame, bottom_top_tag
 # stand-alone compilation of each form file
 # ---------------------------------------------------------------------------------------
 @pytest.mark.parametrize(
-    "name", ["laplace_beltrami", "elasticity", "control", "inertia", "contact"]
+    "name", ["laplace_beltrami", "elasticity", "control", "inertia", "contact", "damping"]
 )
 def test_ffcx_standalone(name):
     result = None
