@@ -46,7 +46,10 @@ Table              Key                       Type, range and default
                    ``E``                     float > 0, Young's modulus (Pa), default 1e7
                    ``nu``                    float, 0 <= nu < 0.5, default 0.3
                    ``rho``                   float > 0, density (kg/m^3), default 1000
-                   ``damping``               float >= 0, default 0
+                   ``mass_damping``          float >= 0, Rayleigh :math:`a_m` (1/s), default 0
+                   ``stiffness_damping``     float >= 0, Rayleigh :math:`a_k` (s), default 0
+                                             (damping matrix :math:`a_m M + a_k K`, K the
+                                             material's rest stiffness)
 ``[shape_space]``  ``m``                     int >= 1, number of eigenfunctions, default 14
                    ``alpha``                 float >= 0, control stiffness scale, default 1
                    ``lumped``                bool, lumped LB mass (paper Eq. 5), default false
@@ -81,13 +84,19 @@ Table              Key                       Type, range and default
                    ``steps``                 int > 0; at most one of the two (default
                                              duration 1.0)
                    ``max_halvings``          int >= 0, default 4
-``[solver]``       any ``name = value``      PETSc options without the prefix, e.g.
-                                             ``snes_rtol = 1e-8``; values string, integer,
-                                             float or boolean
+``[solver]``       ``refresh_ratio``         float, 0 < r < 1: reuse the Jacobian while the
+                                             residual contracts by r per Newton iteration; or
+                                             ``"none"``: full Newton (default: the body's)
+                   other ``name = value``    PETSc options of the step's SNES without the
+                                             prefix, e.g. ``snes_rtol = 1e-8``; values string,
+                                             integer, float or boolean
 ``[gravity]``      ``g``                     3 floats (m/s^2), default ``[0, 0, -9.81]``
 ``[ground]``       ``height``                float, plane z >= height, default 0
                    ``kappa``                 float > 0, penalty (Pa/m), default 1e7
                    ``friction``              float >= 0, Coulomb coefficient, default 0
+                                             (smoothed, normal force lagged one step)
+                   ``slip_velocity``         float > 0, friction regularisation (m/s),
+                                             default 1e-3
 ``[[walls]]``      ``normal``                3 floats, nonzero (*required*), into the free side
                    ``offset``                float, half-space normal . x >= offset, default 0
                    ``kappa``                 float > 0, default 1e7
@@ -105,7 +114,9 @@ Table              Key                       Type, range and default
                    ``t_end``                 float > t_start, default ``inf``; active for
                                              t_start <= t < t_end
 ``[[dirichlet]]``  ``region``                region (*required*)
-                   ``value``                 3 floats, fixed displacement (m), default zero
+                   ``value``                 3 floats, displacement (m) at t = 0, default zero
+                   ``velocity``              3 floats (m/s), default zero: the region moves as
+                                             ``value + velocity * t``
 ``[[triggers]]``   ``when``                  (*required*) ``{centroid_axis = "x"|"y"|"z",
                                              crosses = float, direction = "up"|"down"|
                                              "either" (default)}``: the body's centroid
@@ -208,6 +219,10 @@ OBJECT_MESH_SUFFIXES = (".msh", ".vtu")
 EXAMPLE_MESH_SUFFIXES = (".msh", ".vtu", ".vtk", ".obj", ".off", ".stl", ".ply")
 #: Default penalty stiffness of ground, walls and spheres (Pa/m); see fem_lb.forms.contact.
 DEFAULT_KAPPA = 1e7
+#: Default friction regularisation velocity (m/s), as fem_lb.body.DEFAULT_SLIP_VELOCITY.
+DEFAULT_SLIP_VELOCITY = 1e-3
+#: ``[solver] refresh_ratio`` value that asks for full Newton.
+FULL_NEWTON = "none"
 DEFAULT_SET = "default"
 
 SECTIONS = (
@@ -417,14 +432,21 @@ class Material:
         E: Young's modulus (Pa).
         nu: Poisson's ratio.
         rho: Density (kg/m^3).
-        damping: Damping coefficient (0: none).
+        mass_damping: Rayleigh mass coefficient :math:`a_m` (1/s; 0: none).
+        stiffness_damping: Rayleigh stiffness coefficient :math:`a_k` (s; 0: none).
     """
 
     model: str = "stable_neo_hookean"
     E: float = 1e7
     nu: float = 0.3
     rho: float = 1000.0
-    damping: float = 0.0
+    mass_damping: float = 0.0
+    stiffness_damping: float = 0.0
+
+    @property
+    def damped(self) -> bool:
+        """Whether the material has Rayleigh damping."""
+        return self.mass_damping > 0 or self.stiffness_damping > 0
 
 
 @dataclass(frozen=True)
@@ -636,11 +658,13 @@ class Ground:
         height: Ground height.
         kappa: Penalty stiffness (Pa/m).
         friction: Coulomb coefficient (0: frictionless).
+        slip_velocity: Friction regularisation velocity (m/s).
     """
 
     height: float = 0.0
     kappa: float = DEFAULT_KAPPA
     friction: float = 0.0
+    slip_velocity: float = DEFAULT_SLIP_VELOCITY
 
 
 @dataclass(frozen=True)
@@ -755,16 +779,25 @@ class Dirichlet:
     """One ``[[dirichlet]]`` entry: prescribed displacement on a region.
 
     Attributes:
-        region: Clamped vertices.
-        value: Fixed displacement (m).
+        region: Prescribed vertices.
+        value: Displacement at t = 0 (m).
+        velocity: Constant velocity (m/s): the displacement is ``value + velocity * t``.
     """
 
     region: Region
     value: Vec3 = (0.0, 0.0, 0.0)
+    velocity: Vec3 = (0.0, 0.0, 0.0)
+
+    def displacement(self, t: float) -> np.ndarray:
+        """The prescribed displacement at time ``t``."""
+        return np.asarray(self.value) + np.asarray(self.velocity) * t
 
     def to_dict(self) -> dict[str, Any]:
         """The dirichlet table."""
-        return {"region": self.region.to_dict(), "value": list(self.value)}
+        out = {"region": self.region.to_dict(), "value": list(self.value)}
+        if any(self.velocity):
+            out["velocity"] = list(self.velocity)
+        return out
 
 
 @dataclass(frozen=True)
@@ -836,7 +869,7 @@ class Scene:
         examples: The examples (empty: no example control).
         regions: Local-example regions.
         time: Stepping.
-        solver: PETSc options without prefix.
+        solver: PETSc options without prefix (``refresh_ratio`` not included).
         gravity: Gravity, or ``None``.
         ground: Ground plane, or ``None``.
         walls: Walls.
@@ -845,6 +878,8 @@ class Scene:
         dirichlet: Clamps.
         triggers: Example-set switches.
         output: Output settings.
+        refresh_ratio: ``[solver] refresh_ratio``: a float, :data:`FULL_NEWTON`, or
+            ``None`` when the scene does not set it (the body's default).
     """
 
     path: Path = field(compare=False)
@@ -863,6 +898,7 @@ class Scene:
     dirichlet: tuple[Dirichlet, ...]
     triggers: tuple[Trigger, ...]
     output: Output
+    refresh_ratio: float | str | None = None
 
     @property
     def name(self) -> str:
@@ -888,7 +924,7 @@ class Scene:
         """Names of the terms/features the scene switches on, in assembly order."""
         terms = ["elasticity", "inertia"]
         checks = [
-            ("damping", self.material.damping > 0),
+            ("damping", self.material.damped),
             ("gravity", self.gravity is not None),
             ("ground", self.ground is not None),
             ("walls", bool(self.walls)),
@@ -911,7 +947,11 @@ class Scene:
             f"scene {self.name} ({self.path})",
             f"  object: {self.object.source.describe()} [eigen surface: {surface}]",
             f"  material: {mat.model} E={mat.E:g} Pa nu={mat.nu:g} rho={mat.rho:g} kg/m^3"
-            + (f" damping={mat.damping:g}" if mat.damping > 0 else ""),
+            + (
+                f" damping a_m={mat.mass_damping:g}/s a_k={mat.stiffness_damping:g} s"
+                if mat.damped
+                else ""
+            ),
             f"  time: h={tm.h:g} s x {tm.n_steps} steps = {tm.t_end:g} s"
             f" (max {tm.max_halvings} halvings)",
         ]
@@ -921,7 +961,8 @@ class Scene:
                 active.append(f"gravity {_fmt_vec(self.gravity.g)}")
             elif term == "ground":
                 g = self.ground
-                active.append(f"ground z>={g.height:g} (kappa={g.kappa:g}, mu_f={g.friction:g})")
+                friction = f", mu_f={g.friction:g}" if g.friction > 0 else ", frictionless"
+                active.append(f"ground z>={g.height:g} (kappa={g.kappa:g}{friction})")
             elif term in ("walls", "spheres", "forces", "dirichlet", "triggers"):
                 active.append(f"{term} x{len(getattr(self, term))}")
             elif term == "examples":
@@ -939,8 +980,11 @@ class Scene:
         inactive = [t for t in all_optional if t not in self.active_terms()]
         lines.append("  active: " + "; ".join(active))
         lines.append("  inactive: " + (", ".join(inactive) if inactive else "-"))
-        if self.solver:
-            lines.append("  solver: " + ", ".join(f"{k}={v}" for k, v in self.solver.items()))
+        if self.solver or self.refresh_ratio is not None:
+            opts = [f"{k}={v}" for k, v in self.solver.items()]
+            if self.refresh_ratio is not None:
+                opts.insert(0, f"refresh_ratio={self.refresh_ratio}")
+            lines.append("  solver: " + ", ".join(opts))
         out = self.output
         kinds = [k for k in ("vtx", "png", "csv") if getattr(out, k)]
         lines.append(f"  output: {out.dir} ({', '.join(kinds) or 'nothing'}; every {out.every})")
@@ -962,12 +1006,16 @@ class Scene:
             out["examples"] = [e.to_dict() for e in self.examples]
         if self.regions:
             out["regions"] = [r.to_dict() for r in self.regions]
-        if self.solver:
+        if self.solver or self.refresh_ratio is not None:
             out["solver"] = dict(self.solver)
+            if self.refresh_ratio is not None:
+                out["solver"]["refresh_ratio"] = self.refresh_ratio
         if self.gravity is not None:
             out["gravity"] = {"g": list(self.gravity.g)}
         if self.ground is not None:
             out["ground"] = _plain(self.ground)
+            if self.ground.friction == 0.0:
+                del out["ground"]["slip_velocity"]
         if self.walls:
             out["walls"] = [_plain(w) for w in self.walls]
         if self.spheres:
@@ -1314,14 +1362,22 @@ def _object(ctx: _Ctx, data: Any) -> ObjectSpec:
 
 
 def _material(ctx: _Ctx, data: Any) -> Material:
-    t = _Table(ctx, "material", data, ("model", "E", "nu", "rho", "damping"))
+    if isinstance(data, dict) and "damping" in data:
+        raise ctx.error(
+            "material",
+            "damping: use mass_damping (a_m, 1/s) and/or stiffness_damping (a_k, s), the "
+            "Rayleigh coefficients of the damping matrix a_m M + a_k K",
+        )
+    valid = ("model", "E", "nu", "rho", "mass_damping", "stiffness_damping")
+    t = _Table(ctx, "material", data, valid)
     d = Material()
     return Material(
         model=t.str_("model", d.model, MATERIAL_MODELS),
         E=t.float_("E", d.E, gt=0.0),
         nu=t.float_("nu", d.nu, ge=0.0, lt=0.5),
         rho=t.float_("rho", d.rho, gt=0.0),
-        damping=t.float_("damping", d.damping, ge=0.0),
+        mass_damping=t.float_("mass_damping", d.mass_damping, ge=0.0),
+        stiffness_damping=t.float_("stiffness_damping", d.stiffness_damping, ge=0.0),
     )
 
 
@@ -1420,20 +1476,45 @@ def _time(ctx: _Ctx, data: Any) -> Time:
 _PETSC_KEY = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 
 
-def _solver(ctx: _Ctx, data: Any) -> FrozenMap:
+#: the options prefix of the body's SNES (fem_lb.body.SNES_PREFIX), refused in keys
+_SNES_PREFIX = "fem_lb_snes_"
+
+
+def _refresh_ratio(ctx: _Ctx, value: Any) -> float | str:
+    if isinstance(value, str):
+        if value != FULL_NEWTON:
+            raise ctx.error(
+                "solver", f"refresh_ratio: expected a float in (0, 1) or 'none', got {value!r}"
+            )
+        return value
+    if not _is_num(value):
+        raise ctx.error(
+            "solver",
+            f"refresh_ratio: expected a float in (0, 1) or 'none', got {_toml_type(value)}",
+        )
+    if not 0.0 < float(value) < 1.0:
+        raise ctx.error("solver", f"refresh_ratio must be in (0, 1), got {value}")
+    return float(value)
+
+
+def _solver(ctx: _Ctx, data: Any) -> tuple[FrozenMap, float | str | None]:
     if not isinstance(data, dict):
         raise ctx.error("solver", f"expected a table, got {_toml_type(data)}")
+    data = dict(data)
+    ratio = _refresh_ratio(ctx, data.pop("refresh_ratio")) if "refresh_ratio" in data else None
     for key, value in data.items():
         if not _PETSC_KEY.match(key):
             raise ctx.error(
                 "solver", f"{key!r} is not a PETSc option name (no leading '-', no prefix)"
             )
+        if key.startswith(_SNES_PREFIX) or key.startswith("fem_lb_"):
+            raise ctx.error("solver", f"{key!r}: write options without the prefix {_SNES_PREFIX!r}")
         if not isinstance(value, str | int | float):  # bool is an int
             raise ctx.error(
                 "solver",
                 f"{key}: expected a string, integer, float or boolean, got {_toml_type(value)}",
             )
-    return FrozenMap(data)
+    return FrozenMap(data), ratio
 
 
 def _sphere(ctx: _Ctx, where: str, data: Any) -> Sphere:
@@ -1482,8 +1563,9 @@ def _force(ctx: _Ctx, where: str, data: Any) -> Force:
 
 
 def _dirichlet(ctx: _Ctx, where: str, data: Any) -> Dirichlet:
-    t = _Table(ctx, where, data, ("region", "value"))
-    return Dirichlet(_region_table(t, "region"), t.vec3("value", (0.0, 0.0, 0.0)))
+    t = _Table(ctx, where, data, ("region", "value", "velocity"))
+    zero = (0.0, 0.0, 0.0)
+    return Dirichlet(_region_table(t, "region"), t.vec3("value", zero), t.vec3("velocity", zero))
 
 
 def _trigger(ctx: _Ctx, where: str, data: Any, sets: dict[str, tuple[int, ...]]) -> Trigger:
@@ -1583,19 +1665,23 @@ def parse_scene(data: Mapping[str, Any], path: str | Path) -> Scene:
         if names.count(n) > 1:
             raise ctx.error("regions", f"region name {n!r} is used twice")
     time = _time(ctx, data.get("time", {}))
-    solver = _solver(ctx, data.get("solver", {}))
+    solver, refresh_ratio = _solver(ctx, data.get("solver", {}))
     gravity = None
     if "gravity" in data:
         g = _Table(ctx, "gravity", data["gravity"], ("g",))
         gravity = Gravity(g.vec3("g", Gravity().g))
     ground = None
     if "ground" in data:
-        t = _Table(ctx, "ground", data["ground"], ("height", "kappa", "friction"))
+        valid = ("height", "kappa", "friction", "slip_velocity")
+        t = _Table(ctx, "ground", data["ground"], valid)
         ground = Ground(
             height=t.float_("height", 0.0),
             kappa=t.float_("kappa", DEFAULT_KAPPA, gt=0.0),
             friction=t.float_("friction", 0.0, ge=0.0),
+            slip_velocity=t.float_("slip_velocity", DEFAULT_SLIP_VELOCITY, gt=0.0),
         )
+        if "slip_velocity" in t and ground.friction == 0.0:
+            raise t.error("slip_velocity needs friction > 0")
     walls = []
     for w, d in items("walls"):
         t = _Table(ctx, w, d, ("normal", "offset", "kappa"))
@@ -1623,6 +1709,7 @@ def parse_scene(data: Mapping[str, Any], path: str | Path) -> Scene:
         dirichlet=tuple(_dirichlet(ctx, w, d) for w, d in items("dirichlet")),
         triggers=tuple(_trigger(ctx, w, d, sets) for w, d in items("triggers")),
         output=_output(ctx, data.get("output", {}), path.stem),
+        refresh_ratio=refresh_ratio,
     )
 
 

@@ -11,8 +11,10 @@ Pre-computation (constructor, collective):
 
 1. the body (:class:`fem_lb.body.SoftBody`) from the object's tetrahedral mesh (a whitelisted
    generator built with ``volume=True`` or a ``.msh``/``.vtu`` file), with **only** the terms
-   the scene lists: gravity, ground, walls, spheres, user drags, clamps and -- only with
-   ``[[examples]]`` -- the example control :math:`W_p` (:meth:`SoftBody.add_control`);
+   the scene lists: Rayleigh damping, gravity, ground (with friction), walls, spheres, user
+   drags, prescribed (fixed or moving) vertices and -- only with ``[[examples]]`` -- the
+   example control :math:`W_p` (:meth:`SoftBody.add_control`); ``[solver]`` gives its
+   PETSc options and Jacobian ``refresh_ratio``;
 2. the object's eigen-surface: the boundary of the tet mesh, or (``[object] surface_h``) a
    separate surface mesh of the same generator, tied to the tet mesh by barycentric maps
    (:class:`SurfaceCoupling`); its ``m`` leading LB eigenpairs and
@@ -79,8 +81,7 @@ where they overlap), then transferred as above. The global example manifold is n
 Not supported yet (refused with one line, or warned about): ``[[regions]]`` with
 ``local_eigenfunctions = false`` (masked regions on the global eigenfunctions), with
 examples on another mesh than the object's eigen-surface, with ``[[triggers]]`` or with
-``transfer = "volumetric"``; ``[material] damping`` and ``[ground] friction`` (the
-body has neither; warned and ignored).
+``transfer = "volumetric"``.
 
 :data:`DEMO_SCENE` is the built-in demo of ``fem-lb demo`` (paper Fig. 6, middle: the clamped
 bar under gravity guided by a twisted example), embedded so that it works from an installed
@@ -580,27 +581,11 @@ def _file_index(surface) -> np.ndarray | None:
 def body_terms(body) -> tuple[str, ...]:
     """Names of the terms assembled in a :class:`~fem_lb.body.SoftBody`'s potential.
 
-    ``elasticity`` and ``inertia`` always; ``gravity``, ``ground``/``walls`` (planes),
-    ``spheres``, ``forces`` (drags), ``dirichlet`` and ``control`` only when added. Uses
-    ``body.terms`` when the body provides it, else its term containers.
+    The body's read-only :attr:`~fem_lb.body.SoftBody.terms`: ``elasticity`` and
+    ``inertia`` always; ``damping``, ``gravity``, ``ground``, ``walls``, ``friction``,
+    ``spheres``, ``forces`` (drags), ``dirichlet`` and ``control`` only when added.
     """
-    terms = getattr(body, "terms", None)
-    if terms is not None:
-        return tuple(terms() if callable(terms) else terms)
-    out = ["elasticity", "inertia"]
-    if body._gravity is not None:
-        out.append("gravity")
-    if body._planes:
-        out.append("planes")
-    if body._spheres:
-        out.append("spheres")
-    if body._drags:
-        out.append("forces")
-    if bool(np.any(body._fixed)):
-        out.append("dirichlet")
-    if body._alpha is not None:
-        out.append("control")
-    return tuple(out)
+    return tuple(body.terms)
 
 
 def twist_angle(rest: np.ndarray, current: np.ndarray, vertices: np.ndarray) -> float:
@@ -713,6 +698,12 @@ class Simulation:
         from fem_lb.body import SoftBody
 
         sc, mat = self.scene, self.scene.material
+        if sc.refresh_ratio is not None:
+            from fem_lb.scene import FULL_NEWTON
+
+            extra.setdefault(
+                "refresh_ratio", None if sc.refresh_ratio == FULL_NEWTON else sc.refresh_ratio
+            )
         self.body = body = SoftBody(
             self.comm,
             self.points,
@@ -726,17 +717,18 @@ class Simulation:
             max_halvings=sc.time.max_halvings,
             **extra,
         )
-        if mat.damping > 0:
-            self._warn("[material] damping is not supported by SoftBody yet; ignored")
+        if mat.damped:
+            body.add_damping(mat.mass_damping, mat.stiffness_damping)
+            self.terms.append("damping")
         if sc.gravity is not None:
             body.add_gravity(sc.gravity.g)
             self.terms.append("gravity")
         if sc.ground is not None:
             g = sc.ground
-            body.add_ground(g.height, g.kappa)
+            body.add_ground(g.height, g.kappa, friction=g.friction, slip_velocity=g.slip_velocity)
             self.terms.append("ground")
             if g.friction > 0:
-                self._warn("[ground] friction is not supported by SoftBody yet; frictionless")
+                self.terms.append("friction")
         for w in sc.walls:
             body.add_wall(w.normal, w.offset, w.kappa)
         if sc.walls:
@@ -750,18 +742,13 @@ class Simulation:
         if sc.forces:
             self.terms.append("forces")
         if sc.dirichlet:
-            values = np.zeros_like(self.points)
-            masks = [body.vertex_mask(d.region.selection()) for d in sc.dirichlet]
-            for d, mask in zip(sc.dirichlet, masks, strict=True):
+            for d in sc.dirichlet:  # at t = 0: value + velocity t (later entries win)
+                mask = body.vertex_mask(d.region.selection())
                 if not mask.any():
                     raise ValueError(
                         f"{sc.path}: [[dirichlet]] region {d.region.describe()} holds no vertex"
                     )
-                values[mask] = d.value
-            if np.any(values):
-                body.set_state(displacement=values)
-            for mask in masks:
-                body.add_dirichlet(mask)
+                body.add_dirichlet(mask, d.value, velocity=d.velocity)
             self.terms.append("dirichlet")
         if sc.examples:
             body.add_control(sc.shape_space.alpha)

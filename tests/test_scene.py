@@ -50,7 +50,9 @@ def bad(d: Path, text: str, match: str) -> SceneError:
 # ------------------------------------------------------------------------------------
 # the example scenes
 # ------------------------------------------------------------------------------------
-@pytest.mark.parametrize("name", ["bar_gravity", "bar_twist", "bar_ground"])
+@pytest.mark.parametrize(
+    "name", ["bar_gravity", "bar_twist", "bar_ground", "bar_damped", "block_slide"]
+)
 def test_example_scenes_load(name):
     s = load_scene(SCENES / f"{name}.toml")
     assert s.name == name
@@ -105,7 +107,7 @@ def test_generators_are_not_called(tmp, monkeypatch):
 # ------------------------------------------------------------------------------------
 def test_unknown_key_lists_valid_keys(tmp):
     e = bad(tmp, BAR + "[ground]\nhieght = 0.0\n", r"\[ground\] unknown key 'hieght'")
-    assert str(e).endswith("valid keys: friction, height, kappa")
+    assert str(e).endswith("valid keys: friction, height, kappa, slip_velocity")
     assert str(e).startswith(str(tmp / "scene.toml") + ":")
 
 
@@ -330,6 +332,43 @@ def test_solver_options(tmp):
     bad(tmp, BAR + '[solver]\n"-snes_rtol" = 1\n', r"is not a PETSc option name")
 
 
+def test_solver_refresh_ratio(tmp):
+    s = load_scene(write(tmp, BAR + "[solver]\nrefresh_ratio = 0.3\nsnes_rtol = 1e-6\n"))
+    assert s.refresh_ratio == 0.3 and dict(s.solver) == {"snes_rtol": 1e-6}
+    assert "solver: refresh_ratio=0.3, snes_rtol=1e-06" in s.describe()
+    s = load_scene(write(tmp, BAR + "[solver]\nrefresh_ratio = 'none'\n"))
+    assert s.refresh_ratio == sc.FULL_NEWTON and dict(s.solver) == {}
+    assert load_scene(write(tmp, BAR)).refresh_ratio is None  # the body's default
+    for value in ("1.0", "0", "-0.5"):
+        bad(tmp, BAR + f"[solver]\nrefresh_ratio = {value}\n", r"refresh_ratio must be in \(0, 1\)")
+    bad(tmp, BAR + "[solver]\nrefresh_ratio = 'full'\n", r"expected a float in \(0, 1\) or 'none'")
+    bad(tmp, BAR + "[solver]\nrefresh_ratio = true\n", r"or 'none', got a boolean")
+    bad(tmp, BAR + "[solver]\nfem_lb_snes_snes_rtol = 1\n", r"without the prefix 'fem_lb_snes_'")
+
+
+def test_damping_friction_and_moving_dirichlet(tmp):
+    text = BAR + "[material]\nmass_damping = 0.5\nstiffness_damping = 2e-3\n"
+    s = load_scene(write(tmp, text))
+    assert (s.material.mass_damping, s.material.stiffness_damping) == (0.5, 2e-3)
+    assert s.material.damped and s.active_terms() == ("elasticity", "inertia", "damping")
+    assert "damping a_m=0.5/s a_k=0.002 s" in s.describe()
+    assert not sc.Material().damped
+    bad(tmp, BAR + "[material]\ndamping = 0.1\n", r"damping: use mass_damping \(a_m, 1/s\)")
+    bad(tmp, BAR + "[material]\nmass_damping = -1\n", r"mass_damping must be >= 0")
+    s = load_scene(write(tmp, BAR + "[ground]\nfriction = 0.4\nslip_velocity = 0.01\n"))
+    assert s.ground == sc.Ground(friction=0.4, slip_velocity=0.01)
+    assert sc.Ground().slip_velocity == sc.DEFAULT_SLIP_VELOCITY
+    bad(tmp, BAR + "[ground]\nslip_velocity = 0.01\n", r"slip_velocity needs friction > 0")
+    bad(tmp, BAR + "[ground]\nfriction = 0.4\nslip_velocity = 0\n", r"slip_velocity must be > 0")
+    clamp = "[[dirichlet]]\nregion = {box = [[0,-1,-1],[0,1,1]]}\n"
+    s = load_scene(write(tmp, BAR + clamp + "value = [0, 0, 0.1]\nvelocity = [1, 0, 0]\n"))
+    (d,) = s.dirichlet
+    assert d.value == (0.0, 0.0, 0.1) and d.velocity == (1.0, 0.0, 0.0)
+    np.testing.assert_allclose(d.displacement(0.5), [0.5, 0.0, 0.1])
+    assert load_scene(write(tmp, BAR + clamp)).dirichlet[0].velocity == (0.0, 0.0, 0.0)
+    bad(tmp, BAR + clamp + "velocity = [1, 0]\n", r"velocity: expected an array of 3 floats")
+
+
 def test_immutable():
     s = load_scene(SCENES / "bar_ground.toml")
     with pytest.raises(dataclasses.FrozenInstanceError):
@@ -351,9 +390,14 @@ def test_round_trip(tmp):
         + "[[walls]]\nnormal = [1, 0, 0]\noffset = -1\n"
         + "[[forces]]\nregion = {box = [[3,-1,-1],[4,1,1]]}\nforce = [0, 0, 5]\n"
         + "[[triggers]]\nwhen = {centroid_axis = 'x', crosses = 1}\nthen = {example_set = 'a'}\n"
-        + "[time]\nsteps = 3\n[solver]\nsnes_monitor = true\n[output]\ndir = 'results'\n"
+        + "[time]\nsteps = 3\n[solver]\nsnes_monitor = true\nrefresh_ratio = 0.3\n"
+        + "[output]\ndir = 'results'\n"
+        + "[material]\nmass_damping = 0.5\nstiffness_damping = 1e-3\n"
+        + "[ground]\nfriction = 0.4\nslip_velocity = 0.01\n"
+        + "[[dirichlet]]\nregion = {box = [[0,-1,-1],[0,1,1]]}\nvelocity = [0.1, 0, 0]\n"
     )
-    names = ["scene.toml", *(f"{n}.toml" for n in ("bar_gravity", "bar_twist", "bar_ground"))]
+    scenes = ("bar_gravity", "bar_twist", "bar_ground", "bar_damped", "block_slide")
+    names = ["scene.toml", *(f"{n}.toml" for n in scenes)]
     for name in names:
         s = load_scene(write(tmp, text) if name == "scene.toml" else SCENES / name)
         path = write(tmp, tomli_w.dumps(s.to_dict()), f"copy/{name}")
@@ -393,3 +437,7 @@ def test_names_match_the_library():
 
     assert set(sc.MATERIAL_MODELS) <= set(MODELS)  # MODELS also has aliases
     assert set(sc.REGISTRATIONS) == {"none", *METHODS}
+    from fem_lb.body import DEFAULT_SLIP_VELOCITY, SNES_PREFIX
+
+    assert sc.DEFAULT_SLIP_VELOCITY == DEFAULT_SLIP_VELOCITY
+    assert sc._SNES_PREFIX == SNES_PREFIX

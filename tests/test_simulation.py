@@ -91,20 +91,55 @@ def test_only_listed_terms_are_assembled(tmp_path):
         + CLAMP
     )
     sim = Simulation(full, COMM, cache_dir=rank_dir(tmp_path))
-    assert sim.body_terms() == (
-        "elasticity",
-        "inertia",
-        "gravity",
-        "planes",
-        "spheres",
-        "forces",
-        "dirichlet",
-        "control",
+    assert (
+        sim.body_terms()
+        == sim.body.terms
+        == (
+            "elasticity",
+            "inertia",
+            "gravity",
+            "ground",
+            "walls",
+            "spheres",
+            "forces",
+            "dirichlet",
+            "control",
+        )
     )
     assert sim.terms == ["gravity", "ground", "walls", "spheres", "forces", "dirichlet", "control"]
     assert len(sim.body._planes) == 2  # ground + one wall
     rec = sim.step()
     assert rec.t_interp_ms > 0.0 and rec.example_set == "default"
+    assert sim.body.damping is None  # no [material] damping: no damping term
+
+
+def test_damping_friction_moving_clamp_and_refresh_ratio_reach_the_body():
+    text = (
+        bar(0.5)
+        + '[material]\nmodel = "linear"\nE = 1e6\nmass_damping = 0.5\nstiffness_damping = 1e-3\n'
+        + "[gravity]\n[ground]\nheight = -0.5\nfriction = 0.4\nslip_velocity = 0.01\n"
+        + "[[dirichlet]]\nregion = { box = [[3.99, -1.0, -1.0], [4.01, 1.0, 1.0]] }\n"
+        + "value = [0.0, 0.0, 0.05]\nvelocity = [0.2, 0.0, 0.0]\n"
+        + "[solver]\nrefresh_ratio = 0.3\nsnes_max_it = 20\n[time]\nh = 0.01\nsteps = 5\n"
+    )
+    sim = Simulation(scene_from(text), COMM)
+    body = sim.body
+    assert body.terms == (
+        "elasticity", "inertia", "damping", "gravity", "ground", "friction", "dirichlet"
+    )  # fmt: skip
+    assert sim.terms == ["damping", "gravity", "ground", "friction", "dirichlet"]
+    assert body.damping == (0.5, 1e-3) and body.refresh_ratio == 0.3
+    (ground,) = body._planes
+    assert (ground.friction, ground.slip_velocity) == (0.4, 0.01)
+    assert body.snes.getTolerances()[3] == 20
+    end = sim.points[:, 0] > 4.0 - 1e-9
+    assert np.all(sim.displacement()[end] == [0.0, 0.0, 0.05])  # at t = 0
+    for _ in range(5):
+        sim.step()
+    expected = np.array([0.2 * body.t, 0.0, 0.05])
+    assert np.abs(sim.displacement()[end] - expected).max() < 1e-15
+    full = scene_from(bar(0.5) + "[solver]\nrefresh_ratio = 'none'\n")
+    assert Simulation(full, COMM).body.refresh_ratio is None
 
 
 # ---------------------------------------------------------------------------------------
