@@ -436,9 +436,9 @@ def test_damped_first_bending_mode_decays_by_the_discrete_amplification_factor()
         ratios.append(z / z_prev)
         z_prev = z
     ratios = np.array(ratios)
-    assert np.abs(ratios / lam[k] - 1).max() < 1e-6  # decay and phase of every step
-    assert np.abs(np.abs(ratios) * np.sqrt(d) - 1).max() < 1e-6
-    assert residual < 1e-6  # the trajectory stays in the mode
+    assert np.abs(ratios / lam[k] - 1).max() < 1e-9  # decay and phase of every step
+    assert np.abs(np.abs(ratios) * np.sqrt(d) - 1).max() < 1e-9
+    assert residual < 1e-9  # the trajectory stays in the mode
     # discrete energy balance of damped backward Euler (quadratic energy, exact):
     # E_{n+1} - E_n = -|dv|_M^2/2 - |du|_K^2/2 - h v_{n+1}^T D v_{n+1}, D = a_m M + a_k K
     D = a_m * M + a_k * K
