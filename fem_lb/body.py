@@ -55,15 +55,33 @@ constant is assembled twice:
   / ``lag_preconditioner`` options apply on top in both modes (a Jacobian of another
   :math:`(h, \alpha)` is rebuilt before the solve whatever the lag).
 
-Defaults: Newton with the ``bt`` line search, ``rtol = 1e-8``, ``atol = 1e-10`` times the
-norm of the nodal weights at 1 m/s^2 (raised per step to the rounding level of the load),
-``stol = 1e-12``, at most 50 iterations, MUMPS Cholesky (:math:`LDL^T`, so an indefinite
-Hessian is fine). Measured serially (``python -m fem_lb.body``; 4 x 1 x 1 bar, h = 0.005,
-E = 1e6, clamped cantilever swinging / bar dropped on the ground): 1023 DOFs, linear
-0.65 / 1.4 ms per step, stable neo-Hookean 3.0 / 3.3 ms (4.9 / 3.3 Newton iterations,
-0.1 / 0.2 Jacobians per step); 3888 DOFs, linear 2.0 / 5.9 ms, stable neo-Hookean
-14 / 14 ms. The ``"ufl"`` assembly takes 5.9 / 7.3 and 11 / 17 ms (1023 DOFs), 31 / 38 and
-61 / 61 ms (3888 DOFs).
+Convergence of a time step (the defaults). Newton with the ``bt`` line search and MUMPS
+Cholesky (:math:`LDL^T`, so an indefinite Hessian is fine), at most 50 iterations, from the
+*extrapolated* initial guess :math:`\mathbf u_n + h\mathbf v_n + h^2\mathbf a_n`
+(:math:`\mathbf a_n` the last step's acceleration; ``predictor="constant_velocity"`` drops
+the last term). It stops at the first of
+
+* the increment test: the last update has :math:`\|\delta\mathbf u\|_\infty \le
+  \epsilon_v L h` with :math:`L` the rest shape's bounding-box diagonal and
+  :math:`\epsilon_v` = ``velocity_tol`` = 1e-5 per second (the step's velocity is known to
+  1e-5 body lengths per second; the criterion of an increment in displacement per time
+  step is the usual one of elastodynamics solvers, e.g. IPC's Newton tolerance). It does
+  not depend on how good the initial guess was, which a residual ``rtol`` does;
+* PETSc's tests: ``rtol = 1e-8``, ``atol = 1e-10`` times the norm of the nodal weights at
+  1 m/s^2 (raised per step to the rounding level of the load), ``stol = 1e-12``.
+
+Static solves (:meth:`solve_static`) use PETSc's tests only. The Jacobian is refreshed when
+a reused one contracts by less than ``refresh_ratio`` = 0.5 per iteration (a refresh, i.e.
+assembly plus factorisation, costs about 15-20 iterations on 8k DOFs). The solver error of
+these defaults, measured against tight solves (``snes_rtol = 1e-11``, ``velocity_tol =
+None``) in ``bench/step.py``, is ~1e-7 of the body size after 100 steps, far below the
+time-discretisation error of h = 0.005 (~1e-2..1e-1 of the size against h/8) and below the
+1e-6 that parallel runs must reproduce. For tight solves pass ``velocity_tol=None`` and a
+smaller ``snes_rtol``.
+
+In serial the Jacobian's nonlinear part is assembled into a DOLFINx block CSR matrix and
+copied into PETSc's in one call (half the time of DOLFINx's cell-by-cell insertion into
+the PETSc matrix, which is used in parallel).
 
 Failure handling: a step whose SNES does not converge (or gives a non-finite state) is
 restored to :math:`\mathbf u_n` and retried as two half steps, at most ``max_halvings``
@@ -107,6 +125,12 @@ DEFAULT_DT = 0.005
 MATERIALS = ("stable_neo_hookean", "linear", "stvk")
 #: Default number of step halvings before a step is given up.
 MAX_HALVINGS = 4
+#: Default Jacobian reuse threshold of the modified Newton method (see the module docstring).
+DEFAULT_REFRESH_RATIO = 0.5
+#: Default Newton increment tolerance, in body lengths per second (see the module docstring).
+DEFAULT_VELOCITY_TOL = 1e-5
+#: Initial guesses of a time step's Newton iteration.
+PREDICTORS = ("extrapolated", "constant_velocity")
 #: Default regularisation velocity of the smoothed Coulomb friction (m/s), see
 #: :meth:`SoftBody.add_wall`.
 DEFAULT_SLIP_VELOCITY = 1e-3
@@ -252,6 +276,14 @@ class SoftBody:
         refresh_ratio: Reuse the Jacobian while the residual norm contracts at least
             this much per iteration (``None``: reassemble every iteration).
         max_halvings: Step halvings before :class:`StepError`.
+        velocity_tol: Newton increment tolerance of a time step in body lengths
+            (:attr:`size`) per second: converged once the last update has
+            :math:`\\|\\delta\\mathbf u\\|_\\infty \\le` ``velocity_tol`` :math:`L h` (besides
+            PETSc's ``rtol``/``atol``/``stol``); ``None``: PETSc's tests only.
+        predictor: Initial guess of a step: ``"extrapolated"``
+            :math:`\\mathbf u_n + h\\mathbf v_n + h^2\\mathbf a_n` with the last step's
+            acceleration :math:`\\mathbf a_n = (\\mathbf v_n - \\mathbf v_{n-1})/h_n`
+            (default), or ``"constant_velocity"`` :math:`\\mathbf u_n + h\\mathbf v_n`.
 
     Attributes:
         mesh: The distributed DOLFINx mesh.
@@ -260,6 +292,8 @@ class SoftBody:
         surface: Boundary triangles (:class:`~fem_lb.mesh.SurfaceMesh`, identical on every
             rank) with ``volume_vertices`` indexing ``points``.
         t: Current time.
+        size: Bounding-box diagonal :math:`L` of the rest shape (the length scale of
+            ``velocity_tol``).
         last_stats: :class:`StepStats` of the last step.
     """
 
@@ -276,8 +310,10 @@ class SoftBody:
         name: str = "body",
         options: Mapping[str, Any] | None = None,
         assembly: str = "fast",
-        refresh_ratio: float | None = 0.1,
+        refresh_ratio: float | None = DEFAULT_REFRESH_RATIO,
         max_halvings: int = MAX_HALVINGS,
+        velocity_tol: float | None = DEFAULT_VELOCITY_TOL,
+        predictor: str = "extrapolated",
     ):
         import basix.ufl
         import dolfinx.fem
@@ -309,8 +345,17 @@ class SoftBody:
         self.assembly = assembly
         self.refresh_ratio = refresh_ratio
         self.max_halvings = int(max_halvings)
+        if velocity_tol is not None and not velocity_tol >= 0:
+            raise ValueError(f"{name}: velocity_tol must be >= 0 or None, got {velocity_tol}")
+        self.velocity_tol = velocity_tol
+        if predictor not in PREDICTORS:
+            raise ValueError(f"{name}: predictor must be one of {PREDICTORS}, got {predictor!r}")
+        self.predictor = predictor
+        self._a_n: np.ndarray | None = None  # last step's acceleration (v_n - v_{n-1}) / h
         self.points = points
         self.n_vertices = len(points)
+        #: bounding-box diagonal of the rest shape (the length scale of the tolerances)
+        self.size = float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
         self.surface: SurfaceMesh = boundary_of_tetrahedra(points, tets, name=name)
 
         coord = basix.ufl.element("Lagrange", "tetrahedron", 1, shape=(3,))
@@ -428,6 +473,7 @@ class SoftBody:
             self.u_n.x.array[:] = arr
         if velocity is not None:
             self.v_n.x.array[:] = self._scatter(velocity, "velocity")
+        self._a_n = None  # no acceleration history for a state set from outside
         if self._problem is not None and self._bcs:
             for f in (self.u, self.u_n):
                 self._bcs[0].set(f.x.array)
@@ -996,6 +1042,7 @@ class SoftBody:
             }
             snes.setJacobian(_weak(self._counted_jacobian), A, self._problem.P_mat, kargs=ctx)
         self._configure_snes()
+        self._init_csr_jacobian()
         self._dirty = False
 
     def _counted_jacobian(self, snes, x, A, P, **kwargs) -> None:
@@ -1046,6 +1093,7 @@ class SoftBody:
         with petsc_options(SNES_PREFIX, defaults, self._options):
             snes.setFromOptions()
         self._tolerances = snes.getTolerances()
+        snes.setConvergenceTest(_weak(self._converged))
 
     def _set_fixed_velocity(self, arr: np.ndarray) -> None:
         """The prescribed velocity at the Dirichlet dofs of a local velocity array."""
@@ -1136,6 +1184,38 @@ class SoftBody:
         floor = ROUNDING_FLOOR * rhs.norm()
         self._problem.solver.setTolerances(atol=max(atol, floor))
 
+    def _converged(self, snes, it: int, norms) -> int:
+        r"""PETSc's default test (atol, rtol, stol, divtol) plus the increment test.
+
+        Increment test (time steps only, ``velocity_tol`` not ``None``): converged when
+        the last Newton update satisfies :math:`\|\delta\mathbf u\|_\infty \le`
+        ``velocity_tol`` :math:`\cdot L\,h` (:math:`L` = :attr:`size`), i.e. the step's
+        velocity is known to ``velocity_tol`` body lengths per second.
+        """
+        xnorm, ynorm, fnorm = norms
+        R = snes.ConvergedReason
+        rtol, atol, stol, _ = snes.getTolerances()
+        if it == 0:
+            self._f0 = fnorm
+        if not math.isfinite(fnorm):
+            return R.DIVERGED_FUNCTION_NANORINF
+        if fnorm < atol:
+            return R.CONVERGED_FNORM_ABS
+        if it == 0:
+            return R.ITERATING
+        if fnorm <= rtol * self._f0:
+            return R.CONVERGED_FNORM_RELATIVE
+        if ynorm < stol * xnorm:
+            return R.CONVERGED_SNORM_RELATIVE
+        divtol = snes.getDivergenceTolerance()
+        if divtol > 0 and fnorm > divtol * self._f0:
+            return R.DIVERGED_DTOL
+        if self.velocity_tol is not None and self._w > 0.0:
+            dinf = snes.getSolutionUpdate().norm(_norm_inf())
+            if dinf <= self.velocity_tol * self.size / math.sqrt(self._w):
+                return R.CONVERGED_SNORM_RELATIVE
+        return R.ITERATING
+
     def _w_vec(self):
         if not hasattr(self, "_work2"):
             self._work2 = self._rhs.duplicate()
@@ -1178,11 +1258,62 @@ class SoftBody:
             dolfinx.fem.petsc.assign(x, self.u)
             self._assemble_jacobian(A)
 
+    def _init_csr_jacobian(self) -> None:
+        r"""Serial fast path of :meth:`_assemble_jacobian` (set up once per build).
+
+        DOLFINx's insertion into a PETSc AIJ matrix, one cell at a time, costs more than
+        the kernels of a P1 Hessian (measured on the 8k-DOF benchmark body: 29 ms against
+        12 ms). In serial :math:`\mathbf J_{nl}` is therefore assembled into a DOLFINx
+        block CSR matrix (3 x 3 blocks, pattern built once) and its values are written into
+        the PETSc matrix in one call, at positions in PETSc's scalar AIJ layout that are
+        looked up (and checked) here; in parallel DOLFINx's PETSc assembly is used.
+        """
+        self._csr = None
+        if self.assembly != "fast" or self._J_nl is None or self.comm.size > 1:
+            return
+        import dolfinx.fem
+        import dolfinx.la
+
+        Jc = dolfinx.fem.create_matrix(self._J_nl, dolfinx.la.BlockMode.compact)
+        ai, aj, _ = self._C_bc.getValuesCSR()
+        bp, bj = Jc.indptr, Jc.indices
+        n = bp.size - 1
+        if Jc.block_size != [3, 3] or ai.size != 3 * n + 1:
+            return
+        # the AIJ position of entry (a, b) of block (I, J): row 3I + a, column 3J + b,
+        # found among PETSc's (row, column) keys, which ascend (a superset is fine)
+        rows = np.repeat(np.arange(n), np.diff(bp))  # block row of each block
+        a = np.arange(3)
+        r = 3 * rows[:, None, None] + a[None, :, None]
+        c = 3 * bj[:, None, None].astype(np.int64) + a[None, None, :]
+        ncol = 3 * n + 1
+        keys = (np.repeat(np.arange(ai.size - 1), np.diff(ai)) * ncol + aj).astype(np.int64)
+        want = (r * ncol + c).ravel()
+        pos = np.searchsorted(keys, want)
+        if pos.size and (pos.max() >= keys.size or not np.array_equal(keys[pos], want)):
+            return  # an entry outside PETSc's pattern: keep DOLFINx's PETSc assembly
+        self._csr = {"J": Jc, "ai": ai, "aj": aj, "pos": pos, "key": None, "C": None}
+
     def _assemble_jacobian(self, A) -> None:
         """``A = C_bc + J_nl(u)`` with Dirichlet rows/columns of the identity. Collective."""
         import dolfinx.fem.petsc
         from petsc4py import PETSc
 
+        csr = getattr(self, "_csr", None)
+        if csr is not None:
+            if csr["key"] != self._C_key:
+                csr["C"] = self._C_bc.getValuesCSR()[2].copy()
+                csr["key"] = self._C_key
+            Jc = csr["J"]
+            Jc.data[:] = 0.0
+            dolfinx.fem.assemble_matrix(Jc, self._J_nl, self._bcs, diag=0.0)
+            vals = csr["C"].copy()
+            vals[csr["pos"]] += Jc.data
+            A.setValuesCSR(csr["ai"], csr["aj"], vals)
+            A.assemble()
+            self._A_key = self._C_key
+            self._stats.jacobian_assemblies += 1
+            return
         self._C_bc.copy(A, PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
         if self._J_nl is not None:
             dolfinx.fem.petsc.assemble_matrix(A, self._J_nl, self._bcs, diag=1.0)
@@ -1194,14 +1325,17 @@ class SoftBody:
     # time stepping
     # -----------------------------------------------------------------------------------
     def _snapshot(self) -> tuple:
-        return (self.u.x.array.copy(), self.u_n.x.array.copy(), self.v_n.x.array.copy(), self.t)
+        a_n = None if self._a_n is None else self._a_n.copy()
+        return (self.u.x.array.copy(), self.u_n.x.array.copy(), self.v_n.x.array.copy(), self.t,
+                a_n)  # fmt: skip
 
     def _restore(self, snap: tuple) -> None:
-        u, u_n, v_n, t = snap
+        u, u_n, v_n, t, a_n = snap
         self.u.x.array[:] = u
         self.u_n.x.array[:] = u_n
         self.v_n.x.array[:] = v_n
         self.t = t
+        self._a_n = a_n
 
     def _solve(self, h: float | None, fresh: bool) -> tuple[bool, str]:
         """One SNES solve from the prediction; ``u`` is reset to ``u_n`` on failure."""
@@ -1209,6 +1343,8 @@ class SoftBody:
         self._prepare(h, t_next)
         if h is not None:
             self.u.x.array[:] = self.u_n.x.array + h * self.v_n.x.array
+            if self.predictor == "extrapolated" and self._a_n is not None:
+                self.u.x.array[:] += h * h * self._a_n
         if self._bcs:
             self._bcs[0].set(self.u.x.array)
         self._always_refresh = fresh or self.refresh_ratio is None
@@ -1241,7 +1377,9 @@ class SoftBody:
             ok, reason = self._solve(h, fresh=True)
         if ok:
             u = self.u.x.array
+            v_old = self.v_n.x.array.copy()
             self.v_n.x.array[:] = (u - self.u_n.x.array) / h
+            self._a_n = (self.v_n.x.array - v_old) / h
             self.u_n.x.array[:] = u
             self.t += h
             self._stats.substeps += 1
@@ -1407,6 +1545,12 @@ def _weak(method: Callable) -> Callable:
         return ref()(*args, **kwargs)
 
     return call
+
+
+def _norm_inf():
+    from petsc4py import PETSc
+
+    return PETSc.NormType.NORM_INFINITY
 
 
 def _insert():

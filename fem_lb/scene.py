@@ -94,6 +94,9 @@ Table              Key                       Type, range and default
 ``[solver]``       ``refresh_ratio``         float, 0 < r < 1: reuse the Jacobian while the
                                              residual contracts by r per Newton iteration; or
                                              ``"none"``: full Newton (default: the body's)
+                   ``velocity_tol``          float >= 0: Newton increment tolerance in body
+                                             lengths per second; or ``"none"``: PETSc's
+                                             rtol/atol only (default: the body's, 1e-5)
                    other ``name = value``    PETSc options of the step's SNES without the
                                              prefix, e.g. ``snes_rtol = 1e-8``; values string,
                                              integer, float or boolean
@@ -914,6 +917,8 @@ class Scene:
         output: Output settings.
         refresh_ratio: ``[solver] refresh_ratio``: a float, :data:`FULL_NEWTON`, or
             ``None`` when the scene does not set it (the body's default).
+        velocity_tol: ``[solver] velocity_tol``: a float, ``"none"`` (no increment test),
+            or ``None`` when the scene does not set it (the body's default).
     """
 
     path: Path = field(compare=False)
@@ -933,6 +938,7 @@ class Scene:
     triggers: tuple[Trigger, ...]
     output: Output
     refresh_ratio: float | str | None = None
+    velocity_tol: float | str | None = None
 
     @property
     def name(self) -> str:
@@ -1014,8 +1020,10 @@ class Scene:
         inactive = [t for t in all_optional if t not in self.active_terms()]
         lines.append("  active: " + "; ".join(active))
         lines.append("  inactive: " + (", ".join(inactive) if inactive else "-"))
-        if self.solver or self.refresh_ratio is not None:
+        if self.solver or self.refresh_ratio is not None or self.velocity_tol is not None:
             opts = [f"{k}={v}" for k, v in self.solver.items()]
+            if self.velocity_tol is not None:
+                opts.insert(0, f"velocity_tol={self.velocity_tol}")
             if self.refresh_ratio is not None:
                 opts.insert(0, f"refresh_ratio={self.refresh_ratio}")
             lines.append("  solver: " + ", ".join(opts))
@@ -1040,10 +1048,12 @@ class Scene:
             out["examples"] = [e.to_dict() for e in self.examples]
         if self.regions:
             out["regions"] = [r.to_dict() for r in self.regions]
-        if self.solver or self.refresh_ratio is not None:
+        if self.solver or self.refresh_ratio is not None or self.velocity_tol is not None:
             out["solver"] = dict(self.solver)
             if self.refresh_ratio is not None:
                 out["solver"]["refresh_ratio"] = self.refresh_ratio
+            if self.velocity_tol is not None:
+                out["solver"]["velocity_tol"] = self.velocity_tol
         if self.gravity is not None:
             out["gravity"] = {"g": list(self.gravity.g)}
         if self.ground is not None:
@@ -1590,11 +1600,28 @@ def _refresh_ratio(ctx: _Ctx, value: Any) -> float | str:
     return float(value)
 
 
-def _solver(ctx: _Ctx, data: Any) -> tuple[FrozenMap, float | str | None]:
+def _velocity_tol(ctx: _Ctx, value: Any) -> float | str:
+    if isinstance(value, str):
+        if value != FULL_NEWTON:
+            raise ctx.error(
+                "solver", f"velocity_tol: expected a float >= 0 or 'none', got {value!r}"
+            )
+        return value
+    if not _is_num(value):
+        raise ctx.error(
+            "solver", f"velocity_tol: expected a float >= 0 or 'none', got {_toml_type(value)}"
+        )
+    if not (math.isfinite(float(value)) and float(value) >= 0.0):
+        raise ctx.error("solver", f"velocity_tol must be a finite float >= 0, got {value}")
+    return float(value)
+
+
+def _solver(ctx: _Ctx, data: Any) -> tuple[FrozenMap, float | str | None, float | str | None]:
     if not isinstance(data, dict):
         raise ctx.error("solver", f"expected a table, got {_toml_type(data)}")
     data = dict(data)
     ratio = _refresh_ratio(ctx, data.pop("refresh_ratio")) if "refresh_ratio" in data else None
+    vtol = _velocity_tol(ctx, data.pop("velocity_tol")) if "velocity_tol" in data else None
     for key, value in data.items():
         if not _PETSC_KEY.match(key):
             raise ctx.error(
@@ -1607,7 +1634,7 @@ def _solver(ctx: _Ctx, data: Any) -> tuple[FrozenMap, float | str | None]:
                 "solver",
                 f"{key}: expected a string, integer, float or boolean, got {_toml_type(value)}",
             )
-    return FrozenMap(data), ratio
+    return FrozenMap(data), ratio, vtol
 
 
 def _sphere(ctx: _Ctx, where: str, data: Any) -> Sphere:
@@ -1758,7 +1785,7 @@ def parse_scene(data: Mapping[str, Any], path: str | Path) -> Scene:
         if names.count(n) > 1:
             raise ctx.error("regions", f"region name {n!r} is used twice")
     time = _time(ctx, data.get("time", {}))
-    solver, refresh_ratio = _solver(ctx, data.get("solver", {}))
+    solver, refresh_ratio, velocity_tol = _solver(ctx, data.get("solver", {}))
     gravity = None
     if "gravity" in data:
         g = _Table(ctx, "gravity", data["gravity"], ("g",))
@@ -1803,6 +1830,7 @@ def parse_scene(data: Mapping[str, Any], path: str | Path) -> Scene:
         triggers=tuple(_trigger(ctx, w, d, sets) for w, d in items("triggers")),
         output=_output(ctx, data.get("output", {}), path.stem),
         refresh_ratio=refresh_ratio,
+        velocity_tol=velocity_tol,
     )
 
 

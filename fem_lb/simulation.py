@@ -736,6 +736,12 @@ class Simulation:
             extra.setdefault(
                 "refresh_ratio", None if sc.refresh_ratio == FULL_NEWTON else sc.refresh_ratio
             )
+        if sc.velocity_tol is not None:
+            from fem_lb.scene import FULL_NEWTON
+
+            extra.setdefault(
+                "velocity_tol", None if sc.velocity_tol == FULL_NEWTON else sc.velocity_tol
+            )
         self.body = body = SoftBody(
             self.comm,
             self.points,

@@ -284,7 +284,10 @@ def test_moving_dirichlet_reaches_its_prescribed_position(material):
 def test_fast_assembly_matches_ufl_reference(material):
     results = {}
     for assembly in ("fast", "ufl"):
-        body = small_bar(material=material, assembly=assembly)
+        # the same equations, both solved tightly (rtol 1e-11, no increment test)
+        body = small_bar(
+            material=material, assembly=assembly, velocity_tol=None, options={"snes_rtol": 1e-11}
+        )
         x = body.points
         body.add_gravity((0.0, 0.0, -G)).add_ground(-0.16, 1e7, friction=0.3)
         body.add_wall([-1.0, 0.0, 0.0], -1.02, 1e6)
