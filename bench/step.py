@@ -36,7 +36,7 @@ def plot_speed_error(res, path):
     ax = axes[0]
     hs = se["h"]
     ax.loglog([r["ms_per_simulated_s"] / 1e3 for r in hs], [r["error_ref"] for r in hs], "o-",
-              lw=2, label="time step h (SNES rtol 1e-8)")  # fmt: skip
+              lw=2, label="time step h (default solver)")  # fmt: skip
     for r in hs:
         ax.annotate(f"h={r['h']:g}", (r["ms_per_simulated_s"] / 1e3, r["error_ref"]), fontsize=8)
     hb = se["h_body"]
@@ -48,15 +48,21 @@ def plot_speed_error(res, path):
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     ax = axes[1]
+    vt = se["vtol"]
+    ax.loglog([r["t_tot_ms"] for r in vt], [max(r["error_solver"], 1e-16) for r in vt], "o-",
+              lw=2, label="velocity_tol (default 1e-5): error vs tight solve")  # fmt: skip
+    for r in vt:
+        ax.annotate(f"{r['velocity_tol']:g}", (r["t_tot_ms"], max(r["error_solver"], 1e-16)),
+                    fontsize=8)  # fmt: skip
     tol = se["tol"]
     ax.loglog([r["t_tot_ms"] for r in tol], [max(r["error_solver"], 1e-16) for r in tol], "s-",
-              label="SNES rtol (refresh 0.1): error vs tight solve")  # fmt: skip
+              label="SNES rtol alone (no increment test)")  # fmt: skip
     for r in tol:
         ax.annotate(f"{r['snes_rtol']:g}", (r["t_tot_ms"], max(r["error_solver"], 1e-16)),
                     fontsize=8)  # fmt: skip
     ref = se["refresh"]
     ax.loglog([r["t_tot_ms"] for r in ref], [max(r["error_solver"], 1e-16) for r in ref], "^--",
-              label="Jacobian refresh ratio (rtol 1e-4)")  # fmt: skip
+              label="Jacobian refresh ratio (velocity_tol 1e-5)")  # fmt: skip
     for r in ref:
         lab = "full" if r["refresh_ratio"] is None else f"{r['refresh_ratio']:g}"
         ax.annotate(lab, (r["t_tot_ms"], max(r["error_solver"], 1e-16)), fontsize=8)
@@ -110,30 +116,30 @@ def tables(res):
     rows = res["rows"]
     by = {r["scene"]: r for r in rows}
     bar = by["Bar (cuboid ex.), fem-lb"]
-    bar_t = by["Bar (cuboid ex.), fem-lb, tuned"]
+    bar_t = by["Bar (cuboid ex.), fem-lb, loose"]
     cyl = by["Cylinder, 8k DOFs (Armadillo size), fem-lb"]
-    cyl_t = by["Cylinder, 8k DOFs (Armadillo size), fem-lb, tuned"]
+    cyl_t = by["Cylinder, 8k DOFs (Armadillo size), fem-lb, loose"]
     b4 = by["Bar, 4k DOFs, fem-lb"]
-    b4_t = by["Bar, 4k DOFs, fem-lb, tuned"]
+    b4_t = by["Bar, 4k DOFs, fem-lb, loose"]
     out = []
     out.append("| target | fem-lb | error | paper | met? |\n|---|---:|---|---:|---|")
     tb = TARGETS["bar_t_tot_ms"]
     out.append(
         f"| Table 1 bar (cuboid ex.), {bar['dofs']} DOFs, {bar['surface_vertices']} vertices, "
         f"m = {bar['eigen']}: t_tot <= {tb} ms | {bar['t_tot_ms']:.2f} ms (default), "
-        f"{bar_t['t_tot_ms']:.2f} ms (tuned) | vs reference {_fmt(bar['error_ref'])} / "
+        f"{bar_t['t_tot_ms']:.2f} ms (loose) | vs reference {_fmt(bar['error_ref'])} / "
         f"{_fmt(bar_t['error_ref'])}; solver {_fmt(bar['error_solver'])} / "
         f"{_fmt(bar_t['error_solver'])} | 55.5 ms | default {_met(bar['t_tot_ms'] <= tb)}, "
-        f"tuned {_met(bar_t['t_tot_ms'] <= tb)} |"
+        f"loose {_met(bar_t['t_tot_ms'] <= tb)} |"
     )
     tc = TARGETS["cylinder8k_t_tot_ms"]
     out.append(
         f"| {cyl['dofs']}-DOF body, {cyl['surface_vertices']} vertices, m = {cyl['eigen']} "
         f"(Armadillo size): t_tot <= {tc} ms | {cyl['t_tot_ms']:.1f} ms (default), "
-        f"{cyl_t['t_tot_ms']:.1f} ms (tuned) | vs reference {_fmt(cyl['error_ref'])} / "
+        f"{cyl_t['t_tot_ms']:.1f} ms (loose) | vs reference {_fmt(cyl['error_ref'])} / "
         f"{_fmt(cyl_t['error_ref'])}; solver {_fmt(cyl['error_solver'])} / "
         f"{_fmt(cyl_t['error_solver'])} | 396.5 ms | default {_met(cyl['t_tot_ms'] <= tc)}, "
-        f"tuned {_met(cyl_t['t_tot_ms'] <= tc)} |"
+        f"loose {_met(cyl_t['t_tot_ms'] <= tc)} |"
     )
     nb = by["Bar (cuboid ex.), naive DOLFINx"]
     n4 = by["Bar, 4k DOFs, naive DOLFINx"]
@@ -206,22 +212,30 @@ def tables(res):
         "target (computed from the state at the start of each step)."
     )
     out.append(
-        "\nSolver settings at h = 0.005 (error_solver: against the same h with rtol 1e-11):\n"
+        "\nSolver settings at h = 0.005 (error_solver: against the same h with rtol 1e-11 and "
+        "no increment test; the defaults are velocity_tol 1e-5, rtol 1e-8, refresh 0.5):\n"
     )
     out.append(
-        "| SNES rtol | Jacobian refresh ratio | ms per step | Newton its | Jacobians per step "
-        "| error_solver | error vs reference |\n|---:|---:|---:|---:|---:|---:|---:|"
+        "| velocity_tol (1/s) | SNES rtol | Jacobian refresh ratio | ms per step | Newton its | "
+        "Jacobians per step | error_solver | error vs reference |\n"
+        "|---:|---:|---:|---:|---:|---:|---:|---:|"
     )
+    for r in se["vtol"]:
+        out.append(
+            f"| {r['velocity_tol']:g} | 1e-8 | 0.5 | {r['t_tot_ms']:.2f} | {r['newton_its']:.2f} | "
+            f"{r['jacobians']:.2f} | {r['error_solver']:.1e} | {r['error_ref']:.2e} |"
+        )
     for r in se["tol"]:
         out.append(
-            f"| {r['snes_rtol']:g} | 0.1 | {r['t_tot_ms']:.2f} | {r['newton_its']:.2f} | | "
+            f"| none | {r['snes_rtol']:g} | 0.5 | {r['t_tot_ms']:.2f} | {r['newton_its']:.2f} | | "
             f"{r['error_solver']:.1e} | {r['error_ref']:.2e} |"
         )
     for r in se["refresh"]:
         ratio = "full Newton" if r["refresh_ratio"] is None else f"{r['refresh_ratio']:g}"
         out.append(
-            f"| {r['snes_rtol']:g} | {ratio} | {r['t_tot_ms']:.2f} | {r['newton_its']:.2f} | "
-            f"{r['jacobians']:.2f} | {r['error_solver']:.1e} | {r['error_ref']:.2e} |"
+            f"| {r['velocity_tol']:g} | 1e-8 | {ratio} | {r['t_tot_ms']:.2f} | "
+            f"{r['newton_its']:.2f} | {r['jacobians']:.2f} | {r['error_solver']:.1e} | "
+            f"{r['error_ref']:.2e} |"
         )
     if res["scaling"]:
         out.append("\nStrong scaling (fresh `mpiexec -n 1` / `-n 2` processes, medians):\n")
@@ -257,10 +271,7 @@ def main(argv=None):
     cmd = "python bench/step.py" + (" --quick" if args.quick else "")
     if args.repeat is not None:
         cmd += f" --repeat {args.repeat}"
-    tuned = (
-        f"snes_rtol = {TUNED['options']['snes_rtol']:g}, Jacobian refresh ratio "
-        f"{TUNED['body_options']['refresh_ratio']:g}"
-    )
+    tuned = f"velocity_tol = {TUNED['body_options']['velocity_tol']:g}"
     body = f"""## One simulation step: interpolation + body (`bench/step.py`)
 
 Machine: {info["cpu"]}, {info["cores"]} cores (shared with other jobs while measured),
@@ -274,13 +285,16 @@ What is timed: `Simulation.step` as `fem-lb run` calls it: t_interp = the
 t_tot = the whole step (surface sampling, interpolation, kernel transfer, target, backward-Euler
 SNES step of the stable neo-Hookean body, triggers). Scenes: bars clamped at x = 0 under gravity
 with one example at another resolution, h = 0.005 s (`fem_lb/bench_step.py`). "fem-lb" uses the
-SoftBody defaults (SNES rtol 1e-8, Jacobian refresh ratio 0.1); "tuned" uses {tuned}
-(its error against the tight solve is in error_solver); "naive DOLFINx" assembles the whole
-residual and Jacobian with DOLFINx every Newton iteration (full Newton).
+SoftBody defaults (Newton increment test velocity_tol = 1e-5 body lengths per second, SNES rtol
+1e-8, Jacobian refresh ratio 0.5, extrapolated predictor); "loose" uses {tuned} (its error
+against the tight solve is in error_solver); "naive DOLFINx" assembles the whole residual and
+Jacobian with DOLFINx every Newton iteration (full Newton, rtol 1e-8 alone). t_tot is the
+median step; "mean t_tot" includes the steps that refresh the Jacobian (the amortised cost).
 
 Errors (max-vertex distance / body size 4 m): error_ref against a reference run with h/8 and
-SNES rtol 1e-11 (max over the times 0.02 s, 0.04 s, ...); error_solver against the same h with
-rtol 1e-11; error_naive against the naive run; error_mpi 2 processes against 1.
+SNES rtol 1e-11 (no increment test; max over the times 0.02 s, 0.04 s, ...); error_solver
+against the same h with rtol 1e-11; error_naive against the naive run;
+error_mpi 2 processes against 1.
 
 ![speed vs error](bench/step_speed_error.png)
 ![strong scaling](bench/step_scaling.png)

@@ -20,20 +20,21 @@ resolution, backward Euler with h = 0.005 s, stable neo-Hookean, E = 1e7 Pa):
   eigenfunctions, twisted example (strong scaling, 1 vs 2 processes).
 
 Rows: ``fem-lb`` is :class:`fem_lb.simulation.Simulation` as ``fem-lb run`` uses it
-(``SoftBody(assembly="fast")``: constant parts assembled once, modified Newton; its defaults
-SNES rtol 1e-8 and Jacobian refresh ratio 0.1); ``fem-lb, tuned`` the same with
-:data:`TUNED` (rtol 1e-4, refresh ratio 0.3: fewer Newton iterations and factorisations, its
-solver error is reported); ``naive`` is the same scene with DOLFINx's own assembly of the
-whole residual and Jacobian every Newton iteration (``assembly="ufl"``, full Newton), the
-baseline to beat. The MPI rows run in fresh ``mpiexec -n 1`` / ``-n 2`` processes
+(``SoftBody(assembly="fast")``: constant parts assembled once, modified Newton; its defaults:
+increment test ``velocity_tol = 1e-5`` body lengths per second, SNES rtol 1e-8, Jacobian
+refresh ratio 0.5, extrapolated predictor); ``fem-lb, loose`` the same with :data:`TUNED`
+(``velocity_tol = 1e-4``; its solver error is reported); ``naive`` is the same scene with
+DOLFINx's own assembly of the whole residual and Jacobian every Newton iteration
+(``assembly="ufl"``, full Newton, rtol 1e-8 only, constant-velocity predictor), the baseline
+to beat. The MPI rows run in fresh ``mpiexec -n 1`` / ``-n 2`` processes
 (:func:`run_ranks`); the 51k-DOF strong-scaling rows with a linear material (one
-factorisation in the set-up, one solve per step) and with the tuned stable neo-Hookean body
+factorisation in the set-up, one solve per step) and with the stable neo-Hookean body
 (factorisations dominate).
 
 Errors (all relative to the body size, 4 m, as max-vertex distances):
 
 * ``error_ref``: the trajectory against a reference run with h/8 and tight SNES tolerances
-  (``snes_rtol = 1e-11``), the maximum over the common times (every 0.02 s);
+  (``snes_rtol = 1e-11``, no increment test), the maximum over the common times (every 0.02 s);
 * ``error_naive``: ``fem-lb`` against the naive run of the same scene (the same equations:
   only the solver tolerance separates them);
 * ``error_mpi``: 2 processes against 1 (run through ``mpiexec -n 2``).
@@ -143,9 +144,12 @@ deform = {{ type = "bend", angle = 60.0, axis = "y" }}
 {_COMMON}""",
 }
 #: body options of the naive baseline
-NAIVE = {"assembly": "ufl", "refresh_ratio": None}
+NAIVE = {"assembly": "ufl", "refresh_ratio": None, "velocity_tol": None,
+         "predictor": "constant_velocity"}  # fmt: skip
 #: SNES options of the reference runs
 TIGHT = {"snes_rtol": 1e-11}
+#: body options of the reference runs (no increment test: PETSc's rtol alone)
+TIGHT_BODY = {"velocity_tol": None}
 
 
 def scene(name: str, *, h: float | None = None, steps: int | None = None, options=None):
@@ -232,14 +236,25 @@ def speed_vs_error(duration: float, hs=(0.02, 0.01, 0.005, 0.0025), tols=None) -
 
     comm = MPI.COMM_SELF
     tols = tols if tols is not None else (1e-2, 1e-3, 1e-4, 1e-6, 1e-8)
+    vtols = (1e-2, 1e-3, 1e-4, 1e-5, 1e-6)
     h_ref = min(hs) / 8
     every = round(COMPARE_EVERY / h_ref)
     n_ref = round(duration / h_ref)
     t0 = time.perf_counter()
-    ref = simulate("bar", n_ref, h=h_ref, options=TIGHT, snap_every=every, comm=comm)
+    ref = simulate(
+        "bar", n_ref, h=h_ref, options=TIGHT, body_options=TIGHT_BODY, snap_every=every, comm=comm
+    )
     out = {"duration": duration, "h_ref": h_ref, "ref_seconds": time.perf_counter() - t0}
     # the body alone (no example): the same h sweep against its own h/8 reference
-    ref0 = simulate("bar_noex", n_ref, h=h_ref, options=TIGHT, snap_every=every, comm=comm)
+    ref0 = simulate(
+        "bar_noex",
+        n_ref,
+        h=h_ref,
+        options=TIGHT,
+        body_options=TIGHT_BODY,
+        snap_every=every,
+        comm=comm,
+    )
     out["h_body"] = []
     for h in hs:
         run = simulate("bar_noex", round(duration / h), h=h, snap_every=round(COMPARE_EVERY / h),
@@ -265,10 +280,11 @@ def speed_vs_error(duration: float, hs=(0.02, 0.01, 0.005, 0.0025), tols=None) -
     h = 0.005
     n = round(duration / h)
     e = round(COMPARE_EVERY / h)
-    tight = simulate("bar", n, h=h, options=TIGHT, snap_every=e, comm=comm)
+    tight = simulate("bar", n, h=h, options=TIGHT, body_options=TIGHT_BODY, snap_every=e, comm=comm)
     out["tol"] = []
     for tol in tols:
-        run = simulate("bar", n, h=h, options={"snes_rtol": tol}, snap_every=e, comm=comm)
+        run = simulate("bar", n, h=h, options={"snes_rtol": tol}, snap_every=e, comm=comm,
+                       body_options=TIGHT_BODY)  # fmt: skip
         out["tol"].append(
             {
                 "snes_rtol": tol,
@@ -278,14 +294,29 @@ def speed_vs_error(duration: float, hs=(0.02, 0.01, 0.005, 0.0025), tols=None) -
                 "error_ref": _err(run["snaps"], ref["snaps"]),
             }
         )
+    out["vtol"] = []
+    for vtol in vtols:
+        run = simulate("bar", n, h=h, snap_every=e, comm=comm,
+                       body_options={"velocity_tol": vtol})  # fmt: skip
+        out["vtol"].append(
+            {
+                "velocity_tol": vtol,
+                "t_tot_ms": run["t_tot_ms"],
+                "t_tot_mean_ms": run["t_tot_mean_ms"],
+                "newton_its": run["newton_its"],
+                "jacobians": statistics.fmean(r.jacobians for r in run["records"][2:]),
+                "error_solver": _err(run["snaps"], tight["snaps"]),
+                "error_ref": _err(run["snaps"], ref["snaps"]),
+            }
+        )
     out["refresh"] = []
     for ratio in (None, 0.1, 0.3, 0.5, 0.8):
-        run = simulate("bar", n, h=h, options={"snes_rtol": 1e-4}, snap_every=e, comm=comm,
+        run = simulate("bar", n, h=h, snap_every=e, comm=comm,
                        body_options={"refresh_ratio": ratio})  # fmt: skip
         out["refresh"].append(
             {
                 "refresh_ratio": ratio,
-                "snes_rtol": 1e-4,
+                "velocity_tol": 1e-5,
                 "t_tot_ms": run["t_tot_ms"],
                 "newton_its": run["newton_its"],
                 "jacobians": statistics.fmean(r.jacobians for r in run["records"][2:]),
@@ -354,9 +385,9 @@ def _worker(name: str, steps: int, warmup: int, npz: str, options, body_options)
 # ---------------------------------------------------------------------------------------
 # all rows
 # ---------------------------------------------------------------------------------------
-#: "tuned" solver settings of the fem-lb rows (the defaults are SoftBody's: rtol 1e-8,
-#: refresh ratio 0.1): a looser Newton tolerance and fewer Jacobian refreshes
-TUNED = {"options": {"snes_rtol": 1e-4}, "body_options": {"refresh_ratio": 0.3}}
+#: "loose" solver setting of the second fem-lb rows (the defaults are SoftBody's: increment
+#: test 1e-5 body lengths per second, refresh ratio 0.5): a ten times looser increment test
+TUNED = {"body_options": {"velocity_tol": 1e-4}}
 
 
 def _e(run: dict, ref: dict | None) -> float | None:
@@ -391,7 +422,7 @@ def step_rows(*, quick: bool = False, repeat: int | None = None) -> dict[str, An
     n_bar = max(n, round(duration / 0.005))
     runs = {
         "fem-lb": simulate("bar", n_bar, snap_every=every, comm=comm),
-        "fem-lb, tuned": simulate("bar", n_bar, snap_every=every, comm=comm, **TUNED),
+        "fem-lb, loose": simulate("bar", n_bar, snap_every=every, comm=comm, **TUNED),
         "naive DOLFINx": simulate("bar", n_bar, body_options=NAIVE, snap_every=every, comm=comm),
     }
     for label, run in runs.items():
@@ -403,7 +434,7 @@ def step_rows(*, quick: bool = False, repeat: int | None = None) -> dict[str, An
     e4 = max(1, n_big // 5)
     runs4 = {
         "fem-lb": simulate("bar4k", n_big, snap_every=e4, comm=comm),
-        "fem-lb, tuned": simulate("bar4k", n_big, snap_every=e4, comm=comm, **TUNED),
+        "fem-lb, loose": simulate("bar4k", n_big, snap_every=e4, comm=comm, **TUNED),
         "naive DOLFINx": simulate("bar4k", n_big, body_options=NAIVE, snap_every=e4, comm=comm),
     }
     for label, run in runs4.items():
@@ -414,10 +445,12 @@ def step_rows(*, quick: bool = False, repeat: int | None = None) -> dict[str, An
     # Armadillo-sized body, against its own h/8 reference (tight) over the run
     nc = 20 if quick else n_big
     ec = max(1, nc // 5)
-    cref = simulate("cylinder8k", 8 * nc, h=0.005 / 8, options=TIGHT, snap_every=8 * ec,
-                    warmup=0, comm=comm)  # fmt: skip
-    ctight = simulate("cylinder8k", nc, options=TIGHT, snap_every=ec, comm=comm)
-    for label, kw in (("fem-lb", {}), ("fem-lb, tuned", TUNED)):
+    cref = simulate("cylinder8k", 8 * nc, h=0.005 / 8, options=TIGHT, body_options=TIGHT_BODY,
+                    snap_every=8 * ec, warmup=0, comm=comm)  # fmt: skip
+    ctight = simulate(
+        "cylinder8k", nc, options=TIGHT, body_options=TIGHT_BODY, snap_every=ec, comm=comm
+    )
+    for label, kw in (("fem-lb", {}), ("fem-lb, loose", TUNED)):
         run = simulate("cylinder8k", nc, snap_every=ec, comm=comm, **kw)
         rows.append(
             _row("cylinder8k", f"Cylinder, 8k DOFs (Armadillo size), {label}", run,
@@ -438,7 +471,7 @@ def step_rows(*, quick: bool = False, repeat: int | None = None) -> dict[str, An
     if not quick:
         for key, label, steps, kw in (
             ("bar50k_linear", "Bar, 51k DOFs, linear material", 20, {}),
-            ("bar50k", "Bar, 51k DOFs, stable neo-Hookean, tuned", 6, TUNED),
+            ("bar50k", "Bar, 51k DOFs, stable neo-Hookean", 6, {}),
         ):
             s1 = run_ranks(key, 1, steps + 1, warmup=1, **kw)
             s2 = run_ranks(key, 2, steps + 1, warmup=1, **kw)
