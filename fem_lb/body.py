@@ -1587,7 +1587,7 @@ def benchmark_steps(
     material: str = "stable_neo_hookean",
     scene: str = "cantilever",
     assembly: str = "fast",
-    refresh_ratio: float | None = 0.1,
+    refresh_ratio: float | None = DEFAULT_REFRESH_RATIO,
     E: float = 1e6,
     nu: float = 0.3,
     rho: float = 1000.0,
@@ -1690,7 +1690,7 @@ if __name__ == "__main__":
     parser.add_argument("--assembly", nargs="+", default=["fast", "ufl"])
     parser.add_argument("--E", type=float, default=1e6)
     parser.add_argument(
-        "--refresh-ratio", nargs="+", default=["0.1"], help="floats, or 'none' (full Newton)"
+        "--refresh-ratio", nargs="+", default=[str(DEFAULT_REFRESH_RATIO)], help="floats, or 'none' (full Newton)"
     )
     args, _ = parser.parse_known_args()
     ratios = [None if r.lower() == "none" else float(r) for r in args.refresh_ratio]
