@@ -65,6 +65,8 @@ Table              Key                       Type, range and default
                    ``deform``                table, generator sources only, see :data:`DEFORMS`:
                                              ``{type = "twist", angle, axis = "x"}``,
                                              ``{type = "bend", angle, axis = "y"|"z"}``,
+                                             ``{type = "twist_bend", twist, bend,
+                                             axis = "y"|"z"}``,
                                              ``{type = "scale", factor = f | [fx, fy, fz]}``
                    ``mode``                  ``"absolute"`` | ``"relative"`` (default absolute)
                    ``rest``                  source table (with its own ``deform``); required by
@@ -126,6 +128,8 @@ with the cross-section centred on the x axis; ``L`` = the generator's ``length``
 * ``bend``: the bar axis becomes a circular arc of length ``L`` whose tangent turns by
   ``angle`` about ``axis`` (right-hand rule; a positive bend about ``y`` curves the bar
   towards -z); cross-sections stay planar and normal to the arc;
+* ``twist_bend``: ``twist`` by the angle ``twist``, then ``bend`` by the angle ``bend``
+  about ``axis`` (the coupled twist and bend of paper Fig. 14);
 * ``scale``: ``x -> factor * x`` about the origin (per component for 3 factors > 0).
 
 Errors are :class:`SceneError` (a :class:`ValueError`) with one line naming the file, the
@@ -193,10 +197,15 @@ RESERVED_GENERATOR_PARAMS = ("volume",)
 DEFORMS: dict[str, tuple[str, ...]] = {
     "twist": ("angle", "axis"),
     "bend": ("angle", "axis"),
+    "twist_bend": ("twist", "bend", "axis"),
     "scale": ("factor",),
 }
 #: Allowed (and default first) axes of the deformations that take one.
-DEFORM_AXES: dict[str, tuple[str, ...]] = {"twist": ("x",), "bend": ("y", "z")}
+DEFORM_AXES: dict[str, tuple[str, ...]] = {
+    "twist": ("x",),
+    "bend": ("y", "z"),
+    "twist_bend": ("y", "z"),
+}
 MATERIAL_MODELS = ("stable_neo_hookean", "linear", "stvk")
 TRANSFERS = ("kernel", "volumetric")
 REGISTRATIONS = ("none", "signs", "procrustes", "coupled")
@@ -278,16 +287,19 @@ class Deform:
     """A whitelisted analytic deformation of a generator's rest shape (see the module).
 
     Attributes:
-        type: ``"twist"``, ``"bend"`` or ``"scale"``.
-        angle: Twist / bend angle in degrees (``None`` for scale).
+        type: ``"twist"``, ``"bend"``, ``"twist_bend"`` or ``"scale"``.
+        angle: Twist / bend angle in degrees (``None`` for scale; the twist of
+            ``"twist_bend"``).
         axis: Twist axis (``"x"``) or bend axis (``"y"``, ``"z"``); ``None`` for scale.
         factor: Scale factors per component (``None`` unless scale).
+        bend: Bend angle in degrees of ``"twist_bend"`` (``None`` otherwise).
     """
 
     type: str
     angle: float | None = None
     axis: str | None = None
     factor: Vec3 | None = None
+    bend: float | None = None
 
     def apply(self, points: np.ndarray, length: float) -> np.ndarray:
         """Deformed copy of ``points`` (pure geometry, see the module docstring).
@@ -302,6 +314,9 @@ class Deform:
         p = np.array(points, dtype=np.float64, copy=True)
         if self.type == "scale":
             return p * np.asarray(self.factor)
+        if self.type == "twist_bend":
+            p = Deform("twist", angle=self.angle, axis="x").apply(p, length)
+            return Deform("bend", angle=self.bend, axis=self.axis).apply(p, length)
         theta = math.radians(float(self.angle))
         if theta == 0.0:
             return p
@@ -325,12 +340,16 @@ class Deform:
         """The ``deform`` table."""
         if self.type == "scale":
             return {"type": "scale", "factor": list(self.factor)}
+        if self.type == "twist_bend":
+            return {"type": self.type, "twist": self.angle, "bend": self.bend, "axis": self.axis}
         return {"type": self.type, "angle": self.angle, "axis": self.axis}
 
     def describe(self) -> str:
         """Short text, e.g. ``twist 90 deg about x``."""
         if self.type == "scale":
             return f"scale {_fmt_vec(self.factor)}"
+        if self.type == "twist_bend":
+            return f"twist {self.angle:g} deg, then bend {self.bend:g} deg about {self.axis}"
         return f"{self.type} {self.angle:g} deg about {self.axis}"
 
 
@@ -1274,6 +1293,9 @@ def _deform(parent: _Table) -> Deform:
             raise t.error(f"factor must be > 0, got {f}")
         return Deform("scale", factor=fac)
     axes = DEFORM_AXES[kind]
+    if kind == "twist_bend":
+        return Deform(kind, angle=t.float_("twist"), axis=t.str_("axis", axes[0], axes),
+                      bend=t.float_("bend"))  # fmt: skip
     return Deform(kind, angle=t.float_("angle"), axis=t.str_("axis", axes[0], axes))
 
 

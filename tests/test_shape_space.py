@@ -166,6 +166,13 @@ def test_fig14_twist_bend_reconstruction(bar):
     constant mode is excluded, so both are compared with their M-mean subtracted),
     relative to the maximal displacement (max over vertices) and in the M-norm.
 
+    This is the truncated reconstruction only, not the paper's Fig. 14 quantity: Fig. 14
+    shows the *simulated* bar guided by the example, whose control prescribes only the first
+    m shape-space coordinates and leaves the other modes to elasticity. That quantity is
+    measured by ``tests/test_fig14.py`` (clamped bar, twist 90 then bend 90 from the clamped
+    end, alpha = 10: 4.6 % max / 2.8 % M-norm at m = 14, where the truncation of the same
+    example gives 10 %; ``bench/fig14.py``, BENCHMARKS.md section fig14).
+
     Finding: the paper's "14 eigenfunctions are sufficient" (Fig. 14) is visual. Measured
     with twist = bend = 90 degrees (max displacement 1.40), the error decreases with m,
     m = 2 misses the twist (max 78 %), but m = 14 leaves 24 % max / 14 % M-norm, m = 30

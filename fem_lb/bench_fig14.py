@@ -1,0 +1,255 @@
+r"""Paper Fig. 14: a clamped bar guided by a twisted-and-bent example, m eigenfunctions.
+
+The experiment (used by ``bench/fig14.py`` and ``tests/test_fig14.py``): the 4 x 1 x 1
+cuboid bar, clamped at x = 0, no gravity, one example -- the same bar twisted by 90 degrees
+and then bent by 90 degrees about y (``deform = {type = "twist_bend"}``, relative to the
+clamped end, which it leaves in place) -- run to its steady state with the library's
+pipeline (:class:`fem_lb.simulation.Simulation` built from a scene; every iteration is
+:meth:`Simulation.step`'s items 1-4: :meth:`ExampleInterpolator.step` on the current surface,
+control target :math:`u + T\sum_i d^i f_i/\lambda_i`, then the body). Only the first
+:math:`m` shape-space coordinates are prescribed; the other modes are left to elasticity.
+
+Steady state. A steady state :math:`u^*` of the dynamics (:math:`v = 0`) is a fixed point
+of the quasi-static map :math:`G(u)` = :meth:`SoftBody.solve_static` with the target of
+:math:`u` (both say :math:`\nabla W_i(u^*) = \alpha K_c\,T F(t - c(u^*))`). :func:`settle`
+first takes ``dynamic_steps`` backward-Euler steps of ``h_dynamic`` from rest (the dynamics
+choose the branch: a static solve straight to the full target from rest can land on a
+spurious equilibrium, e.g. at alpha = 1, m = 6 the bar bent sideways with 63 % error), then
+iterates :math:`G` with Anderson acceleration (depth ``depth``; plain iteration contracts
+the modes the control does not see only by :math:`\approx\alpha/(1+\alpha)` per
+iteration) until :math:`\max|G(u) - u| \le` ``tol`` times the example's maximal
+displacement. A static solve that fails at an extrapolated point is replaced by 5 dynamic
+steps from the last accepted state (the history is dropped). Convergence is verified by
+that residual (the returned :class:`Settled` says whether it was reached) and, in the
+benchmark, by a long damped dynamic run of the same scene that must reach the same state.
+
+Errors (surface of the body, the tet boundary, against the analytic example pose on the
+same vertices): translation removed (the LB-mass mean of the difference subtracted; the
+bar is clamped, so no rotation is removed); ``max``: max vertex error / max example
+displacement :math:`\max_v|x_{ex} - X|` (clamped frame), ``max_t``: the same over the
+maximal displacement with its translation removed as well, ``mnorm``: LB-mass norm of the
+error / of the example displacement (translation removed). ``trunc_*``: the same for the
+truncated reconstruction :math:`X + \sum_{i\le m} (e - c_{rest})^i f_i/\lambda_i`
+(Eq. 9) of the example's coefficients as the pipeline has them (registered, for an example
+on another mesh).
+"""
+
+from __future__ import annotations
+
+import time
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+#: the paper's m values of Fig. 14 (2, 14, 30) and those in between
+M_VALUES = (2, 6, 10, 14, 20, 30)
+LENGTH = 4.0
+
+
+def fig14_scene(
+    m: int,
+    *,
+    alpha: float = 10.0,
+    h: float = 0.25,
+    example_h: float | None = None,
+    twist: float = 90.0,
+    bend: float = 90.0,
+    rotation_invariant: bool = False,
+    model: str = "stable_neo_hookean",
+    E: float = 1.0e6,
+):
+    """The Fig. 14 scene (module docstring); ``example_h``: example on another mesh size
+    (registered, ``"coupled"``), default the object's own mesh (identity)."""
+    from fem_lb.scene import parse_scene
+
+    ex_h = h if example_h is None else example_h
+    text = f"""
+[object]
+generator = "cuboid_bar"
+params = {{ length = {LENGTH}, width = 1.0, height = 1.0, h = {h} }}
+[material]
+model = "{model}"
+E = {E}
+nu = 0.3
+rho = 1000.0
+[shape_space]
+m = {m}
+alpha = {alpha}
+rotation_invariant = {str(rotation_invariant).lower()}
+registration = "coupled"
+[[examples]]
+generator = "cuboid_bar"
+params = {{ length = {LENGTH}, width = 1.0, height = 1.0, h = {ex_h} }}
+deform = {{ type = "twist_bend", twist = {twist}, bend = {bend}, axis = "y" }}
+[[dirichlet]]
+region = {{ box = [[-0.01, -1.0, -1.0], [0.01, 1.0, 1.0]] }}
+"""
+    return parse_scene(tomllib.loads(text), Path(f"fig14_m{m}.toml"))
+
+
+def pipeline_step(sim, u: np.ndarray, h: float | None) -> np.ndarray:
+    """:meth:`Simulation.step` items 1-4 from displacement ``u``: interpolation, target
+    ``u + T d_s``, then one backward-Euler step of ``h`` (velocity kept) or, for ``h = None``,
+    :meth:`SoftBody.solve_static`. Returns the new displacement. Collective."""
+    body, cp = sim.body, sim.coupling
+    res = sim.interpolator.step(cp.sample(u))
+    body.set_target_displacement(u + cp.spread(res.displacement))
+    if h is None:
+        body.set_state(displacement=u)
+        body.solve_static()
+    else:
+        body.step(h)
+    return body.displacement()
+
+
+@dataclass
+class Settled:
+    """Result of :func:`settle`.
+
+    Attributes:
+        u: Steady displacement ``(N, 3)``.
+        steps: Dynamic steps taken (start and fallbacks).
+        iterations: Quasi-static iterations (evaluations of :math:`G`).
+        residual: Last :math:`\\max|G(u) - u|` / max example displacement.
+        converged: ``residual <= tol``.
+        seconds: Wall time.
+        history: Residual of every iteration.
+    """
+
+    u: np.ndarray
+    steps: int
+    iterations: int
+    residual: float
+    converged: bool
+    seconds: float
+    history: list[float] = field(default_factory=list)
+
+
+def settle(
+    sim,
+    scale: float,
+    *,
+    h_dynamic: float = 0.05,
+    dynamic_steps: int = 40,
+    depth: int = 12,
+    max_iter: int = 400,
+    tol: float = 1e-8,
+) -> Settled:
+    """Steady state of ``sim`` from rest (module docstring). Collective.
+
+    Args:
+        sim: The :class:`~fem_lb.simulation.Simulation` (at rest).
+        scale: Displacement scale of the residual (the example's maximal displacement).
+    """
+    from fem_lb.body import StepError
+
+    t0 = time.perf_counter()
+    body = sim.body
+    steps = 0
+
+    def dynamic(u: np.ndarray, n: int) -> np.ndarray:
+        nonlocal steps
+        body.set_state(displacement=u, velocity=np.zeros_like(u))
+        for _ in range(n):
+            u = pipeline_step(sim, u, h_dynamic)
+            steps += 1
+        return u
+
+    u = last = dynamic(body.displacement(), dynamic_steps)
+    xs: list[np.ndarray] = []
+    fs: list[np.ndarray] = []
+    hist: list[float] = []
+    for _ in range(max_iter):
+        try:
+            g = pipeline_step(sim, u, None)
+        except StepError:  # an extrapolated state the static solve cannot leave
+            xs, fs = [], []
+            u = last = dynamic(last, 5)
+            continue
+        r = (g - u).ravel()
+        hist.append(float(np.abs(r).max()) / scale)
+        last = g
+        if hist[-1] <= tol:
+            break
+        xs.append(g.ravel())
+        fs.append(r)
+        if len(fs) > depth + 1:
+            xs.pop(0)
+            fs.pop(0)
+        if len(fs) == 1:
+            u = g
+            continue
+        d_f = np.diff(np.array(fs), axis=0).T
+        d_x = np.diff(np.array(xs), axis=0).T
+        gamma = np.linalg.lstsq(d_f, r, rcond=None)[0]
+        u = (g.ravel() - d_x @ gamma).reshape(g.shape)
+    body.set_state(displacement=last, velocity=np.zeros_like(last))
+    res = hist[-1] if hist else float("inf")
+    return Settled(last, steps, len(hist), res, res <= tol, time.perf_counter() - t0, hist)
+
+
+def example_pose(sim) -> tuple[np.ndarray, np.ndarray]:
+    """``(rest, example)`` positions of the body's eigen-surface vertices: the analytic
+    example pose on the object's own surface (the reference of every error)."""
+    x_rest = sim.coupling.x_rest
+    deform = sim.scene.examples[0].source.deform
+    return x_rest, deform.apply(x_rest, LENGTH)
+
+
+def errors(sim, x: np.ndarray) -> dict[str, float]:
+    """Errors of surface positions ``x`` against the example (module docstring)."""
+    x_rest, x_ex = example_pose(sim)
+    mass = sim.basis.mass
+    w = np.asarray(mass.sum(axis=0)).ravel()
+    w /= w.sum()
+
+    def m_norm(a):
+        return float(np.sqrt(np.einsum("ij,ij->", a, mass @ a)))
+
+    u_ex = x_ex - x_rest
+    u_ex_t = u_ex - w @ u_ex
+    e = x - x_ex
+    e_t = e - w @ e
+    emax = float(np.linalg.norm(e_t, axis=1).max())
+    return {
+        "max": emax / float(np.linalg.norm(u_ex, axis=1).max()),
+        "max_t": emax / float(np.linalg.norm(u_ex_t, axis=1).max()),
+        "mnorm": m_norm(e_t) / m_norm(u_ex_t),
+    }
+
+
+def truncation(sim) -> np.ndarray:
+    """Eq. 9 of the pipeline's example coefficients on the object (surface positions)."""
+    return sim.basis.reconstruct_example(sim.interpolator.examples[0])
+
+
+def run_case(m: int, comm=None, cache_dir=None, **scene_kw) -> dict:
+    """One row: build, settle, measure. Collective. Returns the row and the surface."""
+    from mpi4py import MPI
+
+    from fem_lb.simulation import Simulation
+
+    comm = comm or MPI.COMM_WORLD
+    t0 = time.perf_counter()
+    sim = Simulation(fig14_scene(m, **scene_kw), comm, cache_dir=cache_dir)
+    setup = time.perf_counter() - t0
+    x_rest, x_ex = example_pose(sim)
+    scale = float(np.linalg.norm(x_ex - x_rest, axis=1).max())
+    st = settle(sim, scale)
+    x = sim.coupling.sample(st.u)
+    row = {"m": m, **errors(sim, x)}
+    row.update({f"trunc_{k}": v for k, v in errors(sim, truncation(sim)).items()})
+    row.update(
+        steps=st.steps,
+        iterations=st.iterations,
+        residual=st.residual,
+        converged=st.converged,
+        seconds=st.seconds,
+        setup_seconds=setup,
+        max_displacement=scale,
+        surface_vertices=int(sim.surface.n_vertices),
+        dofs=int(sim.n_dofs),
+    )
+    return {"row": row, "surface": x, "sim": sim}
