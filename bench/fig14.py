@@ -107,6 +107,12 @@ def plot(res, path):
     plt.close(fig)
 
 
+def _res(r: dict) -> str:
+    """The residual, marked when the steady state was not reached (then the errors are
+    those of a transient state, not of the steady state)."""
+    return f"{r['residual']:.1e}" + ("" if r["converged"] else " **not converged**")
+
+
 def table(rows) -> str:
     out = [
         "| m | body max | body max (u_t) | body M-norm | trunc. max | trunc. M-norm | "
@@ -117,7 +123,7 @@ def table(rows) -> str:
         out.append(
             f"| {r['m']} | {r['max']:.4f} | {r['max_t']:.4f} | {r['mnorm']:.4f} | "
             f"{r['trunc_max']:.4f} | {r['trunc_mnorm']:.4f} | {r['steps']} | "
-            f"{r['iterations']} | {r['residual']:.1e} | {r['seconds']:.1f} |"
+            f"{r['iterations']} | {_res(r)} | {r['seconds']:.1f} |"
         )
     return "\n".join(out)
 
@@ -164,7 +170,7 @@ def main(argv=None):
     umax_t = scale * r0["max"] / r0["max_t"]
     var = "\n".join(
         f"| {k} | {v['max']:.4f} | {v['max_t']:.4f} | {v['mnorm']:.4f} | {v['trunc_max']:.4f} | "
-        f"{v['iterations']} | {v['residual']:.1e} | {v['max_displacement']:.3f} |"
+        f"{v['iterations']} | {_res(v)} | {v['max_displacement']:.3f} |"
         for k, v in variants.items()
     )
     dyn = res.get("dynamic")
@@ -219,6 +225,12 @@ Variants at m = 14 (example on the object's mesh; alpha = 10 unless named):
 | variant | body max | max (u_t) | M-norm | trunc. max | its | residual | max displ. |
 |---|---:|---:|---:|---:|---:|---:|---:|
 {var}
+
+Rows marked **not converged** stopped at 400 iterations above the 1e-8 residual: their errors
+are not those of a steady state (m = 2 on the object's mesh is within 6e-8, its error stable
+to 1e-4; alpha = 30 and m = 2 on the other mesh are not: with large alpha the modes the
+control does not prescribe relax by about 1/(1 + alpha) per static iteration and Anderson
+acceleration stalls).
 
 {dyn_text}"""
     write_section(os.path.join(ROOT, "BENCHMARKS.md"), "fig14", body)
