@@ -1690,7 +1690,10 @@ if __name__ == "__main__":
     parser.add_argument("--assembly", nargs="+", default=["fast", "ufl"])
     parser.add_argument("--E", type=float, default=1e6)
     parser.add_argument(
-        "--refresh-ratio", nargs="+", default=[str(DEFAULT_REFRESH_RATIO)], help="floats, or 'none' (full Newton)"
+        "--refresh-ratio",
+        nargs="+",
+        default=[str(DEFAULT_REFRESH_RATIO)],
+        help="floats, or 'none' (full Newton)",
     )
     args, _ = parser.parse_known_args()
     ratios = [None if r.lower() == "none" else float(r) for r in args.refresh_ratio]
