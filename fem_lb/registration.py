@@ -89,6 +89,14 @@ perfect), before (identity) and after. If a vertex correspondence is known, pass
 :math:`\langle f_i, g_i\rangle_s / (\|f_i\|_s\|g_i\|_s)` of each object eigenfunction with
 the registered example function transferred by that map (:func:`transfer_correlation`).
 
+Volume meshes. The same registration applies to volumetric eigenfunctions (Sec. 5.3, last
+paragraph; :func:`fem_lb.volumetric.volume_eigenpairs`): pass tetrahedral meshes that have
+``vertices`` and ``tets`` (:class:`fem_lb.shape_space.VolumeMesh`) instead of surfaces. Their
+vertex mass is the P1 mass over the volume (:func:`fem_lb.shape_space.tet_mass`, consistent
+or lumped as the spectra, as :class:`~fem_lb.shape_space.VolumeBasis` computes it), regions
+are sets of volume vertices (interior ones included) and the cache key holds the tetrahedra
+where a surface's holds its triangles (surface keys are unchanged).
+
 Cache. Results are stored as ``.npz`` under ``cache_dir`` (default ``.fem_lb_cache/`` in
 the working directory), named by the sha256 of both meshes' vertices and triangles, both
 spectra (eigenvalues and eigenvectors: a new solve that rotates a cluster differently must
@@ -115,7 +123,13 @@ from numpy.typing import ArrayLike
 
 from fem_lb.mesh import MeshError, SurfaceMesh
 from fem_lb.parallel import log
-from fem_lb.shape_space import check_positions, region_vertices, replace_eigenpairs, vertex_mass
+from fem_lb.shape_space import (
+    check_positions,
+    region_vertices,
+    replace_eigenpairs,
+    tet_mass,
+    vertex_mass,
+)
 from fem_lb.spectra import Spectrum
 
 __all__ = [
@@ -217,7 +231,12 @@ def _region_key(region: Any, n_vertices: int) -> np.ndarray:
 
 
 def indicator_functions(
-    n_vertices: int, regions: Sequence[ArrayLike | Indicator], mass: Any, *, name: str = "mesh"
+    n_vertices: int,
+    regions: Sequence[ArrayLike | Indicator],
+    mass: Any,
+    *,
+    name: str = "mesh",
+    cell: str = "triangle",
 ) -> np.ndarray:
     r"""Indicator functions of regions, normalised to :math:`\|\chi_r\|_s = 1`.
 
@@ -226,6 +245,7 @@ def indicator_functions(
         regions: ``q`` vertex-index arrays, boolean masks or :class:`Indicator` functions.
         mass: ``(n, n)`` vertex mass matrix.
         name: Used in messages (``"object"``, ``"example 'cyl'"``).
+        cell: ``"triangle"`` or ``"tetrahedron"``: the mesh's cells, used in messages.
 
     Returns:
         ``(n, q)`` dense matrix.
@@ -240,9 +260,10 @@ def indicator_functions(
     norms = np.sqrt(np.einsum("ir,ir->r", out, mass @ out))
     bad = np.flatnonzero(~(norms > 0))
     if bad.size:
+        measure = "volume" if cell == "tetrahedron" else "area"
         raise ValueError(
-            f"correspondence {bad[0]}: {name} region has zero area (its vertices belong to "
-            f"no triangle)"
+            f"correspondence {bad[0]}: {name} region has zero {measure} (its vertices belong "
+            f"to no {cell})"
         )
     return out / norms
 
@@ -622,6 +643,28 @@ def _save(path: Path, **arrays: Any) -> None:
 
 
 # --------------------------------------------------------------------------- driver
+def _mass_and_cells(mesh: Any, lumped: bool) -> tuple[Any, np.ndarray, str]:
+    """``(vertex mass, cells for the cache key, cell kind)`` of a surface or a tet mesh.
+
+    A mesh with ``tets`` (:class:`~fem_lb.shape_space.VolumeMesh`) gets the P1 volume mass
+    (:func:`~fem_lb.shape_space.tet_mass`); any other the surface mass of its
+    ``corner_triangles`` (:func:`~fem_lb.shape_space.vertex_mass`).
+    """
+    tets = getattr(mesh, "tets", None)
+    if tets is not None:
+        tets = np.asarray(tets, dtype=np.int64)
+        n = mesh.n_vertices
+        if tets.ndim != 2 or tets.shape[1] != 4 or tets.size == 0:
+            raise MeshError(f"{mesh.name!r}: tetrahedra must have shape (C, 4), got {tets.shape}")
+        if tets.min() < 0 or tets.max() >= n:
+            raise MeshError(
+                f"{mesh.name!r}: a tetrahedron refers to a vertex index outside 0..{n - 1}"
+            )
+        return tet_mass(mesh.vertices, tets, lumped=lumped), tets, "tetrahedron"
+    tri = mesh.corner_triangles.astype(np.int64)
+    return vertex_mass(mesh.vertices, mesh.corner_triangles, lumped=lumped), tri, "triangle"
+
+
 def _spectrum_arrays(surface: SurfaceMesh, spectrum: Spectrum, what: str):
     lam = np.asarray(spectrum.eigenvalues, dtype=np.float64).reshape(-1)
     phi = np.asarray(spectrum.eigenvectors, dtype=np.float64)
@@ -662,10 +705,17 @@ def register(
 ) -> Registration:
     r"""Register an example's eigenfunctions to the object's (Section 5.1). Collective.
 
+    Surfaces (:class:`~fem_lb.mesh.SurfaceMesh`, LB eigenpairs) or tetrahedral meshes
+    (:class:`~fem_lb.shape_space.VolumeMesh`, volumetric eigenpairs
+    :func:`fem_lb.volumetric.volume_eigenpairs`; P1 volume mass, regions of volume
+    vertices), see the module.
+
     Args:
-        object_surface: The object's mesh.
-        object_spectrum: Its eigenpairs (:func:`fem_lb.spectra.eigenpairs`).
-        example_surface: The example's mesh.
+        object_surface: The object's mesh (a surface, or a mesh with ``vertices`` and
+            ``tets``).
+        object_spectrum: Its eigenpairs (:func:`fem_lb.spectra.eigenpairs`, or
+            :func:`fem_lb.volumetric.volume_eigenpairs` for a tet mesh).
+        example_surface: The example's mesh (of the same kind).
         example_spectrum: Its eigenpairs; at least ``m`` of them (a few more let object
             modes match example modes further up, e.g. ``m + 8``).
         correspondences: ``q`` pairs ``(object_region, example_region)`` of
@@ -697,7 +747,8 @@ def register(
 
     Raises:
         ValueError: No correspondences, an empty region or one naming a missing vertex,
-            ``m`` larger than either spectrum, bad parameters.
+            ``m`` larger than either spectrum, bad parameters, a surface registered to a
+            tet mesh.
         MeshError: Spectra that do not match their meshes, NaN coordinates.
     """
     from mpi4py import MPI
@@ -740,11 +791,23 @@ def register(
     if mass not in ("consistent", "lumped"):
         raise ValueError(f"mass must be 'consistent' or 'lumped', got {mass!r}")
     lumped = mass == "lumped"
-    mass_o = vertex_mass(object_surface.vertices, object_surface.corner_triangles, lumped=lumped)
-    mass_e = vertex_mass(example_surface.vertices, example_surface.corner_triangles, lumped=lumped)
-    F = indicator_functions(object_surface.n_vertices, obj_regions, mass_o, name="object")
+    mass_o, cells_o, kind_o = _mass_and_cells(object_surface, lumped)
+    mass_e, cells_e, kind_e = _mass_and_cells(example_surface, lumped)
+    if kind_o != kind_e:
+        raise ValueError(
+            f"object {object_surface.name!r} is a {kind_o} mesh and example "
+            f"{example_surface.name!r} a {kind_e} mesh: register surfaces to surfaces and "
+            "tet meshes to tet meshes"
+        )
+    F = indicator_functions(
+        object_surface.n_vertices, obj_regions, mass_o, name="object", cell=kind_o
+    )
     G = indicator_functions(
-        example_surface.n_vertices, ex_regions, mass_e, name=f"example {example_surface.name!r}"
+        example_surface.n_vertices,
+        ex_regions,
+        mass_e,
+        name=f"example {example_surface.name!r}",
+        cell=kind_e,
     )
     a = correspondence_coefficients(phi_o, mass_o, F)
     b = correspondence_coefficients(phi_e, mass_e, G)
@@ -772,11 +835,11 @@ def register(
     }
     arrays = [
         object_surface.vertices,
-        object_surface.corner_triangles.astype(np.int64),
+        cells_o,
         lam_o,
         phi_o,
         example_surface.vertices,
-        example_surface.corner_triangles.astype(np.int64),
+        cells_e,
         lam_e,
         phi_e,
     ]

@@ -69,8 +69,12 @@ discrete-shells target energy lives on the tet boundary (positions
 :math:`X_s + (f/\lambda)[\text{boundary}](t - c_{rest})`), and the control displacement
 :math:`\sum_i d^i f_i/\lambda_i` is evaluated at every volume vertex (no kernel transfer, no
 :class:`SurfaceCoupling`). Examples are tet meshes posed by their ``deform``; the object's
-own mesh uses the object's basis, another mesh needs ``registration = "none"`` (its own
-volume eigenfunctions; the registration works on surfaces).
+own mesh uses the object's basis, another mesh its own volume eigenfunctions registered to
+the object's (:func:`fem_lb.registration.register` on the tet meshes: P1 volume mass,
+correspondence regions selecting volume vertices -- boxes among the rest tet vertices,
+vertex/indicator files numbering the tet meshes' points -- or, for two bar generators,
+:func:`bar_correspondences` of the volume vertices), or unregistered with
+``registration = "none"``.
 
 Local examples (``[[regions]]``, Sec. 7): every region is a
 :class:`~fem_lb.shape_space.LocalRegion` of the eigen-surface (``local_eigenfunctions =
@@ -147,6 +151,13 @@ CSV_COLUMNS = (
 #: Extra eigenpairs computed for an example beyond the object's ``m`` (registration may
 #: match an object mode with an example mode further up the spectrum).
 EXAMPLE_EXTRA_MODES = 8
+#: Parts of the length with angular sectors in the volumetric registration's
+#: :func:`bar_correspondences` (the surface registration uses 3). Thirds integrate
+#: :math:`\cos(3\pi x/L)` to zero, so they cannot orient the volume modes of axial wave
+#: number 3 times a cross-section wave (modes 11, 12 of a 4 x 1 x 1 cuboid); with fifths the
+#: worst transferred correlation of 14 cylinder -> cuboid volume modes is 0.94 (h = 0.25),
+#: against -0.90 with thirds (tests/test_volumetric.py).
+VOLUME_BAR_GROUPS = 5
 #: Panels of the PNG strip.
 STRIP_PANELS = 6
 
@@ -310,6 +321,13 @@ def object_mesh(source: MeshSource) -> tuple[np.ndarray, np.ndarray]:
     Raises:
         ValueError: A file without tetrahedra.
     """
+    points, tets, _, _ = _tet_mesh(source)
+    return points, tets
+
+
+def _tet_mesh(source: MeshSource) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, int]:
+    """:func:`object_mesh`, with the file's vertex number of every point (``None`` when no
+    point was dropped) and the file's number of points."""
     import meshio
 
     if source.generator is not None:
@@ -323,12 +341,15 @@ def object_mesh(source: MeshSource) -> tuple[np.ndarray, np.ndarray]:
         raise ValueError(f"{name}: the object needs a tetrahedral mesh (no 'tetra' cells)")
     tets = np.concatenate(tets)
     points = np.asarray(mesh.points, dtype=np.float64)[:, :3]
+    n_file = points.shape[0]
     used = np.unique(tets)
     if used.size != points.shape[0]:
         new = np.full(points.shape[0], -1, dtype=np.int64)
         new[used] = np.arange(used.size)
         points, tets = points[used], new[tets]
-    return np.ascontiguousarray(points), np.ascontiguousarray(tets)
+    else:
+        used = None
+    return np.ascontiguousarray(points), np.ascontiguousarray(tets), used, n_file
 
 
 def _source_surface(source: MeshSource, name: str):
@@ -603,6 +624,27 @@ def _file_index(surface) -> np.ndarray | None:
     return out
 
 
+@dataclass(frozen=True)
+class _Side:
+    """One mesh of the scene's correspondences: where its regions select vertices.
+
+    Attributes:
+        x: ``(n, 3)`` rest vertices (boxes select among them; bar slabs and sectors too).
+        index_of: File vertex number -> row (``-1``: not a vertex); ``None``: the identity.
+        rows: File vertex number of every row (indicator files are restricted to them).
+        n_file: Number of values an indicator file must hold.
+        mesh: What the files number, in messages (``"the object's tet mesh"``).
+        files: Whether vertex/indicator files can be used on this mesh.
+    """
+
+    x: np.ndarray
+    index_of: np.ndarray | None
+    rows: np.ndarray | None
+    n_file: int
+    mesh: str
+    files: bool = True
+
+
 # ---------------------------------------------------------------------------------------
 # body terms
 # ---------------------------------------------------------------------------------------
@@ -647,8 +689,8 @@ class Simulation:
     Raises:
         ValueError: Parts of a scene this class does not support (local example regions
             with triggers or the volumetric transfer;
-            with the volumetric transfer ``surface_h`` and registered examples on another
-            mesh), an example that needs correspondences and has none.
+            ``surface_h`` with the volumetric transfer), an example that needs
+            correspondences and has none.
 
     Attributes:
         scene: The scene.
@@ -1035,20 +1077,24 @@ class Simulation:
         self._build_interpolator(self._volume_example, shell=self.basis.shell)
 
     def _volume_example(self, i: int, ex):
-        """The :class:`Example` of scene example ``i`` for ``transfer = "volumetric"``: a
-        tet mesh (generator built with ``volume=True``, or a ``.msh``/``.vtu`` file) posed by
-        its ``deform`` and projected on volumetric eigenfunctions. The object's own tet mesh
-        uses the object's basis (identity); another mesh needs ``registration = "none"``
-        (its own eigenfunctions, unregistered: the surface registration does not apply to
-        volume eigenfunctions)."""
-        from fem_lb.shape_space import Example, VolumeBasis
+        """The :class:`Example` of scene example ``i`` for ``transfer = "volumetric"`` and
+        its registration (or ``None``): a tet mesh (generator built with ``volume=True``,
+        or a ``.msh``/``.vtu`` file) posed by its ``deform`` and projected on volumetric
+        eigenfunctions. The object's own tet mesh uses the object's basis (identity).
+        Another mesh gets the ``m + 8`` volume eigenpairs of its (scaled) undeformed
+        geometry, registered to the object's with the scene's ``registration``
+        (:func:`fem_lb.registration.register` on the two tet meshes: P1 volume mass,
+        correspondences selecting volume vertices, see :meth:`_volume_correspondences`);
+        with ``registration = "none"`` they are used unregistered."""
+        from fem_lb.registration import register
+        from fem_lb.shape_space import Example, VolumeBasis, VolumeMesh
         from fem_lb.volumetric import volume_eigenpairs
 
         sc, ss = self.scene, self.scene.shape_space
         where = f"{sc.path}: [examples[{i}]]"
         name = f"example {i} ({ex.source.describe()})"
         rest_src = ex.rest if ex.mode == "relative" else ex.source
-        base_pts, base_tets = object_mesh(rest_src)
+        base_pts, base_tets, used, n_file = _tet_mesh(rest_src)
         scale = rest_src.deform if _is_scale(rest_src.deform) else None
         src_pts = base_pts
         if ex.mode == "relative" and _mesh_key(ex.source) != _mesh_key(rest_src):
@@ -1072,19 +1118,34 @@ class Simulation:
         )
         if same:
             return Example(self.basis, positions=pose, rest=rest_pose, name=name), None
-        if ss.registration != "none":
-            raise ValueError(
-                f"{where}: with transfer = 'volumetric' an example on another tet mesh than "
-                f"the object's cannot be registered (registration = {ss.registration!r} "
-                "works on surface eigenfunctions); use the object's mesh (same generator and "
-                "params) or set [shape_space] registration = 'none'"
-            )
         basis_pts = posed(base_pts, scale, rest_src)
         k = min(ss.m + EXAMPLE_EXTRA_MODES, len(basis_pts) - 2)
+        if k < ss.m:
+            raise ValueError(
+                f"{where}: the example's tet mesh has {len(basis_pts)} vertices; m = {ss.m} "
+                "modes need more"
+            )
         spec = volume_eigenpairs(basis_pts, base_tets, k, comm=self.comm, lumped=ss.lumped,
                                  name=name, complete_clusters=True)  # fmt: skip
-        basis = VolumeBasis(basis_pts, base_tets, spec, ss.m, name=name)
-        return Example(basis, positions=pose, rest=rest_pose, name=name), None
+        mesh = VolumeMesh(basis_pts, base_tets, name)
+        reg = None
+        if ss.registration != "none":
+            corr = self._volume_correspondences(ex, base_pts, used, n_file, rest_src, where)
+            reg = register(
+                self.basis.surface,
+                self.spectrum,
+                mesh,
+                spec,
+                corr,
+                m=ss.m,
+                method=ss.registration,
+                mu=ss.mu,
+                comm=self.comm,
+                **self._register_kwargs(),
+            )
+            spec = reg.spectrum
+        basis = VolumeBasis(None, None, spec, ss.m, mesh=mesh)
+        return Example(basis, positions=pose, rest=rest_pose, name=name), reg
 
     def _example(self, i: int, ex):
         """The :class:`Example` of scene example ``i`` and its registration (or ``None``)."""
@@ -1140,41 +1201,81 @@ class Simulation:
         return Example(basis, positions=pose, rest=rest_pose, name=name), reg
 
     def _correspondences(self, i, ex, base, rest_src, where):
+        """Region pairs of scene example ``i`` on the eigen-surfaces (surface registration).
+
+        Object regions on the eigen-surface's rest vertices; vertex (and indicator) files
+        number the tet mesh's vertices (as ``[[dirichlet]]``) when the eigen-surface is its
+        boundary. Example regions on the example's undeformed mesh ``base``.
+        """
         obj = self.surface
+        index_of = self._object_index()
+        obj_side = _Side(
+            obj.vertices,
+            index_of,
+            obj.volume_vertices if index_of is not None else None,
+            len(self.points),
+            "the object's tet mesh",
+            files=index_of is not None,
+        )
+        if base.input_index is None:
+            rows, n_file = np.arange(base.n_vertices), base.n_vertices
+        else:
+            rows = np.asarray(base.input_index, dtype=np.int64)
+            n_file = int(np.max(base.input_index)) + 1
+        ex_side = _Side(base.vertices, _file_index(base), rows, n_file, "the example's mesh")
+        return self._region_pairs(ex, obj_side, ex_side, rest_src, where)
+
+    def _volume_correspondences(self, ex, base_pts, used, n_file, rest_src, where):
+        """Region pairs of a scene example on the tet meshes (volumetric registration).
+
+        Regions select volume vertices (interior ones included): the object's on its rest
+        tet mesh (files number its vertices, as ``[[dirichlet]]``), the example's on its
+        undeformed tet mesh ``base_pts`` (files number the mesh file's points; ``used``:
+        the file number of every point kept, ``None`` if all were). Bar generators without
+        ``correspondences``: :func:`bar_correspondences` of the volume vertices, sectors in
+        :data:`VOLUME_BAR_GROUPS` parts of the length.
+        """
+        n = len(self.points)
+        obj_side = _Side(self.points, None, np.arange(n), n, "the object's tet mesh")
+        index_of = None
+        rows = np.arange(len(base_pts))
+        if used is not None:
+            index_of = np.full(n_file, -1, dtype=np.int64)
+            index_of[used] = rows
+            rows = np.asarray(used, dtype=np.int64)
+        ex_side = _Side(base_pts, index_of, rows, n_file, "the example's tet mesh")
+        return self._region_pairs(ex, obj_side, ex_side, rest_src, where,
+                                  groups=VOLUME_BAR_GROUPS)  # fmt: skip
+
+    def _region_pairs(self, ex, obj_side: _Side, ex_side: _Side, rest_src, where, groups=3):
+        """The scene's ``correspondences`` of ``ex`` on two meshes, or (both bar generators)
+        :func:`bar_correspondences` of their rest vertices (sectors in ``groups`` parts)."""
         obj_src = self.scene.object.source
         if ex.correspondences:
-            # object regions: on the eigen-surface's rest vertices; vertex (and indicator)
-            # files number the tet mesh's vertices (as [[dirichlet]]) when the eigen-surface
-            # is its boundary
-            index_of = self._object_index()
             out = []
             for j, c in enumerate(ex.correspondences):
                 w = f"{where}.correspondences[{j}]"
-                if (c.object.vertices or c.object.indicator) is not None and index_of is None:
+                if (c.object.vertices or c.object.indicator) is not None and not obj_side.files:
                     raise ValueError(
                         f"{w}: object vertex/indicator files need the tet boundary as "
                         "eigen-surface (no surface_h); use a box"
                     )
                 if c.object.indicator is not None:
-                    a = _indicator_on(c.object, obj.volume_vertices, len(self.points),
-                                      f"{w}: object", "the object's tet mesh")  # fmt: skip
+                    a = _indicator_on(c.object, obj_side.rows, obj_side.n_file,
+                                      f"{w}: object", obj_side.mesh)  # fmt: skip
                 else:
-                    a = _region_on(c.object, obj.vertices, index_of, f"{where} object region {j}")
+                    a = _region_on(c.object, obj_side.x, obj_side.index_of,
+                                   f"{where} object region {j}")  # fmt: skip
                 if c.example.indicator is not None:
-                    n_file = base.n_vertices if base.input_index is None else (
-                        int(np.max(base.input_index)) + 1)  # fmt: skip
-                    rows = np.arange(base.n_vertices) if base.input_index is None else (
-                        np.asarray(base.input_index, dtype=np.int64))  # fmt: skip
-                    b = _indicator_on(c.example, rows, n_file, f"{w}: example",
-                                      "the example's mesh")  # fmt: skip
+                    b = _indicator_on(c.example, ex_side.rows, ex_side.n_file,
+                                      f"{w}: example", ex_side.mesh)  # fmt: skip
                 else:
-                    b = _region_on(c.example, base.vertices, _file_index(base),
+                    b = _region_on(c.example, ex_side.x, ex_side.index_of,
                                    f"{where} example region {j}")  # fmt: skip
                 out.append((a, b))
             return out
         if obj_src.generator is not None and rest_src.generator is not None:
-            x_obj = obj.vertices
-            return bar_correspondences(x_obj, obj_src, base.vertices, rest_src)
+            return bar_correspondences(obj_side.x, obj_src, ex_side.x, rest_src, groups=groups)
         raise ValueError(
             f"{where}: registration = {self.scene.shape_space.registration!r} needs "
             "correspondences (object and example are not both bar generators); add "

@@ -443,13 +443,16 @@ def test_volumetric_fixed_point_and_rest(tmp_path):
     assert np.abs(rest.displacement()).max() <= 1e-8 * rest.size
 
 
-def test_volumetric_refuses_unregistrable_examples(tmp_path):
+def test_volumetric_examples_on_another_mesh(tmp_path):
+    """Registered (the default) or, with registration = "none", unregistered; the twist
+    direction is tested in tests/test_volumetric.py."""
     text = volumetric_scene().replace("h = 0.5 }\ndeform", "h = 0.45 }\ndeform")
-    with pytest.raises(ValueError, match="registration = 'none'"):
-        Simulation(scene_from(text), COMM, cache_dir=rank_dir(tmp_path))
+    sim = Simulation(scene_from(text), COMM, cache_dir=rank_dir(tmp_path))
+    assert sim.examples[0].basis is not sim.basis and sim.registrations[0] is not None
+    sim.step()
     text = text.replace('transfer = "volumetric"', 'transfer = "volumetric"\nregistration = "none"')
     sim = Simulation(scene_from(text), COMM, cache_dir=rank_dir(tmp_path))
-    assert sim.examples[0].basis is not sim.basis
+    assert sim.examples[0].basis is not sim.basis and sim.registrations == [None]
     sim.step()
 
 

@@ -1,6 +1,13 @@
-"""Volumetric (tetrahedral) Neumann eigenfunctions: fem_lb.volumetric.
+r"""Volumetric (tetrahedral) Neumann eigenfunctions: fem_lb.volumetric, and their registration.
 
 Serial and ``mpiexec -n 2 python -m pytest tests/test_volumetric.py -p no:cacheprovider``.
+
+Registration of volume eigenfunctions (:func:`fem_lb.registration.register` on
+:class:`~fem_lb.shape_space.VolumeMesh`: P1 volume mass, regions of volume vertices). For
+the cylinder -> cuboid test the functions are compared at every cuboid vertex (interior
+ones included): mapped radially onto the circle section (:math:`(y, z) \mapsto (y,
+z)\max(|y|,|z|)/|(y,z)|`), the registered cylinder function's value at the nearest cylinder
+vertex, correlated in the cuboid's volume mass (``Registration.transfer_correlation``).
 """
 
 from __future__ import annotations
@@ -12,6 +19,8 @@ import scipy.sparse as sp
 from mpi4py import MPI
 
 from fem_lb.mesh import MeshError
+from fem_lb.registration import cluster_groups, register
+from fem_lb.shape_space import VolumeBasis, VolumeMesh, as_spectrum, tet_mass
 from fem_lb.spectra import clusters_of
 from fem_lb.volumetric import VolumeLaplacian, validate_tetrahedra, volume_eigenpairs
 
@@ -227,3 +236,168 @@ def test_too_many_eigenpairs_refused():
     x, t = box((1, 1, 1))
     with pytest.raises(MeshError, match="degrees of freedom"):
         volume_eigenpairs(x, t, 8, comm=COMM, name="tiny")
+
+
+# ------------------------------------------------------------------ registration
+def _mix(phi, clusters, rng):
+    """Random orthogonal mixing inside each cluster, then random sign flips."""
+    Q = np.zeros((phi.shape[1],) * 2)
+    for c in clusters:
+        q, r = np.linalg.qr(rng.standard_normal((len(c), len(c))))
+        Q[np.ix_(c, c)] = q * np.sign(np.diag(r))
+    return phi @ Q * rng.choice([-1.0, 1.0], phi.shape[1])
+
+
+def _tets(mesh):
+    x = np.asarray(mesh.points, dtype=np.float64)
+    return x, np.concatenate([c.data for c in mesh.cells if c.type == "tetra"]).astype(np.int64)
+
+
+@pytest.mark.parametrize("method", ["procrustes", "coupled"])
+def test_registration_recovers_cluster_mixing_on_a_box(method, tmp_path):
+    """Square-section box 2 x 1 x 1: near-degenerate clusters (3 at pi^2, 2 further up)
+    mixed by random rotations, signs flipped, 10 extra example modes; all recovered."""
+    x, t = box((8, 4, 4), dims=(2.0, 1.0, 1.0))
+    mesh = VolumeMesh(x, t, "box")
+    spec = volume_eigenpairs(x, t, 24, comm=COMM, complete_clusters=True)
+    lam, phi = spec.eigenvalues, spec.eigenvectors
+    clusters = cluster_groups(lam, 1e-2)
+    assert max(len(c) for c in clusters) == 3
+    m = 14
+    assert any(m == c[0] for c in clusters)  # no cluster cut by the object's m modes
+    obj = as_spectrum(lam[:m], phi[:, :m])
+    example = as_spectrum(lam, _mix(phi, clusters, np.random.default_rng(3)))
+    rng = np.random.default_rng(4)  # 40 regions: the 12 volume vertices nearest a seed
+    seeds = rng.choice(len(x), 40, replace=False)
+    corr = [(r, r) for r in (np.argsort(np.linalg.norm(x - x[s], axis=1))[:12] for s in seeds)]
+    cache = COMM.bcast(str(tmp_path), root=0)
+    reg = register(mesh, obj, mesh, example, corr, method=method, cache_dir=cache)
+    assert not reg.from_cache
+    assert np.linalg.norm(reg.eigenvectors - phi[:, :m]) <= 1e-8
+    # the Rayleigh quotients mix the (near-degenerate) eigenvalues inside each cluster
+    for c in clusters:
+        for i in (j for j in c if j < m):
+            assert lam[c[0]] * (1 - 1e-12) <= reg.eigenvalues[i] <= lam[c[-1]] * (1 + 1e-12)
+    assert np.min(np.abs(reg.correlation_before)) < 0.9  # the mixing was not trivial
+    # the registered basis projects the box's geometry as the object's: <x, f_i> = c_i/lambda_i
+    # (the coefficients c_i themselves carry the Rayleigh quotients, within 4e-4 here)
+    a = VolumeBasis(None, None, obj, mesh=mesh).coefficients() / lam[:m, None]
+    b = VolumeBasis(None, None, reg.spectrum, mesh=mesh).coefficients()
+    b = b / reg.eigenvalues[:, None]
+    assert np.max(np.abs(a - b)) <= 1e-8 * np.max(np.abs(a))
+    again = register(mesh, obj, mesh, example, corr, method=method, cache_dir=cache)
+    assert again.from_cache and again.key == reg.key
+
+
+def test_registration_refuses_a_surface_against_a_tet_mesh():
+    from fem_lb.mesh import from_meshio
+    from fem_lb.meshes import bars
+    from fem_lb.spectra import eigenpairs
+
+    x, t = box((6, 3, 3), dims=(4.0, 1.0, 1.0))
+    vol = volume_eigenpairs(x, t, 6, comm=COMM)
+    surface = from_meshio(bars.cuboid_bar(4.0, 1.0, 1.0, h=0.5), name="cuboid surface")
+    surf = eigenpairs(surface, 6)
+    corr = [(np.arange(10), np.arange(10))]
+    with pytest.raises(ValueError, match="tet meshes to tet meshes"):
+        register(VolumeMesh(x, t, "box"), vol, surface, surf, corr, cache=False)
+    with pytest.raises(ValueError, match="correspondence 0: example 'box' region is empty"):
+        register(VolumeMesh(x, t, "box"), vol, VolumeMesh(x, t, "box"), vol,
+                 [(np.arange(10), np.zeros(0, dtype=np.int64))], cache=False)  # fmt: skip
+
+
+def test_cylinder_volume_modes_registered_to_cuboid():
+    """Tet cylinder (radius 0.5) -> tet cuboid 4 x 1 x 1, h = 0.25, 14 modes, coupled."""
+    from scipy.spatial import cKDTree
+
+    from fem_lb.meshes import bars
+    from fem_lb.scene import FrozenMap, MeshSource
+    from fem_lb.simulation import VOLUME_BAR_GROUPS, bar_correspondences
+
+    data = None
+    if COMM.rank == 0:
+        data = (_tets(bars.cuboid_bar(4.0, 1.0, 1.0, h=0.25, volume=True)),
+                _tets(bars.cylinder_bar(4.0, 0.5, h=0.25, volume=True)))  # fmt: skip
+    (xc, tc), (xy, ty) = COMM.bcast(data, root=0)
+    m = 14
+    s_cub = volume_eigenpairs(xc, tc, m, comm=COMM, complete_clusters=True)
+    s_cyl = volume_eigenpairs(xy, ty, m + 8, comm=COMM, complete_clusters=True)
+    src_c = MeshSource(generator="cuboid_bar", params=FrozenMap({"length": 4.0, "h": 0.25}))
+    src_y = MeshSource(generator="cylinder_bar", params=FrozenMap({"length": 4.0, "h": 0.25}))
+    yz = xc[:, 1:]
+    r = np.linalg.norm(yz, axis=1)
+    f = np.where(r > 0, np.abs(yz).max(axis=1) / np.where(r > 0, r, 1.0), 1.0)
+    vmap = cKDTree(xy).query(np.column_stack([xc[:, 0], yz * f[:, None]]))[1]
+    cub, cyl = VolumeMesh(xc, tc, "cuboid"), VolumeMesh(xy, ty, "cylinder")
+    out = {}
+    for groups in (3, VOLUME_BAR_GROUPS):
+        corr = bar_correspondences(xc, src_c, xy, src_y, groups=groups)
+        out[groups] = register(cub, s_cub, cyl, s_cyl, corr, m=m, cache=False, vertex_map=vmap)
+    reg = out[VOLUME_BAR_GROUPS]
+    rho = reg.transfer_correlation
+    if COMM.rank == 0:
+        print("\ncylinder -> cuboid volume modes, transferred correlation (coupled)")
+        print("before   ", np.round(reg.transfer_correlation_before, 3).tolist())
+        for g, rg in out.items():
+            print(f"groups {g}", np.round(rg.transfer_correlation, 3).tolist())
+        print("assignment", reg.assignment.tolist(), "iterations", reg.iterations)
+    assert reg.converged
+    # measured: min 0.943 serial (modes 0-12 >= 0.963; mode 13, the yz mode whose cylinder
+    # counterpart is far up, 0.943)
+    assert np.min(rho) >= 0.92, rho
+    assert np.min(rho[:13]) >= 0.95, rho
+    assert np.sum(np.abs(reg.transfer_correlation_before) < 0.8) >= 4  # unregistered: no match
+    # sectors in thirds of the length do not see axial wave number 3: modes 11, 12 fail
+    thirds = out[3].transfer_correlation
+    assert np.min(thirds[:11]) >= 0.94 and np.min(thirds[11:13]) < 0.5, thirds
+    # the transferred correlation is in the cuboid's volume mass
+    from fem_lb.registration import transfer_correlation
+
+    M = tet_mass(xc, tc)
+    np.testing.assert_allclose(transfer_correlation(s_cub.eigenvectors, M, reg.eigenvectors,
+                                                    vmap), rho)  # fmt: skip
+
+
+def _twist_scene(example_h: float, registration: str, steps: int = 60) -> str:
+    params = "length = 4.0, width = 1.0, height = 1.0"
+    return (
+        f'[object]\ngenerator = "cuboid_bar"\nparams = {{ {params}, h = 0.25 }}\n'
+        '[material]\nmodel = "stable_neo_hookean"\nE = 1.0e6\n'
+        '[shape_space]\nm = 14\nalpha = 2.0\ntransfer = "volumetric"\n'
+        f'registration = "{registration}"\n'
+        f'[[examples]]\ngenerator = "cuboid_bar"\nparams = {{ {params}, h = {example_h} }}\n'
+        'deform = { type = "twist", angle = 90.0 }\n'
+        f"[time]\nh = 0.01\nsteps = {steps}\n"
+        "[[dirichlet]]\nregion = { box = [[-0.01, -1.0, -1.0], [0.01, 1.0, 1.0]] }\n"
+    )
+
+
+def test_volumetric_example_on_another_mesh_is_registered():
+    """A twisted cuboid at h = 0.2 guides the object at h = 0.25 (volume eigenfunctions,
+    coupled registration) as the same example on the object's own mesh does."""
+    import tomllib
+    from pathlib import Path
+
+    from fem_lb.scene import parse_scene
+    from fem_lb.simulation import Simulation, twist_angle
+
+    angles, sims = {}, {}
+    for key, h, reg in [("own", 0.25, "coupled"), ("other", 0.2, "coupled"),
+                        ("none", 0.2, "none")]:  # fmt: skip
+        scene = parse_scene(tomllib.loads(_twist_scene(h, reg)), Path(f"twist_{key}.toml"))
+        sim = sims[key] = Simulation(scene, COMM, cache_dir=False, progress=False)
+        end = np.flatnonzero(sim.points[:, 0] > 4.0 - 1e-9)
+        for _ in range(scene.time.n_steps):
+            sim.step()
+        angles[key] = twist_angle(sim.points, sim.positions(), end)
+    if COMM.rank == 0:
+        print("\nfree-end twist (deg): " + ", ".join(f"{k} {a:.2f}" for k, a in angles.items()))
+    assert sims["own"].registrations == [None] and sims["none"].registrations == [None]
+    reg = sims["other"].registrations[0]
+    assert reg is not None and reg.converged and reg.method == "coupled"
+    assert reg.eigenvectors.shape == (len(sims["other"].examples[0].basis.surface.vertices), 14)
+    assert np.min(reg.correlation) > 0.9  # measured 0.955
+    # measured: own 83.85, other 85.66 (1.8 deg apart), none -72.90 (the wrong way)
+    assert angles["own"] > 45.0
+    assert abs(angles["other"] - angles["own"]) <= 5.0, angles
+    assert angles["none"] < 0.0, angles
