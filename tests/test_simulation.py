@@ -639,7 +639,8 @@ def test_two_regions_scene_file_runs(name):
 def test_indicator_file_correspondences_equal_boxes(tmp_path):
     """Correspondences given as indicator files (.npy: 1 inside a box, 0 outside, one
     value per vertex of the object's tet mesh / of the example mesh) register exactly like
-    the same boxes (rotation to 1e-10 serially, 1e-8 in parallel); a file of the wrong length is refused by name."""
+    the same boxes (rotation to 1e-10 serially, 1e-8 in parallel); a file of the wrong
+    length is refused by name."""
     from fem_lb.mesh import from_meshio
     from fem_lb.meshes import bars
     from fem_lb.simulation import object_mesh
