@@ -156,6 +156,36 @@ _ARMIJO = 1e-4
 
 
 # --------------------------------------------------------------------------- data
+def check_indicator_values(values: np.ndarray, label: str) -> np.ndarray:
+    """Check per-vertex indicator values: finite, non-negative, not all zero.
+
+    Args:
+        values: ``(n,)`` float array.
+        label: What they are (a file, a correspondence), the start of every message.
+
+    Returns:
+        ``values``.
+
+    Raises:
+        ValueError: ``"{label}: value at vertex i is nan (k NaN/inf values)"``, a negative
+            value, or values that are zero everywhere.
+    """
+    bad = np.flatnonzero(~np.isfinite(values))
+    if bad.size:
+        raise ValueError(
+            f"{label}: value at vertex {bad[0]} is {values[bad[0]]} ({bad.size} NaN/inf values)"
+        )
+    neg = np.flatnonzero(values < 0)
+    if neg.size:
+        raise ValueError(
+            f"{label}: negative value {values[neg[0]]:.6g} at vertex {neg[0]} ({neg.size} "
+            "negative values; indicator functions must be >= 0)"
+        )
+    if not np.any(values > 0):
+        raise ValueError(f"{label}: zero everywhere (no vertex has a positive value)")
+    return values
+
+
 @dataclass(frozen=True)
 class Indicator:
     r"""A correspondence given directly as a real-valued per-vertex function.
@@ -198,20 +228,7 @@ class Indicator:
                 f"{label}: {arr.size if arr.ndim == 1 else arr.shape} values, but the mesh "
                 f"has {n_vertices} vertices (one value per vertex)"
             )
-        bad = np.flatnonzero(~np.isfinite(arr))
-        if bad.size:
-            raise ValueError(
-                f"{label}: value at vertex {bad[0]} is {arr[bad[0]]} ({bad.size} NaN/inf values)"
-            )
-        neg = np.flatnonzero(arr < 0)
-        if neg.size:
-            raise ValueError(
-                f"{label}: negative value {arr[neg[0]]:.6g} at vertex {neg[0]} ({neg.size} "
-                "negative values; indicator functions must be >= 0)"
-            )
-        if not np.any(arr > 0):
-            raise ValueError(f"{label}: zero everywhere (no vertex has a positive value)")
-        return arr
+        return check_indicator_values(arr, label)
 
 
 def _region_values(region: Any, n_vertices: int, what: str) -> np.ndarray:

@@ -1149,18 +1149,12 @@ def _read_values(path: Path) -> np.ndarray:
     vals = vals.astype(np.float64)
     if vals.size == 0:
         raise SceneError(f"{path}: no indicator values")
-    bad = np.flatnonzero(~np.isfinite(vals))
-    if bad.size:
-        raise SceneError(f"{path}: indicator value {bad[0]} is {vals[bad[0]]} (NaN/inf)")
-    neg = np.flatnonzero(vals < 0)
-    if neg.size:
-        raise SceneError(
-            f"{path}: indicator value {neg[0]} is negative ({vals[neg[0]]:.6g}); "
-            "indicator values must be >= 0"
-        )
-    if not np.any(vals > 0):
-        raise SceneError(f"{path}: indicator values are all zero")
-    return vals
+    from fem_lb.registration import check_indicator_values
+
+    try:
+        return check_indicator_values(vals, f"{path}: indicator")
+    except ValueError as exc:
+        raise SceneError(str(exc)) from None
 
 
 # ---------------------------------------------------------------------------------------
@@ -1605,45 +1599,33 @@ _PETSC_KEY = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 _SNES_PREFIX = "fem_lb_snes_"
 
 
-def _refresh_ratio(ctx: _Ctx, value: Any) -> float | str:
+def _float_or_none(ctx: _Ctx, key: str, value: Any, *, lo: float, open_hi: float | None):
+    """``[solver] key``: the string ``"none"`` or a float in ``[lo, open_hi)`` (``lo``
+    excluded when ``open_hi`` is set: the refresh ratio's open interval)."""
+    want = f"a float in ({lo:g}, {open_hi:g})" if open_hi is not None else f"a float >= {lo:g}"
     if isinstance(value, str):
         if value != FULL_NEWTON:
-            raise ctx.error(
-                "solver", f"refresh_ratio: expected a float in (0, 1) or 'none', got {value!r}"
-            )
+            raise ctx.error("solver", f"{key}: expected {want} or 'none', got {value!r}")
         return value
     if not _is_num(value):
-        raise ctx.error(
-            "solver",
-            f"refresh_ratio: expected a float in (0, 1) or 'none', got {_toml_type(value)}",
-        )
-    if not 0.0 < float(value) < 1.0:
-        raise ctx.error("solver", f"refresh_ratio must be in (0, 1), got {value}")
-    return float(value)
-
-
-def _velocity_tol(ctx: _Ctx, value: Any) -> float | str:
-    if isinstance(value, str):
-        if value != FULL_NEWTON:
-            raise ctx.error(
-                "solver", f"velocity_tol: expected a float >= 0 or 'none', got {value!r}"
-            )
-        return value
-    if not _is_num(value):
-        raise ctx.error(
-            "solver", f"velocity_tol: expected a float >= 0 or 'none', got {_toml_type(value)}"
-        )
-    if not (math.isfinite(float(value)) and float(value) >= 0.0):
-        raise ctx.error("solver", f"velocity_tol must be a finite float >= 0, got {value}")
-    return float(value)
+        raise ctx.error("solver", f"{key}: expected {want} or 'none', got {_toml_type(value)}")
+    v = float(value)
+    ok = (lo < v < open_hi) if open_hi is not None else (math.isfinite(v) and v >= lo)
+    if not ok:
+        raise ctx.error("solver", f"{key} must be {want}, got {value}")
+    return v
 
 
 def _solver(ctx: _Ctx, data: Any) -> tuple[FrozenMap, float | str | None, float | str | None]:
     if not isinstance(data, dict):
         raise ctx.error("solver", f"expected a table, got {_toml_type(data)}")
     data = dict(data)
-    ratio = _refresh_ratio(ctx, data.pop("refresh_ratio")) if "refresh_ratio" in data else None
-    vtol = _velocity_tol(ctx, data.pop("velocity_tol")) if "velocity_tol" in data else None
+    ratio = vtol = None
+    if "refresh_ratio" in data:
+        ratio = _float_or_none(ctx, "refresh_ratio", data.pop("refresh_ratio"), lo=0.0,
+                               open_hi=1.0)  # fmt: skip
+    if "velocity_tol" in data:
+        vtol = _float_or_none(ctx, "velocity_tol", data.pop("velocity_tol"), lo=0.0, open_hi=None)
     for key, value in data.items():
         if not _PETSC_KEY.match(key):
             raise ctx.error(

@@ -1260,19 +1260,16 @@ class Simulation:
                         f"{w}: object vertex/indicator files need the tet boundary as "
                         "eigen-surface (no surface_h); use a box"
                     )
-                if c.object.indicator is not None:
-                    a = _indicator_on(c.object, obj_side.rows, obj_side.n_file,
-                                      f"{w}: object", obj_side.mesh)  # fmt: skip
-                else:
-                    a = _region_on(c.object, obj_side.x, obj_side.index_of,
-                                   f"{where} object region {j}")  # fmt: skip
-                if c.example.indicator is not None:
-                    b = _indicator_on(c.example, ex_side.rows, ex_side.n_file,
-                                      f"{w}: example", ex_side.mesh)  # fmt: skip
-                else:
-                    b = _region_on(c.example, ex_side.x, ex_side.index_of,
-                                   f"{where} example region {j}")  # fmt: skip
-                out.append((a, b))
+                pair = []
+                for region, side, what in ((c.object, obj_side, "object"),
+                                           (c.example, ex_side, "example")):  # fmt: skip
+                    if region.indicator is not None:
+                        pair.append(_indicator_on(region, side.rows, side.n_file,
+                                                  f"{w}: {what}", side.mesh))  # fmt: skip
+                    else:
+                        pair.append(_region_on(region, side.x, side.index_of,
+                                               f"{where} {what} region {j}"))  # fmt: skip
+                out.append(tuple(pair))
             return out
         if obj_src.generator is not None and rest_src.generator is not None:
             return bar_correspondences(obj_side.x, obj_src, ex_side.x, rest_src, groups=groups)

@@ -340,10 +340,31 @@ def test_solver_refresh_ratio(tmp):
     assert s.refresh_ratio == sc.FULL_NEWTON and dict(s.solver) == {}
     assert load_scene(write(tmp, BAR)).refresh_ratio is None  # the body's default
     for value in ("1.0", "0", "-0.5"):
-        bad(tmp, BAR + f"[solver]\nrefresh_ratio = {value}\n", r"refresh_ratio must be in \(0, 1\)")
+        bad(
+            tmp,
+            BAR + f"[solver]\nrefresh_ratio = {value}\n",
+            r"refresh_ratio must be a float in \(0, 1\)",
+        )
     bad(tmp, BAR + "[solver]\nrefresh_ratio = 'full'\n", r"expected a float in \(0, 1\) or 'none'")
     bad(tmp, BAR + "[solver]\nrefresh_ratio = true\n", r"or 'none', got a boolean")
     bad(tmp, BAR + "[solver]\nfem_lb_snes_snes_rtol = 1\n", r"without the prefix 'fem_lb_snes_'")
+
+
+def test_solver_velocity_tol(tmp):
+    s = load_scene(write(tmp, BAR + "[solver]\nvelocity_tol = 1e-4\nrefresh_ratio = 0.3\n"))
+    assert s.velocity_tol == 1e-4 and s.refresh_ratio == 0.3 and dict(s.solver) == {}
+    assert "solver: refresh_ratio=0.3, velocity_tol=0.0001" in s.describe()
+    assert s.to_dict()["solver"] == {"refresh_ratio": 0.3, "velocity_tol": 1e-4}
+    assert load_scene(write(tmp, BAR + "[solver]\nvelocity_tol = 'none'\n")).velocity_tol == "none"
+    assert load_scene(write(tmp, BAR + "[solver]\nvelocity_tol = 0\n")).velocity_tol == 0.0
+    assert load_scene(write(tmp, BAR)).velocity_tol is None  # the body's default
+    for value in ("-1e-5", "nan", "inf"):
+        bad(tmp, BAR + f"[solver]\nvelocity_tol = {value}\n", r"velocity_tol must be a float >= 0")
+    bad(
+        tmp,
+        BAR + "[solver]\nvelocity_tol = 'off'\n",
+        r"velocity_tol: expected a float >= 0 or 'none'",
+    )
 
 
 def test_damping_friction_and_moving_dirichlet(tmp):
@@ -483,9 +504,13 @@ def test_indicator_correspondences(tmp):
     assert np.allclose(c.example.values(), 0.5) and c.example.describe() == "indicator ex.txt"
     assert c.to_dict()["object"] == {"indicator": c.object.indicator.as_posix()}
     for name, values, match in [
-        ("nan.npy", np.array([1.0, np.nan, 0.0]), r"nan.npy: indicator value 1 is nan"),
-        ("neg.npy", np.array([1.0, 0.0, -2.0]), r"neg.npy: indicator value 2 is negative"),
-        ("zero.npy", np.zeros(4), r"zero.npy: indicator values are all zero"),
+        ("nan.npy", np.array([1.0, np.nan, 0.0]), r"nan.npy: indicator: value at vertex 1 is nan"),
+        (
+            "neg.npy",
+            np.array([1.0, 0.0, -2.0]),
+            r"neg.npy: indicator: negative value -2 at vertex 2",
+        ),
+        ("zero.npy", np.zeros(4), r"zero.npy: indicator: zero everywhere"),
         ("2d.npy", np.ones((2, 2)), r"2d.npy: indicator values must be a 1-D array"),
     ]:
         np.save(tmp / name, values)
