@@ -531,3 +531,80 @@ def test_terms_name_only_what_was_added():
         body.add_ground(0.0, 1e6, friction=0.1, slip_velocity=0.0)
     with pytest.raises(ValueError, match="velocity must be a finite 3-vector"):
         body.add_dirichlet([0], velocity=[1.0, 2.0])
+
+
+@pytest.mark.parametrize("material", ["stvk", "stable_neo_hookean"])
+def test_serial_csr_jacobian_equals_dolfinx_petsc_assembly(material):
+    """In serial the nonlinear Jacobian goes through a DOLFINx block CSR matrix copied into
+    PETSc's (the fast path); it must equal DOLFINx's own PETSc assembly entry by entry, with
+    Dirichlet rows, contact and friction terms present. In parallel the PETSc path is used."""
+    body = small_bar(material=material, E=1e6)
+    x = body.points
+    body.add_gravity((0.0, 0.0, -G)).add_ground(-0.02, 1e7, friction=0.3)
+    body.add_dirichlet(lambda p: p[:, 0] < 1e-9)
+    body.add_control(0.5)
+    body.set_state(velocity=np.tile([0.3, 0.2, -1.0], (len(x), 1)))
+    for _ in range(3):
+        body.step(0.005)
+    A = body._problem.A
+    assert (body._csr is not None) == (COMM.size == 1)
+    body._assemble_jacobian(A)
+    fast = A.copy()
+    csr, body._csr = body._csr, None
+    body._assemble_jacobian(A)  # DOLFINx's PETSc assembly
+    body._csr = csr
+    fast.axpy(-1.0, A)
+    assert fast.norm(PETSc.NormType.NORM_INFINITY) <= 1e-13 * A.norm(PETSc.NormType.NORM_INFINITY)
+    fast.destroy()
+
+
+# ---------------------------------------------------------------------------------------
+# the default Newton stopping rule and initial guess
+# ---------------------------------------------------------------------------------------
+@pytest.mark.parametrize("material", ["linear", "stable_neo_hookean"])
+def test_extrapolated_predictor_is_exact_in_free_fall(material):
+    """In free fall backward Euler gives u_{n+1} = u_n + h v_n + h^2 g: from the second step
+    on the extrapolated guess u_n + h v_n + h^2 a_n is the solution itself, so the solve
+    stops before its first iteration; the constant-velocity guess needs one."""
+    its = {}
+    for predictor in ("extrapolated", "constant_velocity"):
+        body = small_bar(material=material, predictor=predictor).add_gravity((0.0, 0.0, -G))
+        counts = [body.step(0.005).newton_iterations for _ in range(6)]
+        its[predictor] = counts
+        z = body.positions()[:, 2].mean() - body.points[:, 2].mean()
+        assert abs(z + G * 0.005**2 * 6 * 7 / 2) < 1e-10  # the discrete solution either way
+    assert its["extrapolated"][0] >= 1 and its["extrapolated"][2:] == [0, 0, 0, 0]
+    assert min(its["constant_velocity"][2:]) >= 1
+    with pytest.raises(ValueError, match="predictor must be one of"):
+        small_bar(predictor="quadratic")
+
+
+@pytest.mark.parametrize("vtol", [1e-3, 1e-5])
+def test_increment_test_bounds_the_step_error(vtol):
+    """With ``velocity_tol`` a step stops once the Newton update is at most vtol * L * h
+    (max norm); the modified Newton iteration contracts by at least the refresh ratio 0.5,
+    so the accepted step is within that bound of a tight solve of the same step. Checked
+    from six states of a swinging stable neo-Hookean cantilever."""
+    h = 0.005
+
+    def swung(**kw):
+        body = small_bar(material="stable_neo_hookean", E=2e5, **kw)
+        return body.add_gravity((0.0, 0.0, -G)).add_dirichlet(lambda p: p[:, 0] < 1e-9)
+
+    tight = swung(velocity_tol=None, options={"snes_rtol": 1e-12})
+    loose = swung(velocity_tol=vtol)
+    assert loose.size == pytest.approx(np.sqrt(1.0 + 0.3**2 + 0.3**2))
+    bound = vtol * loose.size * h
+    worst, its = 0.0, []
+    for k in range(30):
+        u, v, a = tight.displacement(), tight.velocity(), tight._a_n
+        tight.step(h)
+        if k % 5 == 4:  # the same step from the same state (and acceleration history)
+            loose.set_state(u, v)
+            loose._a_n = None if a is None else a.copy()
+            loose.step(h)
+            worst = max(worst, float(np.abs(loose.displacement() - tight.displacement()).max()))
+            its.append((loose.last_stats.newton_iterations, tight.last_stats.newton_iterations))
+    print(f"vtol {vtol}: worst step error {worst:.2e} <= bound {bound:.2e}; its {its}")
+    assert worst <= bound, (worst, bound)
+    assert all(1 <= a <= b for a, b in its) and sum(a for a, _ in its) < sum(b for _, b in its)
