@@ -751,6 +751,7 @@ class Simulation:
         self.region_registrations: list = []
         self.examples: list = []
         self.registrations: list = []
+        self._example_cache: dict[int, dict[str, Any]] = {}
         if scene.examples:
             self._build_shape_space()
         self.records: list[StepRecord] = []
@@ -925,7 +926,6 @@ class Simulation:
         obj = self.surface
         index_of = self._object_index()
         regions, examples = {}, {}
-        self._region_cache: dict[int, Any] = {}
         for r in sc.regions:
             where = f"{sc.path}: region {r.name!r}"
             if r.region.vertices is not None and not self.coupling.identity:
@@ -970,8 +970,8 @@ class Simulation:
         ``basis_surface`` (its geometry: scaled by a ``scale`` deform), ``pose``, ``rest``
         (relative examples' rest pose, else ``None``), ``rest_src`` and ``same`` (whether
         it is the object's eigen-surface mesh, without a scale)."""
-        if i in self._region_cache:
-            return self._region_cache[i]
+        if i in self._example_cache:
+            return self._example_cache[i]
         sc, ex = self.scene, self.scene.examples[i]
         where = f"{sc.path}: [examples[{i}]]"
         name = f"example {i} ({ex.source.describe()})"
@@ -995,7 +995,7 @@ class Simulation:
             "name": name,
             "where": where,
         }
-        self._region_cache[i] = out
+        self._example_cache[i] = out
         return out
 
     def _region_example(self, i: int, r, region, where: str):
@@ -1153,27 +1153,16 @@ class Simulation:
         from fem_lb.shape_space import Example, ShapeBasis
         from fem_lb.spectra import eigenpairs
 
-        sc, ss = self.scene, self.scene.shape_space
-        where = f"{sc.path}: [examples[{i}]]"
-        name = f"example {i} ({ex.source.describe()})"
-        rest_src = ex.rest if ex.mode == "relative" else ex.source
-        base = _source_surface(rest_src, name)  # the undeformed mesh of the example
+        ss = self.scene.shape_space
         # the basis: eigenpairs of the example's geometry. A scale is geometry (the example
         # is a bar of another size: the projection removes it, Sec. 5.2); a twist or bend is
         # a pose, projected on the eigenfunctions of the unposed mesh -- as the object's
         # current configuration is projected on its rest eigenfunctions
-        scale = rest_src.deform if _is_scale(rest_src.deform) else None
-        basis_surface = _posed(base, scale, _length(rest_src), name)
-        pose, rest_pose = _example_poses(ex, base, rest_src, name, where)
-
-        # identity: the example's mesh is the object's eigen-surface (no scale in between)
+        g = self._example_geometry(i)
+        base, basis_surface, rest_src = g["base"], g["basis_surface"], g["rest_src"]
+        pose, rest_pose, name, where = g["pose"], g["rest"], g["name"], g["where"]
         obj = self.surface
-        same = (
-            scale is None
-            and base.n_vertices == obj.n_vertices
-            and np.allclose(base.vertices, obj.vertices, rtol=0.0, atol=1e-12 * self.size)
-        )
-        if same:
+        if g["same"]:  # the example's mesh is the object's eigen-surface (no scale)
             return Example(self.basis, positions=pose, rest=rest_pose, name=name), None
 
         m = ss.m
