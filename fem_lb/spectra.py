@@ -119,13 +119,6 @@ class LaplaceBeltrami:
     """
 
     def __init__(self, surface: SurfaceMesh, comm, *, degree: int = 1, lumped: bool = False):
-        import dolfinx.fem
-        import dolfinx.fem.petsc
-        import ufl
-        from petsc4py import PETSc
-
-        from fem_lb.forms import laplace_beltrami as lb
-
         if degree not in (1, 2, 3):
             raise ValueError(f"degree must be 1, 2 or 3, got {degree}")
         if lumped and degree == 2:
@@ -134,21 +127,34 @@ class LaplaceBeltrami:
                 "vanish); use the consistent mass or degree 1 or 3"
             )
         self.surface = surface
+        self._assemble(to_dolfinx(surface, comm), degree, lumped)
+        self.components = connected_components(surface.n_vertices, surface.triangles)[0]
+        self._vertex_dofs, self._vertex_ids = self._owned_vertex_dofs()
+
+    def _assemble(self, mesh, degree: int, lumped: bool) -> None:
+        """The Lagrange space of ``degree`` on ``mesh`` and the stiffness ``K`` and mass
+        ``M`` (lumped or consistent) of :mod:`fem_lb.forms.laplace_beltrami` on it (any cell
+        type: the forms are written for manifold and volume meshes alike). Collective."""
+        import dolfinx.fem
+        import dolfinx.fem.petsc
+        import ufl
+        from petsc4py import PETSc
+
+        from fem_lb.forms import laplace_beltrami as lb
+
         self.degree = degree
         self.lumped = lumped
-        self.mesh = to_dolfinx(surface, comm)
-        self.V = dolfinx.fem.functionspace(self.mesh, ("Lagrange", degree))
+        self.mesh = mesh
+        self.V = dolfinx.fem.functionspace(mesh, ("Lagrange", degree))
         u, v = ufl.TrialFunction(self.V), ufl.TestFunction(self.V)
         mform = lb.lumped_mass(u, v) if lumped else lb.mass(u, v)
         self.K = dolfinx.fem.petsc.assemble_matrix(dolfinx.fem.form(lb.stiffness(u, v)))
         self.K.assemble()
         self.M = dolfinx.fem.petsc.assemble_matrix(dolfinx.fem.form(mform))
         self.M.assemble()
-        for A in (self.K, self.M):
-            A.setOption(PETSc.Mat.Option.SYMMETRIC, True)
-            A.setOption(PETSc.Mat.Option.SPD if A is self.M else PETSc.Mat.Option.SYMMETRIC, True)
-        self.components = connected_components(surface.n_vertices, surface.triangles)[0]
-        self._vertex_dofs, self._vertex_ids = self._owned_vertex_dofs()
+        self.K.setOption(PETSc.Mat.Option.SYMMETRIC, True)
+        self.M.setOption(PETSc.Mat.Option.SYMMETRIC, True)
+        self.M.setOption(PETSc.Mat.Option.SPD, True)
 
     @property
     def comm(self):

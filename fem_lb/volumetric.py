@@ -204,13 +204,6 @@ class VolumeLaplacian(LaplaceBeltrami):
         lumped: bool = False,
         name: str = "<tetra>",
     ):
-        import dolfinx.fem
-        import dolfinx.fem.petsc
-        import ufl
-        from petsc4py import PETSc
-
-        from fem_lb.forms import laplace_beltrami as lb
-
         if degree not in (1, 2, 3):
             raise ValueError(f"degree must be 1, 2 or 3, got {degree}")
         if lumped and degree != 1:
@@ -219,20 +212,8 @@ class VolumeLaplacian(LaplaceBeltrami):
                 "nodal weights are not all positive); use the consistent mass"
             )
         self.surface = validate_tetrahedra(points, tets, name=name)  # what solve() reads
-        self.degree = degree
-        self.lumped = lumped
-        self.mesh = to_dolfinx_tetrahedra(self.surface, comm)
-        self.V = dolfinx.fem.functionspace(self.mesh, ("Lagrange", degree))
-        u, v = ufl.TrialFunction(self.V), ufl.TestFunction(self.V)
-        # the P1 branch of lb.lumped_mass (vertex rule) is cell independent
-        mform = lb.lumped_mass(u, v) if lumped else lb.mass(u, v)
-        self.K = dolfinx.fem.petsc.assemble_matrix(dolfinx.fem.form(lb.stiffness(u, v)))
-        self.K.assemble()
-        self.M = dolfinx.fem.petsc.assemble_matrix(dolfinx.fem.form(mform))
-        self.M.assemble()
-        self.K.setOption(PETSc.Mat.Option.SYMMETRIC, True)
-        self.M.setOption(PETSc.Mat.Option.SYMMETRIC, True)
-        self.M.setOption(PETSc.Mat.Option.SPD, True)
+        # (the P1 branch of lb.lumped_mass, the vertex rule, is cell independent)
+        self._assemble(to_dolfinx_tetrahedra(self.surface, comm), degree, lumped)
         self.components = tet_components(self.surface.n_vertices, self.surface.tets)
         self._vertex_dofs, self._vertex_ids = self._owned_vertex_dofs()
 
