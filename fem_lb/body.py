@@ -1086,11 +1086,14 @@ class SoftBody:
         b.destroy()
         return w
 
+    def _snes_defaults(self) -> dict[str, Any]:
+        """:data:`SNES_DEFAULTS` with the body's absolute tolerance."""
+        return dict(SNES_DEFAULTS, snes_atol=ATOL_PER_WEIGHT * self._weight_norm)
+
     def _configure_snes(self) -> None:
         """Apply defaults < caller options < command line to the SNES. Collective."""
         snes = self._problem.solver
-        defaults = dict(SNES_DEFAULTS, snes_atol=ATOL_PER_WEIGHT * self._weight_norm)
-        with petsc_options(SNES_PREFIX, defaults, self._options):
+        with petsc_options(SNES_PREFIX, self._snes_defaults(), self._options):
             snes.setFromOptions()
         self._tolerances = snes.getTolerances()
         snes.setConvergenceTest(_weak(self._converged))
@@ -1355,8 +1358,7 @@ class SoftBody:
         if self._assembled_at_start:
             self._assemble_jacobian(self._problem.A)
         snes = self._problem.solver
-        defaults = dict(SNES_DEFAULTS, snes_atol=ATOL_PER_WEIGHT * self._weight_norm)
-        with petsc_options(SNES_PREFIX, defaults, self._options):
+        with petsc_options(SNES_PREFIX, self._snes_defaults(), self._options):
             self._problem.solve()
         reason = snes.getConvergedReason()
         self._stats.newton_iterations += snes.getIterationNumber()
@@ -1377,9 +1379,10 @@ class SoftBody:
             ok, reason = self._solve(h, fresh=True)
         if ok:
             u = self.u.x.array
-            v_old = self.v_n.x.array.copy()
-            self.v_n.x.array[:] = (u - self.u_n.x.array) / h
-            self._a_n = (self.v_n.x.array - v_old) / h
+            v = (u - self.u_n.x.array) / h
+            if self.predictor == "extrapolated":  # the next step's guess needs a_n
+                self._a_n = (v - self.v_n.x.array) / h
+            self.v_n.x.array[:] = v
             self.u_n.x.array[:] = u
             self.t += h
             self._stats.substeps += 1

@@ -771,20 +771,13 @@ class Simulation:
 
     def _build_body(self, extra: dict[str, Any]) -> None:
         from fem_lb.body import SoftBody
+        from fem_lb.scene import FULL_NEWTON
 
         sc, mat = self.scene, self.scene.material
-        if sc.refresh_ratio is not None:
-            from fem_lb.scene import FULL_NEWTON
-
-            extra.setdefault(
-                "refresh_ratio", None if sc.refresh_ratio == FULL_NEWTON else sc.refresh_ratio
-            )
-        if sc.velocity_tol is not None:
-            from fem_lb.scene import FULL_NEWTON
-
-            extra.setdefault(
-                "velocity_tol", None if sc.velocity_tol == FULL_NEWTON else sc.velocity_tol
-            )
+        for key in ("refresh_ratio", "velocity_tol"):  # [solver] keys of the body: "none"
+            value = getattr(sc, key)  # switches the feature off, absent keeps its default
+            if value is not None:
+                extra.setdefault(key, None if value == FULL_NEWTON else value)
         self.body = body = SoftBody(
             self.comm,
             self.points,
