@@ -240,8 +240,10 @@ EXAMPLE_MESH_SUFFIXES = (".msh", ".vtu", ".vtk", ".obj", ".off", ".stl", ".ply")
 DEFAULT_KAPPA = 1e7
 #: Default friction regularisation velocity (m/s), as fem_lb.body.DEFAULT_SLIP_VELOCITY.
 DEFAULT_SLIP_VELOCITY = 1e-3
-#: ``[solver] refresh_ratio`` value that asks for full Newton.
-FULL_NEWTON = "none"
+#: ``[solver]`` value that switches a body feature off: ``refresh_ratio = "none"`` asks for
+#: full Newton, ``velocity_tol = "none"`` for PETSc's tests alone.
+OFF = "none"
+FULL_NEWTON = OFF
 DEFAULT_SET = "default"
 
 SECTIONS = (
@@ -1610,7 +1612,7 @@ def _float_or_none(ctx: _Ctx, key: str, value: Any, *, lo: float, open_hi: float
     excluded when ``open_hi`` is set: the refresh ratio's open interval)."""
     want = f"a float in ({lo:g}, {open_hi:g})" if open_hi is not None else f"a float >= {lo:g}"
     if isinstance(value, str):
-        if value != FULL_NEWTON:
+        if value != OFF:
             raise ctx.error("solver", f"{key}: expected {want} or 'none', got {value!r}")
         return value
     if not _is_num(value):

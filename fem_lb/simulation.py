@@ -771,13 +771,13 @@ class Simulation:
 
     def _build_body(self, extra: dict[str, Any]) -> None:
         from fem_lb.body import SoftBody
-        from fem_lb.scene import FULL_NEWTON
+        from fem_lb.scene import OFF
 
         sc, mat = self.scene, self.scene.material
         for key in ("refresh_ratio", "velocity_tol"):  # [solver] keys of the body: "none"
             value = getattr(sc, key)  # switches the feature off, absent keeps its default
             if value is not None:
-                extra.setdefault(key, None if value == FULL_NEWTON else value)
+                extra.setdefault(key, None if value == OFF else value)
         self.body = body = SoftBody(
             self.comm,
             self.points,
