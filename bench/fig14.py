@@ -2,7 +2,7 @@
 
 Run: ``.venv/bin/python bench/fig14.py [--quick]`` (serial). Writes the ``fig14`` section of
 BENCHMARKS.md, bench/fig14.png and bench/fig14.json. The experiment and the error
-definitions are in :mod:`fem_lb.bench_fig14`.
+definitions are in :mod:`fem_lb.bench.fig14`.
 """
 
 import argparse
@@ -14,8 +14,8 @@ import time
 import numpy as np
 
 import fem_lb  # noqa: F401  (dolfinx_solver first; one BLAS thread)
-from fem_lb.bench_fig14 import M_VALUES, pipeline_step, run_case
-from fem_lb.benchmarks import machine, write_section
+from fem_lb.bench.common import machine, write_section
+from fem_lb.bench.fig14 import M_VALUES, pipeline_step, run_case
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
@@ -47,7 +47,7 @@ def dynamic_check(m: int = 14) -> dict:
     """The pure pipeline (no static iteration): DYN_STEPS backward-Euler steps from rest."""
     from mpi4py import MPI
 
-    from fem_lb.bench_fig14 import errors, fig14_scene, settle
+    from fem_lb.bench.fig14 import errors, fig14_scene, settle
     from fem_lb.simulation import Simulation
 
     sim = Simulation(fig14_scene(m), MPI.COMM_SELF, cache_dir=False)
@@ -190,7 +190,7 @@ def main(argv=None):
 Machine: {info["cpu"]}, {info["cores"]} cores, shared with other jobs, Python {info["python"]};
 {info["date"]}. One process. Command: `{cmd}` ({res["seconds"]:.0f} s).
 
-Experiment (`fem_lb/bench_fig14.py`): the 4 x 1 x 1 cuboid bar, h = 0.25
+Experiment (`fem_lb/bench/fig14.py`): the 4 x 1 x 1 cuboid bar, h = 0.25
 ({r0["surface_vertices"]} surface vertices, {r0["dofs"]} DOFs), clamped at x = 0, no gravity,
 stable neo-Hookean E = 1e6, nu = 0.3, alpha = 10, `rotation_invariant = false`; one example,
 the bar twisted by 90 degrees then bent by 90 degrees about y (`deform = {{type =

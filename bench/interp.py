@@ -12,8 +12,8 @@ import os
 import sys
 
 import fem_lb  # noqa: F401  (dolfinx_solver first; one BLAS thread)
-from fem_lb.bench_interp import PAPER, TARGETS, interp_rows
-from fem_lb.benchmarks import machine, write_section
+from fem_lb.bench.common import machine, write_section
+from fem_lb.bench.interp import PAPER, TARGETS, interp_rows
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
@@ -275,7 +275,7 @@ first residual of the 5 timed iterations included) for Tables 2 and 3. Errors: t
 configuration; energy error = (E - E_ref) / E_ref; per-iteration tables: the fraction of the
 start's energy excess left after the timed iterations; reconstruction error = max-vertex
 distance of the examples reconstructed on the object (Eq. 9) to the analytic poses,
-relative to the max displacement. The scenes are described in `fem_lb/bench_interp.py`.
+relative to the max displacement. The scenes are described in `fem_lb/bench/interp.py`.
 
 ![Tables 2 and 3](bench/interp_scaling.png)
 ![speed vs error](bench/interp_speed_error.png)

@@ -12,22 +12,14 @@ import numpy as np
 import scipy.linalg
 
 # isort: on
-from fem_lb.benchmarks import machine, write_section
-from fem_lb.mesh import from_meshio
+from fem_lb.bench.common import machine, write_section
+from fem_lb.geometry import from_meshio
 from fem_lb.meshes import hard, primitives
+from fem_lb.meshes.exact import rectangle_eigenvalues, sphere_eigenvalues
 from fem_lb.spectra import eigenpairs
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 ROTATION = scipy.linalg.expm(np.array([[0, -0.3, 0.7], [0.3, 0, -1.1], [-0.7, 1.1, 0]]))
-
-
-def sphere_exact(lmax, mult=lambda d: 2 * d + 1):
-    return np.array([d * (d + 1) for d in range(1, lmax + 1) for _ in range(mult(d))], float)
-
-
-def rect_exact(a, b, n):
-    p, q = np.meshgrid(np.arange(12), np.arange(12), indexing="ij")
-    return np.sort((np.pi**2 * (p**2 / a**2 + q**2 / b**2)).ravel())[1 : n + 1]
 
 
 CASES = [
@@ -37,7 +29,7 @@ CASES = [
         lambda h: primitives.sphere(h=h),
         1,
         [0.4, 0.2, 0.1],
-        sphere_exact(3),
+        sphere_eigenvalues(3),
         1.8,
     ),
     (
@@ -45,7 +37,7 @@ CASES = [
         lambda h: primitives.sphere(h=h, order=2),
         2,
         [0.6, 0.4, 0.2],
-        sphere_exact(3),
+        sphere_eigenvalues(3),
         2.8,
     ),
     (
@@ -53,7 +45,7 @@ CASES = [
         lambda h: primitives.sphere(h=h, order=3),
         3,
         [0.6, 0.45, 0.3],
-        sphere_exact(3),
+        sphere_eigenvalues(3),
         3.6,
     ),
     (
@@ -61,7 +53,7 @@ CASES = [
         lambda h: primitives.sphere(h=h),
         3,
         [0.4, 0.2],
-        sphere_exact(2),
+        sphere_eigenvalues(2),
         None,
     ),
     (
@@ -69,7 +61,7 @@ CASES = [
         lambda h: primitives.rectangle(1.0, 0.6, h=h, rotation=ROTATION),
         1,
         [0.2, 0.1, 0.05],
-        rect_exact(1.0, 0.6, 10),
+        rectangle_eigenvalues(1.0, 0.6, 10),
         1.8,
     ),
     (
@@ -77,7 +69,7 @@ CASES = [
         lambda h: primitives.rectangle(1.0, 0.6, h=h, rotation=ROTATION),
         3,
         [0.15, 0.1, 0.075],
-        rect_exact(1.0, 0.6, 10),
+        rectangle_eigenvalues(1.0, 0.6, 10),
         5.0,
     ),
     (
@@ -85,7 +77,7 @@ CASES = [
         lambda h: hard.non_delaunay_rectangle(1.0, 1.0, h=h, anisotropy=2.0),
         1,
         [0.04, 0.02, 0.01],
-        rect_exact(1.0, 1.0, 6),
+        rectangle_eigenvalues(1.0, 1.0, 6),
         1.8,
     ),
 ]
@@ -109,7 +101,7 @@ def main():
             f"{'≥ ' + str(minimum) if minimum else '—'} |"
         )
     hemi = eigenpairs(from_meshio(primitives.hemisphere(h=0.15, order=2)), 14, degree=2)
-    ex = sphere_exact(4, lambda d: d + 1)
+    ex = sphere_eigenvalues(4, lambda d: d + 1)
     herr = float(np.max(np.abs(hemi.eigenvalues - ex) / ex))
     info = machine()
     body = f"""## Convergence rates (`bench/rates.py`)

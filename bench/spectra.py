@@ -10,7 +10,8 @@ import os
 import sys
 
 import fem_lb  # noqa: F401  (dolfinx_solver first)
-from fem_lb.benchmarks import N_EIGS, machine, spectra_rows, write_section
+from fem_lb.bench.common import machine, write_section
+from fem_lb.bench.spectra import N_EIGS, spectra_rows
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)

@@ -4,7 +4,7 @@ strong scaling.
 Run: ``.venv/bin/python bench/step.py [--quick] [--repeat N]`` (about 3 minutes on 2 cores;
 ``--quick`` about 40 s). Writes the ``step`` section of BENCHMARKS.md, bench/step_speed_error.png,
 bench/step_scaling.png and bench/step.json. (``fem-lb bench step --json PATH`` gives the same
-numbers as JSON.) The scenes and the error definitions are in ``fem_lb/bench_step.py``.
+numbers as JSON.) The scenes and the error definitions are in ``fem_lb/bench/step.py``.
 """
 
 import argparse
@@ -13,8 +13,8 @@ import os
 import sys
 
 import fem_lb  # noqa: F401  (dolfinx_solver first; one BLAS thread)
-from fem_lb.bench_step import BASELINE, PAPER, TARGETS, TUNED, step_rows
-from fem_lb.benchmarks import machine, write_section
+from fem_lb.bench.common import machine, write_section
+from fem_lb.bench.step import BASELINE, PAPER, TARGETS, TUNED, step_rows
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
@@ -284,7 +284,7 @@ What is timed: `Simulation.step` as `fem-lb run` calls it: t_interp = the
 `ExampleInterpolator.step` (coefficients, alignment, weights, target, surface displacement);
 t_tot = the whole step (surface sampling, interpolation, kernel transfer, target, backward-Euler
 SNES step of the stable neo-Hookean body, triggers). Scenes: bars clamped at x = 0 under gravity
-with one example at another resolution, h = 0.005 s (`fem_lb/bench_step.py`). "fem-lb" uses the
+with one example at another resolution, h = 0.005 s (`fem_lb/bench/step.py`). "fem-lb" uses the
 SoftBody defaults (Newton increment test velocity_tol = 1e-5 body lengths per second, SNES rtol
 1e-8, Jacobian refresh ratio 0.5, extrapolated predictor); "loose" uses {tuned} (its error
 against the tight solve is in error_solver); "naive DOLFINx" assembles the whole residual and

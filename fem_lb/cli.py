@@ -84,7 +84,7 @@ def cmd_eigs(args) -> int:
     from mpi4py import MPI
 
     from fem_lb import io
-    from fem_lb.mesh import read_surface
+    from fem_lb.geometry import read_surface
     from fem_lb.spectra import LaplaceBeltrami
 
     comm = MPI.COMM_WORLD
@@ -145,7 +145,7 @@ def cmd_demo(args) -> int:
     from mpi4py import MPI
 
     from fem_lb import io
-    from fem_lb.mesh import from_meshio
+    from fem_lb.geometry import from_meshio
     from fem_lb.meshes.bars import cuboid_bar
     from fem_lb.simulation import Simulation, demo_scene
     from fem_lb.spectra import LaplaceBeltrami
@@ -178,10 +178,11 @@ def cmd_demo(args) -> int:
 
 def cmd_bench(args) -> int:
     """``fem-lb bench spectra | interp | step``: benchmark rows as JSON."""
-    from fem_lb import benchmarks, io
+    from fem_lb import io
+    from fem_lb.bench import common as benchmarks
 
     if args.which == "step":
-        from fem_lb import bench_step
+        from fem_lb.bench import step as bench_step
 
         result = bench_step.step_rows(quick=args.quick, repeat=args.repeat)
         from mpi4py import MPI
@@ -190,7 +191,7 @@ def cmd_bench(args) -> int:
             io.write_json({"machine": benchmarks.machine(), **result}, args.json)
         return 0
     if args.which == "interp":
-        from fem_lb import bench_interp
+        from fem_lb.bench import interp as bench_interp
 
         repeat = 20 if args.repeat is None else args.repeat
         result = bench_interp.interp_rows(quick=args.quick, repeat=repeat)
@@ -200,7 +201,9 @@ def cmd_bench(args) -> int:
             io.write_json({"machine": benchmarks.machine(), **result}, args.json)
         return 0
     repeat = 3 if args.repeat is None else args.repeat
-    rows = benchmarks.spectra_rows(quick=args.quick, repeat=repeat)
+    from fem_lb.bench.spectra import spectra_rows
+
+    rows = spectra_rows(quick=args.quick, repeat=repeat)
     from mpi4py import MPI
 
     if MPI.COMM_WORLD.rank == 0:

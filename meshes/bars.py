@@ -19,6 +19,8 @@ from typing import Any
 import meshio
 import numpy as np
 
+from fem_lb.geometry.simplices import tet_volumes
+
 from .primitives import (
     _FLIP,
     _check_h,
@@ -43,9 +45,7 @@ def _volume_or_surface(
         raise ValueError("volume meshes are only available with order=1")
     gmsh.model.mesh.generate(3)
     points, cells, _, cell_type = _extract(gmsh, 3, 1, [vol])
-    x = points[cells]
-    e = x[:, 1:] - x[:, :1]
-    neg = np.einsum("ij,ij->i", np.cross(e[:, 0], e[:, 1]), e[:, 2]) < 0
+    neg = tet_volumes(points, cells) < 0
     cells[neg] = cells[neg][:, _FLIP["tetra"]]
     return make_mesh(points, cells, cell_type, order=1, generator=generator, params=params)
 

@@ -34,6 +34,8 @@ from typing import Any
 import meshio
 import numpy as np
 
+from fem_lb.geometry.simplices import tet_volumes
+
 __all__ = [
     "BENCH_SPHERE_SIZES",
     "CELL_TYPES",
@@ -206,7 +208,7 @@ def check_elements(mesh: meshio.Mesh, *, rel_tol: float = 1e-12) -> None:
     if block.type == "tetra":
         x = pts[cells]
         e = x[:, 1:] - x[:, :1]
-        vol = np.einsum("ij,ij->i", np.cross(e[:, 0], e[:, 1]), e[:, 2]) / 6.0
+        vol = tet_volumes(pts, cells)
         lmax = np.linalg.norm(e, axis=2).max(axis=1)
         bad = vol <= rel_tol * lmax**3
         if bad.any():

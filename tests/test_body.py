@@ -399,9 +399,15 @@ def test_damped_first_bending_mode_decays_by_the_discrete_amplification_factor()
     clamped = points[:, 0] < 1e-9
     K, M = p1_stiffness_and_mass(points, tets, E, nu, RHO)
     free = np.flatnonzero(np.repeat(~clamped, 3))
-    omega2, modes = scipy.linalg.eigh(K[np.ix_(free, free)], M[np.ix_(free, free)])
+    Kf, Mf = K[np.ix_(free, free)], M[np.ix_(free, free)]
+    omega2, modes = scipy.linalg.eigh(Kf, Mf)
+    mode = modes[:, 0]
+    for _ in range(2):  # inverse iteration: the dense eigh leaves ~1e-9 of other modes
+        mode = scipy.linalg.solve(Kf - omega2[0] * (1 - 1e-6) * Mf, Mf @ mode, assume_a="sym")
+        mode /= np.sqrt(mode @ Mf @ mode)
+    omega2[0] = mode @ Kf @ mode
     phi = np.zeros(3 * len(points))
-    phi[free] = modes[:, 0]  # M-normalised
+    phi[free] = mode  # M-normalised
     omega = np.sqrt(omega2[0])
     assert np.abs(phi[2::3]).max() > 5 * np.abs(phi[1::3]).max()  # bending in z (thin)
     # modal backward Euler: q' = A q for q = (amplitude, h * velocity)

@@ -17,7 +17,7 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from fem_lb.cli import EXIT_BAD_INPUT, main
-from fem_lb.mesh import MeshError, read_surface
+from fem_lb.geometry import MeshError, read_surface
 from fem_lb.meshes import primitives
 from fem_lb.spectra import eigenpairs
 

@@ -4,7 +4,7 @@ The 4 x 1 x 1 bar (h = 0.25: 386 surface vertices, 1404 DOFs), clamped at x = 0,
 gravity, stable neo-Hookean (E = 1e6, nu = 0.3), alpha = 10, one example: the same bar
 twisted by 90 degrees, then bent by 90 degrees (relative to the clamped end; max
 displacement 3.62), ``rotation_invariant = false`` (the bar is clamped). Run to its steady
-state with the scene pipeline (:mod:`fem_lb.bench_fig14`: 40 backward-Euler steps of 0.05 s
+state with the scene pipeline (:mod:`fem_lb.bench.fig14`: 40 backward-Euler steps of 0.05 s
 from rest, then the quasi-static map with Anderson acceleration to a residual of 1e-8; m = 2
 stops at 400 iterations near 6e-8).
 Error of the body's surface against the example pose, translation removed, over the
@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-from fem_lb.bench_fig14 import M_VALUES, run_case
+from fem_lb.bench.fig14 import M_VALUES, run_case
 
 COMM = MPI.COMM_WORLD
 #: slack of "non-increasing with m" (fraction of the max displacement)
@@ -86,7 +86,7 @@ def test_twist_bend_deform_is_a_twist_then_a_bend():
     import tomllib
     from pathlib import Path
 
-    from fem_lb.bench_fig14 import fig14_scene
+    from fem_lb.bench.fig14 import fig14_scene
     from fem_lb.scene import Deform, parse_scene
 
     d = fig14_scene(14).examples[0].source.deform

@@ -12,14 +12,15 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
+from fem_lb.geometry import MeshError, from_meshio
 from fem_lb.interpolation import (
     DEFAULT_SET,
     ExampleInterpolator,
     InterpResult,
     RegionalInterpolator,
     RegionalResult,
+    rigid_weights,
 )
-from fem_lb.mesh import MeshError, from_meshio
 from fem_lb.meshes import bars
 from fem_lb.shape_space import (
     Example,
@@ -28,7 +29,6 @@ from fem_lb.shape_space import (
     MaskedRegion,
     RegionExample,
     ShapeBasis,
-    rigid_weights,
 )
 from fem_lb.simulation import twist_angle
 from fem_lb.spectra import eigenpairs

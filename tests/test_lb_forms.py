@@ -13,7 +13,7 @@ import ufl
 from mpi4py import MPI
 
 from fem_lb.forms import laplace_beltrami as lb
-from fem_lb.mesh import from_meshio, to_dolfinx
+from fem_lb.geometry import from_meshio, to_dolfinx
 from fem_lb.meshes import primitives
 from fem_lb.parallel import allreduce
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-from fem_lb.mesh import (
+from fem_lb.geometry import (
     MeshError,
     SurfaceMesh,
     from_arrays,

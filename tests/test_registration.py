@@ -21,11 +21,12 @@ from mpi4py import MPI
 from scipy.spatial import cKDTree
 
 import fem_lb.registration as registration
-from fem_lb.mesh import MeshError, SurfaceMesh, from_arrays, from_meshio
+import fem_lb.registration.driver as registration_driver
+from fem_lb.geometry import MeshError, SurfaceMesh, from_arrays, from_meshio, vertex_mass
 from fem_lb.meshes import bars, primitives
 from fem_lb.registration import register, transfer_correlation
-from fem_lb.shape_space import ShapeBasis, as_spectrum, vertex_mass
-from fem_lb.spectra import clusters_of, eigenpairs
+from fem_lb.shape_space import ShapeBasis
+from fem_lb.spectra import as_spectrum, clusters_of, eigenpairs
 
 COMM = MPI.COMM_WORLD
 
@@ -223,7 +224,7 @@ def test_cache_hit_and_miss(icosphere, cache_dir, monkeypatch):
     def fail(*args, **kwargs):
         raise AssertionError("recomputed although cached")
 
-    monkeypatch.setattr(registration, "_compute", fail)
+    monkeypatch.setattr(registration_driver, "_compute", fail)
     second = register(surface, spec, surface, ex, corr, cache_dir=cache_dir)
     assert second.from_cache and second.key == first.key
     assert np.array_equal(second.rotation, first.rotation)

@@ -378,7 +378,9 @@ def test_damping_friction_and_moving_dirichlet(tmp):
     bad(tmp, BAR + "[material]\nmass_damping = -1\n", r"mass_damping must be >= 0")
     s = load_scene(write(tmp, BAR + "[ground]\nfriction = 0.4\nslip_velocity = 0.01\n"))
     assert s.ground == sc.Ground(friction=0.4, slip_velocity=0.01)
-    assert sc.Ground().slip_velocity == sc.DEFAULT_SLIP_VELOCITY
+    from fem_lb.body import DEFAULT_SLIP_VELOCITY
+
+    assert sc.Ground().slip_velocity == DEFAULT_SLIP_VELOCITY
     bad(tmp, BAR + "[ground]\nslip_velocity = 0.01\n", r"slip_velocity needs friction > 0")
     bad(tmp, BAR + "[ground]\nfriction = 0.4\nslip_velocity = 0\n", r"slip_velocity must be > 0")
     clamp = "[[dirichlet]]\nregion = {box = [[0,-1,-1],[0,1,1]]}\n"
@@ -460,8 +462,8 @@ def test_names_match_the_library():
     assert set(sc.REGISTRATIONS) == {"none", *METHODS}
     from fem_lb.body import DEFAULT_SLIP_VELOCITY, SNES_PREFIX
 
-    assert sc.DEFAULT_SLIP_VELOCITY == DEFAULT_SLIP_VELOCITY
-    assert sc._SNES_PREFIX == SNES_PREFIX
+    assert sc.Ground().slip_velocity == DEFAULT_SLIP_VELOCITY
+    assert sc.parse.SNES_PREFIX == SNES_PREFIX
 
 
 def test_masked_regions_and_example_region(tmp):

@@ -11,24 +11,24 @@ import pytest
 import scipy.linalg
 from mpi4py import MPI
 
-from fem_lb.mesh import MeshError, SurfaceMesh, from_arrays, from_meshio
+from fem_lb.geometry import MeshError, SurfaceMesh, from_arrays, from_meshio, vertex_mass
+from fem_lb.interpolation import (
+    align_to_examples,
+    kabsch,
+    rigid_weights,
+    rotate_back,
+    simplex_weights,
+)
 from fem_lb.meshes import bars, primitives
 from fem_lb.shape_space import (
     Example,
     LocalRegion,
     MaskedRegion,
     ShapeBasis,
-    align_to_examples,
-    as_spectrum,
     example_matrix,
-    kabsch,
     region_submesh,
-    rigid_weights,
-    rotate_back,
-    vertex_mass,
 )
-from fem_lb.spectra import eigenpairs
-from fem_lb.weights import simplex_weights
+from fem_lb.spectra import as_spectrum, eigenpairs
 
 from _lb_reference import cotan_laplacian
 

@@ -403,7 +403,8 @@ def volumetric_scene(steps: int = 60, angle: float = 90.0) -> str:
 
 
 def test_volumetric_transfer_twists_the_free_end(tmp_path):
-    from fem_lb.shape_space import VolumeBasis, tet_mass
+    from fem_lb.geometry import tet_mass
+    from fem_lb.shape_space import VolumeBasis
 
     sim = Simulation(scene_from(volumetric_scene()), COMM, cache_dir=rank_dir(tmp_path))
     assert sim.volumetric and sim.coupling is None
@@ -601,7 +602,7 @@ def test_regions_refusals(tmp_path):
     text = two_regions_scene(h=0.3).replace(
         "box = [[-0.01, -1.0, -1.0], [2.01, 1.0, 1.0]]", 'vertices = "left.txt"'
     )
-    from fem_lb.mesh import boundary_of_tetrahedra
+    from fem_lb.geometry import boundary_of_tetrahedra
     from fem_lb.simulation import object_mesh
 
     d = shared_dir(tmp_path)
@@ -643,7 +644,7 @@ def test_indicator_file_correspondences_equal_boxes(tmp_path):
     value per vertex of the object's tet mesh / of the example mesh) register exactly like
     the same boxes (rotation to 1e-10 serially, 1e-8 in parallel); a file of the wrong
     length is refused by name."""
-    from fem_lb.mesh import from_meshio
+    from fem_lb.geometry import from_meshio
     from fem_lb.meshes import bars
     from fem_lb.simulation import object_mesh
 

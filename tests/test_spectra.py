@@ -9,25 +9,14 @@ import pytest
 import scipy.linalg
 from mpi4py import MPI
 
-from fem_lb.mesh import from_arrays, from_meshio
+from fem_lb.geometry import from_arrays, from_meshio
 from fem_lb.meshes import hard, primitives
+from fem_lb.meshes.exact import rectangle_eigenvalues, sphere_eigenvalues
 from fem_lb.spectra import LaplaceBeltrami, eigenpairs
 
 from _lb_reference import cotan_laplacian
 
 COMM = MPI.COMM_WORLD
-
-
-def sphere_eigenvalues(lmax: int, multiplicity=lambda deg: 2 * deg + 1) -> np.ndarray:
-    """l(l+1) for l = 1..lmax, each repeated ``multiplicity(l)`` times."""
-    degrees = [deg for deg in range(1, lmax + 1) for _ in range(multiplicity(deg))]
-    return np.array([deg * (deg + 1) for deg in degrees], dtype=float)
-
-
-def rectangle_eigenvalues(a: float, b: float, count: int) -> np.ndarray:
-    p, q = np.meshgrid(np.arange(12), np.arange(12), indexing="ij")
-    lam = np.sort((np.pi**2 * (p**2 / a**2 + q**2 / b**2)).ravel())
-    return lam[1 : count + 1]
 
 
 def fitted_rate(h: list[float], err: list[float]) -> float:

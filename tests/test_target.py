@@ -16,13 +16,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fem_lb.target import (
-    DiscreteShells,
-    TargetSolver,
-    project,
-    reconstruct,
-    wrap_angle,
-)
+from fem_lb.interpolation import DiscreteShells, TargetSolver, wrap_angle
+from fem_lb.shape_space import project, reconstruct
 
 from _lb_reference import lb_eigenpairs
 

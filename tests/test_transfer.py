@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from fem_lb.mesh import from_meshio
+from fem_lb.control import KernelTransfer
+from fem_lb.geometry import from_meshio
 from fem_lb.meshes.bars import cuboid_bar
-from fem_lb.transfer import KernelTransfer
 
 
 @pytest.fixture(scope="module")

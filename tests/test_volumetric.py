@@ -18,11 +18,10 @@ import pytest
 import scipy.sparse as sp
 from mpi4py import MPI
 
-from fem_lb.mesh import MeshError
+from fem_lb.geometry import MeshError, VolumeMesh, tet_mass, validate_tetrahedra
 from fem_lb.registration import cluster_groups, register
-from fem_lb.shape_space import VolumeBasis, VolumeMesh, as_spectrum, tet_mass
-from fem_lb.spectra import clusters_of
-from fem_lb.volumetric import VolumeLaplacian, validate_tetrahedra, volume_eigenpairs
+from fem_lb.shape_space import VolumeBasis
+from fem_lb.spectra import VolumeLaplacian, as_spectrum, clusters_of, volume_eigenpairs
 
 COMM = MPI.COMM_WORLD
 DIMS = (1.0, 0.8, 0.6)
@@ -290,7 +289,7 @@ def test_registration_recovers_cluster_mixing_on_a_box(method, tmp_path):
 
 
 def test_registration_refuses_a_surface_against_a_tet_mesh():
-    from fem_lb.mesh import from_meshio
+    from fem_lb.geometry import from_meshio
     from fem_lb.meshes import bars
     from fem_lb.spectra import eigenpairs
 

@@ -26,7 +26,7 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
-from fem_lb.weights import ExampleWeights, WeightsInfo, simplex_weights
+from fem_lb.interpolation import ExampleWeights, WeightsInfo, simplex_weights
 
 KS = (1, 2, 3, 5, 12, 50)
 DIMS = (3, 42, 90)

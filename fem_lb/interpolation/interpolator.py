@@ -1,70 +1,4 @@
-r"""Per-time-step example interpolation (paper Sections 5.3 and 6).
-
-:class:`ExampleInterpolator` is the one object the simulation calls once per time step:
-
-.. code-block:: python
-
-    interp = ExampleInterpolator(basis, examples)        # precomputation
-    res = interp.step(x_current)                         # every time step
-    res.displacement                                     # (n, 3), drives the control energy
-
-One :meth:`ExampleInterpolator.step` does, for the current surface positions :math:`x`:
-
-1. :math:`c = ` :meth:`ShapeBasis.coefficients` :math:`(x)` (Section 5.2, ``(m, 3)``).
-2. Rotation invariance (``rotation_invariant=True``, the default): the rotation
-   :math:`R \in SO(3)` and the weights :math:`w` of
-   :math:`\min_{R,\,w \in \Delta} \|\sum_i w_i e_i - cR\|_F` (the joint problem that
-   :func:`fem_lb.shape_space.rigid_weights` solves by alternation; here by a safeguarded
-   Newton iteration on :math:`R`, below). ``rotation_invariant=False``: :math:`R = I`.
-3. The weights :math:`w` are those of the QP (7) for the aligned :math:`cR`, warm-started
-   from the previous step's active set: when that face of the simplex is still optimal
-   (the affine-hull weights are positive and the other examples' multipliers non-negative,
-   the KKT conditions of the convex QP) they are computed in closed form, else
-   :class:`fem_lb.weights.ExampleWeights` is called (warm-started from the previous weights).
-4. The target :math:`t^\star = \arg\min_t \sum_i w_i E(x(t), x(e_i))` (Eq. 6,
-   :class:`fem_lb.target.TargetSolver`) in the aligned frame, warm-started (below); with
-   ``linear=True`` the linear blend :math:`\sum_i w_i e_i` instead (for comparison, Fig. 4).
-5. Back to the current frame, :math:`t = t^\star R^T`, and the displacement on the object's
-   surface :math:`u = \sum_i d^i f_i/\lambda_i` with :math:`d = t - c` (Section 5.3,
-   :meth:`ShapeBasis.displacement`).
-
-Rotation. With rows as points, a rigid rotation :math:`x \mapsto xQ^T` acts on the
-coefficients as :math:`c \mapsto cQ^T` (:mod:`fem_lb.shape_space`). Every quantity of the
-alignment is computed from :math:`y = cR` only, and the cold start (the best single-example
-Kabsch fit) is equivariant, so a rotated configuration gives :math:`R' = QR`, the same
-:math:`y`, the same weights and the same aligned target, hence :math:`t' = tQ^T` and
-:math:`u' = uQ^T` (to round-off). The alignment minimises
-:math:`f(R) = \min_{w \in \Delta}\|\sum_i w_i e_i - cR\|_F^2`. On a face of the simplex
-(free examples :math:`F`) :math:`\sum_i w_i e_i` is the projection of :math:`y` onto the
-affine hull of :math:`\{e_i\}_{i \in F}`, so with :math:`R \leftarrow R\exp([\omega]_\times)`,
-:math:`B_j = y[e_j]_\times`, :math:`P` the projector onto the complement of
-:math:`\mathrm{span}\{e_i - e_{i_0}\}_{i \in F}` and :math:`r = P(y - e_{i_0})`: gradient
-:math:`g_j = \langle B_j, r\rangle`, Hessian :math:`H_{jl} = \langle PB_j, PB_l\rangle +
-\langle r, y\,\mathrm{sym}([e_j]_\times[e_l]_\times)\rangle` (3x3 closed forms), step
-:math:`\omega = -H^{-1}g` (quadratic convergence, 2--3 iterations against the
-alternation's tens, no QP inside). A step that does not decrease :math:`f` is replaced by
-the alternation's step (Kabsch to the current projection, which never increases it). Then
-the weights at the new rotation (item 3); if their support is another face, Newton runs
-again on it. Warm start: the previous rotation, extrapolated with the last step's rotation
-(constant angular velocity; equivariant too, if the whole trajectory is rotated).
-
-Warm start of the target. With the previous targets' offsets from their linear blends,
-:math:`o_k = t_k - L_k` (stored in the world frame), the predictor is
-:math:`p = (2o_k - o_{k-1})R + L` (the offset extrapolated linearly in time and carried to
-the new blend :math:`L = \sum_i w_i e_i`; :math:`o_k R + L` after one step). It is
-"close" -- the initial guess -- when the weights changed by at most ``warm_radius``
-(1-norm) since the previous step; otherwise both :math:`p` and the current configuration
-:math:`cR` (the paper's initial guess) are offered to
-:meth:`fem_lb.target.TargetSolver.solve`, which starts from the one of lower energy.
-With ``quasi_newton=True`` (default) the solver's quasi-Newton mode is used and its state
--- the secant estimate :math:`S` and :math:`H_0 = J^TJ`, re-evaluated every
-``gauss_newton_every`` steps -- is carried from step to step. After :meth:`use_set` (or
-:meth:`reset`) the first step is cold.
-
-Example sets (switched by triggers, Section 8): every set has its own precomputed
-:class:`~fem_lb.weights.ExampleWeights` and :class:`~fem_lb.target.TargetSolver`, so
-:meth:`ExampleInterpolator.use_set` only changes which one is used.
-"""
+"""Per-step example interpolation: weights, alignment and target."""
 
 from __future__ import annotations
 
@@ -76,9 +10,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from fem_lb.shape_space import Example, ShapeBasis, check_positions, example_matrix, kabsch
-from fem_lb.target import TargetSolver
-from fem_lb.weights import ExampleWeights
+from fem_lb.geometry import check_positions
+from fem_lb.interpolation.align import kabsch
+from fem_lb.interpolation.target import TargetSolver
+from fem_lb.interpolation.weights import ExampleWeights
+from fem_lb.shape_space import Example, ShapeBasis, example_matrix
 
 __all__ = [
     "DEFAULT_SET",
@@ -88,9 +24,9 @@ __all__ = [
     "RegionalResult",
 ]
 
+
 #: name of the example set given as a plain array or list
 DEFAULT_SET = "default"
-
 # Skew generators [e_j]_x, j = 0, 1, 2: [w]_x = sum_j w_j _GEN[j].
 _GEN = np.array(
     [

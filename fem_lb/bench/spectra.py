@@ -1,53 +1,33 @@
-"""Benchmark kernels shared by ``bench/*.py`` and ``fem-lb bench``.
-
-Every row carries its error next to its time; times are medians of ``repeat`` runs in
-one process, so ratios between rows of one run are meaningful on a noisy machine.
-"""
+"""LB spectra benchmark kernel: fem-lb against its peers on spheres."""
 
 from __future__ import annotations
 
-import os
-import platform
 import statistics
 import time
 from collections.abc import Callable
 
 import numpy as np
 
+from fem_lb.meshes.exact import sphere_eigenvalues
+
+__all__ = [
+    "COARSE_METHODS",
+    "COARSE_SIZES",
+    "FEM_LB_METHODS",
+    "MAX_SIZE",
+    "N_EIGS",
+    "spectra_rows",
+    "sphere_exact",
+]
+
+
 #: number of nonzero eigenvalues compared in the spectra benchmark
 N_EIGS = 30
 
 
-def machine() -> dict:
-    """What the numbers were measured on."""
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    import dolfinx
-    from petsc4py import PETSc
-    from slepc4py import SLEPc
-
-    return {
-        "cpu": cpu,
-        "cores": os.cpu_count(),
-        "python": platform.python_version(),
-        "dolfinx": dolfinx.__version__,
-        "petsc": ".".join(map(str, PETSc.Sys.getVersion())),
-        "slepc": ".".join(map(str, SLEPc.Sys.getVersion())),
-        "date": time.strftime("%Y-%m-%d"),
-    }
-
-
 def sphere_exact(n: int = N_EIGS) -> np.ndarray:
     """The first ``n`` nonzero eigenvalues l(l+1) of the unit sphere (multiplicity 2l+1)."""
-    vals = [deg * (deg + 1) for deg in range(1, 20) for _ in range(2 * deg + 1)]
-    return np.array(vals[:n], dtype=float)
+    return sphere_eigenvalues(19)[:n]
 
 
 def _median_time(fn: Callable[[], np.ndarray], repeat: int) -> tuple[float, np.ndarray]:
@@ -83,7 +63,6 @@ FEM_LB_METHODS = {
         False,
     ),
 }
-
 #: largest sphere (approximate vertex count) each method runs on
 MAX_SIZE = {
     "fem-lb P3 flat": 10700,
@@ -111,7 +90,7 @@ def spectra_rows(
     """
     from mpi4py import MPI
 
-    from fem_lb.mesh import from_meshio
+    from fem_lb.geometry import from_meshio
     from fem_lb.meshes.primitives import BENCH_SPHERE_SIZES, sphere
     from fem_lb.spectra import LaplaceBeltrami
 
@@ -201,23 +180,3 @@ def _peer_rows(surface, repeat: int, methods: list[str] | None) -> list[dict]:
         solve_seconds, _ = _median_time(lambda: solve(L, M), repeat)
         rows.append(_row("robust_laplacian+eigsh", len(pts), 1, 1, seconds, solve_seconds, lam))
     return rows
-
-
-def write_section(path: str, name: str, body: str) -> None:
-    """Replace (or append) the section ``name`` of a Markdown file, atomically.
-
-    Sections are delimited by ``<!-- name:begin -->`` / ``<!-- name:end -->`` so that each
-    benchmark script rewrites only its own part of ``BENCHMARKS.md``.
-    """
-    begin, end = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
-    text = open(path).read() if os.path.exists(path) else "# Benchmarks\n\n"
-    block = f"{begin}\n{body.rstrip()}\n{end}"
-    if begin in text and end in text:
-        head, rest = text.split(begin, 1)
-        text = head + block + rest.split(end, 1)[1]
-    else:
-        text = text.rstrip() + "\n\n" + block + "\n"
-    tmp = path + ".part"
-    with open(tmp, "w") as f:
-        f.write(text)
-    os.replace(tmp, path)

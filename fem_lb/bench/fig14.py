@@ -1,38 +1,4 @@
-r"""Paper Fig. 14: a clamped bar guided by a twisted-and-bent example, m eigenfunctions.
-
-The experiment (used by ``bench/fig14.py`` and ``tests/test_fig14.py``): the 4 x 1 x 1
-cuboid bar, clamped at x = 0, no gravity, one example -- the same bar twisted by 90 degrees
-and then bent by 90 degrees about y (``deform = {type = "twist_bend"}``, relative to the
-clamped end, which it leaves in place) -- run to its steady state with the library's
-pipeline (:class:`fem_lb.simulation.Simulation` built from a scene; every iteration is
-:meth:`Simulation.step`'s items 1-4: :meth:`ExampleInterpolator.step` on the current surface,
-control target :math:`u + T\sum_i d^i f_i/\lambda_i`, then the body). Only the first
-:math:`m` shape-space coordinates are prescribed; the other modes are left to elasticity.
-
-Steady state. A steady state :math:`u^*` of the dynamics (:math:`v = 0`) is a fixed point
-of the quasi-static map :math:`G(u)` = :meth:`SoftBody.solve_static` with the target of
-:math:`u` (both say :math:`\nabla W_i(u^*) = \alpha K_c\,T F(t - c(u^*))`). :func:`settle`
-first takes ``dynamic_steps`` backward-Euler steps of ``h_dynamic`` from rest (the dynamics
-choose the branch: a static solve straight to the full target from rest can land on a
-spurious equilibrium, e.g. at alpha = 1, m = 6 the bar bent sideways with 63 % error), then
-iterates :math:`G` with Anderson acceleration (depth ``depth``; plain iteration contracts
-the modes the control does not see only by :math:`\approx\alpha/(1+\alpha)` per
-iteration) until :math:`\max|G(u) - u| \le` ``tol`` times the example's maximal
-displacement. A static solve that fails at an extrapolated point is replaced by 5 dynamic
-steps from the last accepted state (the history is dropped). Convergence is verified by
-that residual (the returned :class:`Settled` says whether it was reached) and, in the
-benchmark, by a long damped dynamic run of the same scene that must reach the same state.
-
-Errors (surface of the body, the tet boundary, against the analytic example pose on the
-same vertices): translation removed (the LB-mass mean of the difference subtracted; the
-bar is clamped, so no rotation is removed); ``max``: max vertex error / max example
-displacement :math:`\max_v|x_{ex} - X|` (clamped frame), ``max_t``: the same over the
-maximal displacement with its translation removed as well, ``mnorm``: LB-mass norm of the
-error / of the example displacement (translation removed). ``trunc_*``: the same for the
-truncated reconstruction :math:`X + \sum_{i\le m} (e - c_{rest})^i f_i/\lambda_i`
-(Eq. 9) of the example's coefficients as the pipeline has them (registered, for an example
-on another mesh).
-"""
+"""Fig. 14 kernel: steady-state error of the simulated bar against the eigenfunction count."""
 
 from __future__ import annotations
 
@@ -42,6 +8,20 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+__all__ = [
+    "LENGTH",
+    "M_VALUES",
+    "Settled",
+    "errors",
+    "example_pose",
+    "fig14_scene",
+    "pipeline_step",
+    "run_case",
+    "settle",
+    "truncation",
+]
+
 
 #: the paper's m values of Fig. 14 (2, 14, 30) and those in between
 M_VALUES = (2, 6, 10, 14, 20, 30)

@@ -1,111 +1,32 @@
-r"""Laplace–Beltrami eigenpairs of triangle surfaces with SLEPc (paper Sections 3.2, 5.1).
-
-Solves :math:`K\phi = \lambda M\phi` (forms in :mod:`fem_lb.forms.laplace_beltrami`) for the
-``k`` smallest nonzero eigenvalues with Krylov–Schur and shift-and-invert (MUMPS
-Cholesky of :math:`K - \sigma M`, :math:`\sigma < 0` so the shifted matrix is SPD).
-
-Guarantees of :func:`eigenpairs`:
-
-* one zero mode per connected component is computed and excluded;
-* eigenvalues ascending, eigenfunctions M-orthonormal (s-normalised, Eq. 4);
-* no eigenvalue below the last returned cluster is missed: the count is verified with
-  Sylvester's law of inertia (an :math:`LDL^T` factorisation of :math:`K - \theta M`
-  counts the eigenvalues below :math:`\theta`), and the solve is repeated with a larger
-  subspace if SLEPc skipped members of a repeated cluster;
-* values are returned at the input mesh's corner vertices, in input order, on every rank.
-
-All SLEPc/PETSc objects use the options prefix ``fem_lb_eps_`` (inertia check:
-``fem_lb_inertia_``); library defaults < caller ``options`` < command line.
-"""
+"""Laplace-Beltrami eigenpairs of a surface with SLEPc, verified by inertia."""
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
 
 import numpy as np
 
-from fem_lb.mesh import MeshError, SurfaceMesh, connected_components, to_dolfinx
+from fem_lb.geometry import MeshError, SurfaceMesh, connected_components, to_dolfinx
 from fem_lb.parallel import allreduce, info, petsc_options
+from fem_lb.spectra.spectrum import CLUSTER_RTOL, Spectrum, SpectrumError, clusters_of
+
+__all__ = [
+    "EPS_PREFIX",
+    "INERTIA_PREFIX",
+    "LaplaceBeltrami",
+    "RETRY_KEYS",
+    "eigenpairs",
+]
+
 
 EPS_PREFIX = "fem_lb_eps_"
 INERTIA_PREFIX = "fem_lb_inertia_"
-#: relative gap below which neighbouring eigenvalues are one cluster
-CLUSTER_RTOL = 1e-8
 #: caller options that a retry overrides (the subspace is what it enlarges)
 RETRY_KEYS = ("eps_nev", "eps_ncv", "eps_mpd")
 
 
-class SpectrumError(RuntimeError):
-    """The eigensolver failed or its result could not be verified."""
-
-
 class _MaxIterations(SpectrumError):
     """SLEPc stopped at its iteration limit (retried with a larger subspace)."""
-
-
-@dataclass
-class Spectrum:
-    """Result of :func:`eigenpairs`.
-
-    Attributes:
-        eigenvalues: ``(k,)`` smallest nonzero eigenvalues, ascending.
-        eigenvectors: ``(n_vertices, k)`` eigenfunctions at the corner vertices.
-        components: Number of connected components (zero modes excluded).
-        n_vertices: Number of corner vertices.
-        n_dofs: Global number of degrees of freedom.
-        degree: Lagrange degree.
-        geometry_order: Geometry order of the mesh.
-        lumped: Whether the lumped (diagonal) mass was used.
-        seconds: Wall time of assembly + solve (+ verification).
-        clusters: Index groups of (numerically) equal eigenvalues.
-        iterations: Krylov–Schur restarts, summed over attempts.
-        attempts: Number of SLEPc solves (1 unless a cluster was found incomplete).
-        verified: Whether the inertia count confirmed that nothing was skipped.
-        residuals: ``(k,)`` relative residual norms reported by SLEPc.
-    """
-
-    eigenvalues: np.ndarray
-    eigenvectors: np.ndarray
-    components: int
-    n_vertices: int
-    n_dofs: int
-    degree: int
-    geometry_order: int
-    lumped: bool
-    seconds: float
-    clusters: list[list[int]] = field(default_factory=list)
-    iterations: int = 0
-    attempts: int = 1
-    verified: bool = False
-    residuals: np.ndarray | None = None
-
-    def to_json(self) -> dict:
-        """A JSON-serialisable summary (no eigenvectors)."""
-        return {
-            "eigenvalues": [float(x) for x in self.eigenvalues],
-            "components": int(self.components),
-            "n_vertices": int(self.n_vertices),
-            "n_dofs": int(self.n_dofs),
-            "degree": int(self.degree),
-            "geometry_order": int(self.geometry_order),
-            "lumped": bool(self.lumped),
-            "seconds": float(self.seconds),
-            "clusters": [list(map(int, c)) for c in self.clusters],
-            "attempts": int(self.attempts),
-            "verified": bool(self.verified),
-        }
-
-
-def clusters_of(values: np.ndarray, rtol: float = CLUSTER_RTOL) -> list[list[int]]:
-    """Group ascending values whose relative gap is below ``rtol``."""
-    groups: list[list[int]] = []
-    for i, v in enumerate(values):
-        if groups and abs(v - values[groups[-1][-1]]) <= rtol * max(abs(v), 1e-300):
-            groups[-1].append(i)
-        else:
-            groups.append([i])
-    return groups
 
 
 class LaplaceBeltrami:

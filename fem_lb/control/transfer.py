@@ -1,23 +1,13 @@
-r"""Surface -> volume displacement distribution (paper Section 5.3).
-
-The reconstructed target displacement lives on the surface. Each volume vertex receives
-the average of the displacements of the surface vertices within a compact linear kernel,
-
-.. math::
-
-    u(x_v) = \frac{\sum_s w_{vs}\, d_s}{\sum_s w_{vs}}, \qquad
-    w_{vs} = \max\left(0,\, 1 - \frac{|x_v - x_s|}{r}\right),
-
-and surface vertices keep their own displacement exactly. The kernel radius defaults to
-the smallest radius that reaches every interior vertex (times a safety factor), so no
-vertex is left without a target. The weights are assembled once into a sparse matrix:
-one step costs one sparse product.
-"""
+"""Kernel transfer of a surface displacement into the volume."""
 
 from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
+
+__all__ = [
+    "KernelTransfer",
+]
 
 
 class KernelTransfer:

@@ -1,44 +1,4 @@
-r"""Benchmark of one simulation step (paper Section 8.1, Table 1): interpolation + body step.
-
-Used by ``bench/step.py`` (which writes the ``step`` section of ``BENCHMARKS.md`` and the
-plots) and by ``fem-lb bench step --json PATH``. Every time is a median over the timed steps
-of one run, next to an error; ratios between rows of one run are meaningful on a noisy
-machine, absolute numbers move with its load. Scenes are TOML text (:data:`SCENES`), so the
-benchmark runs from an installed package.
-
-Scenes (bars along x from 0 to 4, clamped at x = 0, gravity, one example at another
-resolution, backward Euler with h = 0.005 s, stable neo-Hookean, E = 1e7 Pa):
-
-* ``bar``, paper Table 1 "Bar (cuboid ex.)": cuboid 4 x 1 x 1, tet size 0.31 (945 DOFs; the
-  paper's 981), eigen-surface a separate mesh of 683 vertices (the paper's 682), 14
-  eigenfunctions, example twisted by 90 degrees (Fig. 6 middle);
-* ``bar4k``: the same with tet size 0.16 (3888 DOFs);
-* ``cylinder8k``: capped cylinder (radius 0.5), 8136 DOFs, eigen-surface of 3000 vertices, 5
-  eigenfunctions, example bent by 60 degrees (the size of the paper's Armadillo, 7814 DOFs,
-  3170 vertices, 5 eigenfunctions);
-* ``bar50k``: cuboid with tet size 0.06 (51 438 DOFs), 683-vertex eigen-surface, 14
-  eigenfunctions, twisted example (strong scaling, 1 vs 2 processes).
-
-Rows: ``fem-lb`` is :class:`fem_lb.simulation.Simulation` as ``fem-lb run`` uses it
-(``SoftBody(assembly="fast")``: constant parts assembled once, modified Newton; its defaults:
-increment test ``velocity_tol = 1e-5`` body lengths per second, SNES rtol 1e-8, Jacobian
-refresh ratio 0.5, extrapolated predictor); ``fem-lb, loose`` the same with :data:`TUNED`
-(``velocity_tol = 1e-4``; its solver error is reported); ``naive`` is the same scene with
-DOLFINx's own assembly of the whole residual and Jacobian every Newton iteration
-(``assembly="ufl"``, full Newton, rtol 1e-8 only, constant-velocity predictor), the baseline
-to beat. The MPI rows run in fresh ``mpiexec -n 1`` / ``-n 2`` processes
-(:func:`run_ranks`); the 51k-DOF strong-scaling rows with a linear material (one
-factorisation in the set-up, one solve per step) and with the stable neo-Hookean body
-(factorisations dominate).
-
-Errors (all relative to the body size, 4 m, as max-vertex distances):
-
-* ``error_ref``: the trajectory against a reference run with h/8 and tight SNES tolerances
-  (``snes_rtol = 1e-11``, no increment test), the maximum over the common times (every 0.02 s);
-* ``error_naive``: ``fem-lb`` against the naive run of the same scene (the same equations:
-  only the solver tolerance separates them);
-* ``error_mpi``: 2 processes against 1 (run through ``mpiexec -n 2``).
-"""
+"""Step benchmark kernel: per-step time and solver error of the body."""
 
 from __future__ import annotations
 
@@ -56,6 +16,25 @@ from typing import Any
 
 import numpy as np
 
+__all__ = [
+    "BASELINE",
+    "COMPARE_EVERY",
+    "NAIVE",
+    "PAPER",
+    "SCENES",
+    "SIZE",
+    "TARGETS",
+    "TIGHT",
+    "TIGHT_BODY",
+    "TUNED",
+    "run_ranks",
+    "scene",
+    "simulate",
+    "speed_vs_error",
+    "step_rows",
+]
+
+
 #: the paper's numbers (Intel Core i5 2.8 GHz, one core)
 PAPER = {
     "bar": {"dofs": 981, "surface_vertices": 682, "eigen": 14, "t_interp_ms": 51.2,
@@ -71,7 +50,6 @@ BASELINE = {924: 10.0, 3990: 59.0}
 SIZE = 4.0
 #: times at which trajectories are compared (multiples of this)
 COMPARE_EVERY = 0.02
-
 _COMMON = """
 [material]
 model = "stable_neo_hookean"
@@ -350,7 +328,7 @@ def run_ranks(
     """Run a scene in a fresh ``mpiexec -n ranks`` process; its row and final positions."""
     with tempfile.TemporaryDirectory() as tmp:
         npz = os.path.join(tmp, "x.npz")
-        cmd = [_mpiexec(), "-n", str(ranks), sys.executable, "-m", "fem_lb.bench_step", "--worker",
+        cmd = [_mpiexec(), "-n", str(ranks), sys.executable, "-m", "fem_lb.bench.step", "--worker",
                name, "--steps", str(steps), "--warmup", str(warmup), "--npz", npz,
                "--options", json.dumps(options or {}),
                "--body-options", json.dumps(body_options or {})]  # fmt: skip
@@ -517,7 +495,7 @@ if __name__ == "__main__":
 
     import fem_lb  # noqa: F401
 
-    p = argparse.ArgumentParser(description="fem_lb.bench_step worker")
+    p = argparse.ArgumentParser(description="fem_lb.bench.step worker")
     p.add_argument("--worker", required=True, choices=sorted(SCENES))
     p.add_argument("--steps", type=int, default=20)
     p.add_argument("--warmup", type=int, default=2)

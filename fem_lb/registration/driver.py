@@ -1,110 +1,4 @@
-r"""Registration of an example's eigenfunctions to the object's (paper Section 5.1).
-
-The example's eigenfunctions :math:`\Phi_{ex}` (``n_ex x p``) are replaced by
-:math:`\Phi_{ex} A` with :math:`A \in \mathbb{R}^{p\times m}`, :math:`A^TA = I` (the
-orthogonal group for :math:`p = m`, the Stiefel manifold when the example has more
-eigenpairs than the :math:`m` registered ones, which lets an object mode match an example
-mode further up the spectrum), so that column :math:`i` corresponds to the object's
-:math:`f_i`. Correspondences are region pairs on both meshes: vertex-index arrays (or
-boolean masks), or indicator functions given directly (:class:`Indicator`: real
-non-negative per-vertex values, e.g. smooth weights).
-
-Data. Each region gives an indicator :math:`\chi_r` (1 at its vertices, 0 elsewhere, or an
-:class:`Indicator`'s values; P1-interpolated), normalised to :math:`\|\chi_r\|_s = 1` so
-that every region counts the same whatever its size (or an indicator's overall scale) and
-the data do not depend on the shapes' scales. They form the
-columns of :math:`F` (object, ``n_obj x q``) and :math:`G` (example, ``n_ex x q``); the
-projected correspondences are :math:`a = F^T M \Phi_{obj}` (``q x m``) and
-:math:`b = G^T M \Phi_{ex}` (``q x p``). A good registration has :math:`bA \approx a`.
-
-Three methods, each initialising the next:
-
-(a) ``"signs"``: :math:`A = \mathrm{diag}(\mathrm{sign}\langle a_i, b_i\rangle)`.
-
-(b) ``"procrustes"``: eigenspace-aware orthogonal Procrustes with reordering.
-
-    1. Clusters: the example's eigenvalues are grouped into clusters of equal or
-       near-equal values (consecutive relative gaps :math:`\le` ``cluster_rtol``); any
-       rotation inside a cluster is an equally good eigenbasis.
-    2. Reordering: object mode :math:`i` is assigned to a slot of an example cluster
-       :math:`C` (a cluster has :math:`|C|` slots) by a linear assignment
-       (:func:`scipy.optimize.linear_sum_assignment`) maximising the total correlation
-       :math:`\rho(i, C) = \|P_C a_i\| / \|a_i\|` (:math:`P_C` projects onto
-       :math:`\mathrm{span}\{b_j : j \in C\}`; rotation invariant inside the cluster, the
-       absolute cosine for a single mode). Only nearby pairs are allowed: slot
-       :math:`j` for mode :math:`i` needs :math:`|i - j| \le` ``reorder_window`` and
-       :math:`|\log(\lambda^{obj}_i / (s\lambda^{ex}_j))| \le \log` ``reorder_ratio``
-       with the scale :math:`s = \mathrm{median}_i(\lambda^{obj}_i/\lambda^{ex}_i)`
-       (geometric), and :math:`j = i` always.
-    3. Procrustes per cluster: with :math:`I_C` the modes assigned to :math:`C`,
-       :math:`A_{C, I_C} = UV^T` from :math:`b_C^T a_{I_C} = USV^T` (signs included).
-
-(c) ``"coupled"`` (default): the coupled quasi-harmonic bases of Kovnatsky et al. 2013
-    with the object's basis fixed (only the example's is rotated),
-
-    .. math:: \min_{A^TA = I}\ E(A) = \mathrm{off}(A^T\bar\Lambda A)
-              + \mu\,\frac{\|a - bA\|_F^2}{\|a\|_F^2}.
-
-    :math:`\bar\Lambda` is the example's eigenvalues divided by :math:`\lambda^{ex}_m`
-    (dimensionless, so :math:`E` is scale invariant) and, with ``average_clusters=True``,
-    averaged over each near-degenerate cluster of (b) (rotations inside a cluster then
-    cost nothing, as inside an exactly degenerate eigenspace). The off-diagonal term is
-    taken over the orthogonal completion of :math:`A`,
-
-    .. math:: \mathrm{off}(A^T\bar\Lambda A) := \|\bar\Lambda A\|_F^2
-              - \|\mathrm{diag}(A^T\bar\Lambda A)\|^2
-              = \sum_i \|\bar\Lambda a_i - (a_i^T\bar\Lambda a_i)\,a_i\|^2,
-
-    the squared eigen-residuals of the registered functions. For :math:`p = m` this is
-    Kovnatsky's :math:`\sum_{i\ne j} (A^T\bar\Lambda A)_{ij}^2`; for :math:`p > m` it also
-    penalises leaking into example modes that no column uses. With the plain
-    :math:`m\times m` off-diagonal sum such leaking is free and the data term pulls
-    registered functions towards higher-frequency mixtures: on the cylinder -> cuboid test
-    (:math:`\mu = 1`) its worst transferred correlation is 0.94 (h = 0.18) / 0.88
-    (h = 0.25) against 0.96 / 0.92 with the completed term, and it degrades further as
-    :math:`\mu` grows. The data term is relative (divided by :math:`\|a\|_F^2`), so
-    :math:`\mu` does not depend on the number or size of the regions; default :math:`\mu = 1`.
-
-    Solved on the manifold, never with a penalty: ``solver="lm"`` (default), Riemannian
-    Levenberg–Marquardt (a trust-region Gauss–Newton method: :math:`E` is a sum of squares
-    of the eigen- and data residuals), steps :math:`(J^TJ + \nu I)\delta = -J^Tr` in an
-    orthonormal basis of the tangent space (:math:`\xi = A\Omega + A_\perp K`,
-    :math:`\Omega` skew), QR retraction :math:`\mathrm{qf}(A + \xi)` (sign of :math:`R`'s
-    diagonal fixed, so it stays on :math:`A`'s connected component), gain-ratio update of
-    :math:`\nu` (Nielsen); or ``solver="gd"``, Riemannian gradient descent, gradient
-    :math:`\nabla E - A\,\mathrm{sym}(A^T\nabla E)`, same retraction, Armijo backtracking
-    (:math:`\sigma = 10^{-4}`, halving) from a Barzilai–Borwein trial step. Both stop when
-    the Riemannian gradient norm is :math:`\le` ``gtol`` (:math:`10^{-12}`), or the
-    objective stalls at round-off, or after ``max_iter`` iterations (200 LM / 20000 GD);
-    they reach the same minimum (:math:`E` equal to :math:`10^{-9}` relative in the tests).
-
-Registered eigenvalues are the Rayleigh quotients :math:`\mathrm{diag}(A^T\Lambda_{ex}A)`
-(exact eigenvalues for (a), (b) in exact clusters); they keep the scale of the example.
-
-Correlation reported. :attr:`Registration.correlation` is, per object mode, the cosine
-between :math:`a_i` and :math:`(bA)_i` (the projected correspondence coefficients; 1 is
-perfect), before (identity) and after. If a vertex correspondence is known, pass
-``vertex_map`` (the example vertex of each object vertex) to also get
-:attr:`Registration.transfer_correlation`: the :math:`M`-weighted correlation
-:math:`\langle f_i, g_i\rangle_s / (\|f_i\|_s\|g_i\|_s)` of each object eigenfunction with
-the registered example function transferred by that map (:func:`transfer_correlation`).
-
-Volume meshes. The same registration applies to volumetric eigenfunctions (Sec. 5.3, last
-paragraph; :func:`fem_lb.volumetric.volume_eigenpairs`): pass tetrahedral meshes that have
-``vertices`` and ``tets`` (:class:`fem_lb.shape_space.VolumeMesh`) instead of surfaces. Their
-vertex mass is the P1 mass over the volume (:func:`fem_lb.shape_space.tet_mass`, consistent
-or lumped as the spectra, as :class:`~fem_lb.shape_space.VolumeBasis` computes it), regions
-are sets of volume vertices (interior ones included) and the cache key holds the tetrahedra
-where a surface's holds its triangles (surface keys are unchanged).
-
-Cache. Results are stored as ``.npz`` under ``cache_dir`` (default ``.fem_lb_cache/`` in
-the working directory), named by the sha256 of both meshes' vertices and triangles, both
-spectra (eigenvalues and eigenvectors: a new solve that rotates a cluster differently must
-not reuse an old registration), the correspondences and every parameter. Written
-atomically (temporary file + ``os.replace``). Under MPI only rank 0 reads, computes and
-writes; the result is broadcast, and a barrier ends the call (so other ranks' cache
-directories are not used).
-"""
+"""Registration of an example's eigenfunctions to the object's."""
 
 from __future__ import annotations
 
@@ -121,23 +15,24 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from fem_lb.mesh import MeshError, SurfaceMesh
-from fem_lb.parallel import log
-from fem_lb.shape_space import (
+from fem_lb.geometry import (
+    MeshError,
+    SurfaceMesh,
     check_positions,
     region_vertices,
-    replace_eigenpairs,
     tet_mass,
     vertex_mass,
 )
-from fem_lb.spectra import Spectrum
+from fem_lb.parallel import log
+from fem_lb.spectra import Spectrum, replace_eigenpairs
 
 __all__ = [
     "DEFAULT_CACHE_DIR",
     "Indicator",
     "METHODS",
-    "SOLVERS",
     "Registration",
+    "SOLVERS",
+    "check_indicator_values",
     "cluster_groups",
     "correspondence_coefficients",
     "indicator_functions",
@@ -147,6 +42,7 @@ __all__ = [
     "restrict_correspondences",
     "transfer_correlation",
 ]
+
 
 DEFAULT_CACHE_DIR = ".fem_lb_cache"
 METHODS = ("signs", "procrustes", "coupled")

@@ -1,53 +1,4 @@
-"""Example weights (paper Section 6, Eq. 7): an exact active-set QP on the simplex.
-
-Given ``k`` examples :math:`e_i` (coefficient matrices in the Laplace-Beltrami shape
-space, each ``(m, 3)``) and the current configuration :math:`c`, the guiding weights are
-
-.. math::
-
-    w^\\star = \\arg\\min_{w} \\tfrac12 \\Big\\|\\sum_{i=1}^k w_i e_i - c\\Big\\|_F^2
-    \\quad\\text{s.t.}\\quad w_i \\ge 0,\\; \\sum_i w_i = 1
-
-(the bound :math:`w_i \\le 1` of Eq. 7 is implied). Flattening the examples into the
-columns of :math:`E \\in \\mathbb{R}^{d\\times k}` (:math:`d = 3m`) this is the convex QP
-:math:`\\min \\tfrac12 w^T G w - b^T w` with Gram matrix :math:`G = E^T E` and
-:math:`b = E^T c`.
-
-The solver is a primal active-set method that works only with ``G`` and ``b``; ``G``
-depends on the examples alone and is computed once by :class:`ExampleWeights`, so each
-iteration costs :math:`O(k^3)` independently of ``m``. It is exact (finite; the answer
-satisfies the KKT conditions to round-off), handles singular ``G`` (duplicate, collinear
-or affinely dependent examples, ``k > d + 1``) through rank-revealing eigen-solves of the
-reduced Hessian, and can be warm-started from the previous time step's active set.
-
-Conditioning and scale invariance: since :math:`\\sum_i w_i = 1`,
-:math:`Ew - c = \\tilde E w - \\tilde c` with :math:`\\tilde E = (E - \\bar e 1^T)/s` and
-:math:`\\tilde c = (c - \\bar e)/s` (up to the factor :math:`s`), where :math:`\\bar e` is
-the mean example and :math:`s = \\max_i \\|e_i - \\bar e\\|` the spread of the examples.
-The QP is solved in these units, so the weights do not change when the examples and
-``c`` are translated or scaled together, and the Gram matrix has entries of size one.
-
-Algorithm (primal active set on the KKT system
-:math:`Gw - b = \\lambda - \\nu 1,\\ \\lambda \\ge 0,\\ \\lambda_i w_i = 0`):
-
-1. Start at the vertex of the nearest example (cold) or at the previous answer (warm);
-   the free set :math:`F` is the support of :math:`w`.
-2. On the face :math:`\\{w_i = 0,\\ i \\notin F\\}` take the minimum-norm Newton step of
-   the reduced problem (pseudo-inverse of the reduced Hessian in an orthonormal basis of
-   :math:`1^\\perp`), or a zero-curvature descent step, shortened by the ratio test;
-   blocking weights become active.
-3. At the face minimum compute :math:`\\nu` and :math:`\\lambda`; stop if
-   :math:`\\lambda \\ge 0` on the active set, else release the most negative one.
-
-The objective decreases strictly between face minima, so no face is minimised twice and
-the method is finite; releases that make no progress at round-off level are not
-repeated (anti-cycling), and an iteration bound raises :class:`RuntimeError`.
-
-Resolution: the Gram matrix squares the condition number, so examples whose differences
-are below about :math:`10^{-7} s` (relative to the spread) are numerically affinely
-dependent; the objective is still optimal to round-off, but the split of the weight
-between such examples is not determined.
-"""
+"""Example weights: the small QP on the simplex."""
 
 from __future__ import annotations
 
@@ -56,7 +7,12 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-__all__ = ["ExampleWeights", "WeightsInfo", "simplex_weights"]
+__all__ = [
+    "ExampleWeights",
+    "WeightsInfo",
+    "simplex_weights",
+]
+
 
 _EPS = float(np.finfo(np.float64).eps)
 #: Relative tolerance (of the gradient scale) for multipliers and zero-curvature gradients.

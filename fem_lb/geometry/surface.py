@@ -1,11 +1,4 @@
-"""Surface meshes: load, clean, validate, surface<->volume maps, DOLFINx conversion.
-
-A :class:`SurfaceMesh` holds a triangle surface (order 1, 2 or 3, gmsh node ordering)
-as plain numpy arrays, identical on every rank. The corner vertices come first
-(``points[:n_vertices]``) in the input file's order (duplicates merged at their first
-occurrence, unreferenced points dropped); higher-order nodes follow. Every result that
-lives "at the vertices" (eigenfunctions, coefficients, displacements) uses this order.
-"""
+"""Triangle surfaces as arrays: reading, merging, validation, components."""
 
 from __future__ import annotations
 
@@ -15,6 +8,24 @@ import os
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from fem_lb.geometry.simplices import tet_volumes, triangle_areas
+
+__all__ = [
+    "IGNORED_TYPES",
+    "MeshError",
+    "SurfaceMesh",
+    "TRIANGLE_TYPES",
+    "VOLUME_TYPES",
+    "boundary_of_tetrahedra",
+    "connected_components",
+    "from_arrays",
+    "from_meshio",
+    "read_surface",
+    "unique_edges",
+    "validate",
+]
+
 
 #: meshio cell type -> (geometry order, nodes per triangle)
 TRIANGLE_TYPES = {"triangle": (1, 3), "triangle6": (2, 6), "triangle10": (3, 10)}
@@ -64,12 +75,6 @@ class SurfaceMesh:
     def area(self) -> float:
         """Area of the flat triangulation through the corners."""
         return float(triangle_areas(self.points, self.corner_triangles).sum())
-
-
-def triangle_areas(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
-    """Areas of flat triangles."""
-    p = points[triangles]
-    return 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
 
 
 def unique_edges(triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -224,41 +229,6 @@ def from_arrays(
     return validate(surface) if check else surface
 
 
-def boundary_of_tetrahedra(
-    points: np.ndarray, tets: np.ndarray, *, name: str = "<tetra>", check: bool = True
-) -> SurfaceMesh:
-    """The boundary triangles of a linear tetrahedral mesh, outward oriented.
-
-    Args:
-        points: ``(N, 3)`` vertex coordinates of the volume mesh.
-        tets: ``(C, 4)`` tetrahedra.
-        name: Name used in error messages.
-        check: Run :func:`validate` on the boundary.
-
-    Returns:
-        The surface; ``volume_vertices[i]`` is the volume vertex of surface vertex ``i``.
-    """
-    points = np.asarray(points, dtype=np.float64)
-    tets = np.asarray(tets, dtype=np.int64)
-    if tets.size == 0:
-        raise MeshError(f"{name}: empty mesh (no tetrahedra)")
-    # faces opposite each vertex, oriented outward for a positively oriented tet
-    local = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])
-    faces = tets[:, local].reshape(-1, 3)
-    p = points[tets]
-    vol = np.einsum("ij,ij->i", np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), p[:, 3] - p[:, 0])
-    flip = np.repeat(vol < 0, 4)
-    faces[flip] = faces[flip][:, [0, 2, 1]]
-    key = np.sort(faces, axis=1)
-    _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
-    boundary = faces[counts[inverse.reshape(-1)] == 1]
-    verts = np.unique(boundary)
-    new = np.full(points.shape[0], -1, dtype=np.int64)
-    new[verts] = np.arange(verts.size)
-    surface = SurfaceMesh(points[verts], new[boundary], 1, verts.size, name, verts, verts.copy())
-    return validate(surface) if check else surface
-
-
 def from_meshio(mesh, *, name: str = "<meshio>", merge_tol: float = 1e-12) -> SurfaceMesh:
     """Convert a ``meshio.Mesh`` (triangles of order 1-3, or tetrahedra) to a surface.
 
@@ -312,34 +282,34 @@ def read_surface(path: str | os.PathLike, *, merge_tol: float = 1e-12) -> Surfac
     return from_meshio(m, name=name, merge_tol=merge_tol)
 
 
-def to_dolfinx(surface: SurfaceMesh, comm):
-    """Create a distributed DOLFINx manifold mesh (tdim 2, gdim 3). Collective.
-
-    Rank 0 passes the cells; DOLFINx partitions them. Node ordering is converted from
-    gmsh to DOLFINx for curved (order 2, 3) geometry.
+def boundary_of_tetrahedra(
+    points: np.ndarray, tets: np.ndarray, *, name: str = "<tetra>", check: bool = True
+) -> SurfaceMesh:
+    """The boundary triangles of a linear tetrahedral mesh, outward oriented.
 
     Args:
-        surface: The mesh (identical on all ranks).
-        comm: MPI communicator.
+        points: ``(N, 3)`` vertex coordinates of the volume mesh.
+        tets: ``(C, 4)`` tetrahedra.
+        name: Name used in error messages.
+        check: Run :func:`validate` on the boundary.
 
     Returns:
-        A ``dolfinx.mesh.Mesh``; ``geometry.input_global_indices`` index ``surface.points``.
+        The surface; ``volume_vertices[i]`` is the volume vertex of surface vertex ``i``.
     """
-    import basix.ufl
-    import dolfinx.io.gmsh
-    import dolfinx.mesh
-    import ufl
-
-    coord = basix.ufl.element(
-        "Lagrange", "triangle", surface.order, basix.LagrangeVariant.equispaced, shape=(3,)
-    )
-    perm = dolfinx.io.gmsh.cell_perm_array(
-        dolfinx.mesh.CellType.triangle, surface.triangles.shape[1]
-    )
-    if comm.rank == 0:
-        cells = surface.triangles[:, perm].astype(np.int64)
-        x = surface.points
-    else:
-        cells = np.empty((0, surface.triangles.shape[1]), dtype=np.int64)
-        x = np.empty((0, 3), dtype=np.float64)
-    return dolfinx.mesh.create_mesh(comm, cells, ufl.Mesh(coord), x)
+    points = np.asarray(points, dtype=np.float64)
+    tets = np.asarray(tets, dtype=np.int64)
+    if tets.size == 0:
+        raise MeshError(f"{name}: empty mesh (no tetrahedra)")
+    # faces opposite each vertex, oriented outward for a positively oriented tet
+    local = np.array([[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]])
+    faces = tets[:, local].reshape(-1, 3)
+    flip = np.repeat(tet_volumes(points, tets) < 0, 4)
+    faces[flip] = faces[flip][:, [0, 2, 1]]
+    key = np.sort(faces, axis=1)
+    _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    boundary = faces[counts[inverse.reshape(-1)] == 1]
+    verts = np.unique(boundary)
+    new = np.full(points.shape[0], -1, dtype=np.int64)
+    new[verts] = np.arange(verts.size)
+    surface = SurfaceMesh(points[verts], new[boundary], 1, verts.size, name, verts, verts.copy())
+    return validate(surface) if check else surface

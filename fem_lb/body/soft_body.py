@@ -1,95 +1,4 @@
-r"""Tetrahedral soft body: one SNES solve per backward-Euler step (Zhu, Li, Wang, Eq. 1).
-
-The equations of motion :math:`\mathbf M\ddot{\mathbf x} + \partial_{\mathbf x}W_i
-+ \partial_{\mathbf x}W_p = \mathbf f_{ext}` (paper Sec. 3.1) are integrated with backward
-(implicit) Euler: each step of size :math:`h` minimises the incremental potential
-
-.. math:: \Pi(\mathbf u) = \frac{1}{2h^2}\|\mathbf u - \mathbf u_n - h\mathbf v_n\|_{\mathbf M}^2
-    + W_i(\mathbf u) + W_p(\mathbf u) + \Pi_c(\mathbf u) - \mathbf f_{ext}\cdot\mathbf u,
-
-then :math:`\mathbf v_{n+1} = (\mathbf u_{n+1} - \mathbf u_n)/h`. The energies are those
-of :mod:`fem_lb.forms` (:mod:`~fem_lb.forms.inertia`, :mod:`~fem_lb.forms.elasticity`,
-:mod:`~fem_lb.forms.control`, :mod:`~fem_lb.forms.contact`, :mod:`~fem_lb.forms.damping`);
-a :class:`SoftBody` contains only the terms that were added (``add_gravity``,
-``add_ground``, ``add_damping``, ...; :attr:`SoftBody.terms` names them), except the
-internal elasticity which is always present. Dissipation enters as potentials of the step
-too: Rayleigh damping :math:`\frac{1}{2h}\|\mathbf u - \mathbf u_n\|^2_{\mathbf D}`,
-:math:`\mathbf D = a_m\mathbf M + a_k\mathbf K` (:meth:`SoftBody.add_damping`), and
-smoothed Coulomb friction on planes with the normal force lagged at :math:`\mathbf u_n`
-(:meth:`SoftBody.add_wall`). Dirichlet vertices follow a prescribed displacement, fixed or
-moving at a constant velocity (:meth:`SoftBody.add_dirichlet`).
-
-Conventions: SI units, **z is up** (``add_ground``
-uses the last axis by default), displacements and positions are exchanged with the
-caller as ``(N, 3)`` arrays at the input vertices, in input order, on every rank.
-
-Solver. The SNES of a :class:`dolfinx.fem.petsc.NonlinearProblem` built on the full UFL
-residual of :math:`\Pi` (options prefix ``fem_lb_snes_``; library defaults < caller
-``options`` < command line; nothing is left in PETSc's global options database). With
-``assembly="ufl"`` DOLFINx's own callbacks assemble that form (the reference, and the
-naive baseline). The default ``assembly="fast"`` replaces the callbacks so that nothing
-constant is assembled twice:
-
-* assembled once: the unit-density mass matrix :math:`\mathbf M_1` (degree 2, exact), the
-  linear stiffness :math:`\mathbf K_{lin}` (linear material) and the unit control stiffness
-  :math:`\mathbf K_c` (:math:`W_p` has the constant Hessian :math:`\alpha\mathbf K_c`); the
-  nodal mass vector, from which gravity and drag loads follow exactly (a constant or P1
-  force density times :math:`\mathbf M_1`); their combination
-  :math:`\mathbf C = \rho\mathbf M_1/h^2 + \mathbf K_{lin} + \alpha\mathbf K_c` (plus the
-  Rayleigh damping :math:`(a_m\rho\mathbf M_1 + a_k\mathbf K_{lin})/h`, with the rest
-  stiffness :math:`\mathbf K_{lin}` assembled for it for a nonlinear material) is rebuilt
-  only when :math:`h`, :math:`\alpha` or the damping change;
-* per step: one right-hand side :math:`\mathbf r = \rho\mathbf M_1\tilde{\mathbf u}/h^2
-  + \alpha\mathbf K_c\mathbf u_{target} + \mathbf f_{ext}` (plus
-  :math:`\mathbf D\mathbf u_n/h` with damping); per residual evaluation one
-  product :math:`\mathbf C\mathbf x - \mathbf r` plus the assembly of the nonlinear part only
-  (elastic energy of a nonlinear material at quadrature degree 0, contact penalties,
-  friction);
-* Jacobian :math:`\mathbf C + \mathbf J_{nl}(\mathbf u)`. Without a nonlinear part (linear
-  material, no contact) it is constant: assembled and factorised once per
-  :math:`(h, \alpha)`. Otherwise it is *reused* (modified Newton, no assembly, no
-  factorisation) while the residual norm contracts by at least ``refresh_ratio`` per
-  iteration, and reassembled and refactorised as soon as it does not; a step that fails
-  with a reused Jacobian is retried with full Newton before it is halved
-  (``refresh_ratio=None``: full Newton always). PETSc's ``-fem_lb_snes_snes_lag_jacobian``
-  / ``lag_preconditioner`` options apply on top in both modes (a Jacobian of another
-  :math:`(h, \alpha)` is rebuilt before the solve whatever the lag).
-
-Convergence of a time step (the defaults). Newton with the ``bt`` line search and MUMPS
-Cholesky (:math:`LDL^T`, so an indefinite Hessian is fine), at most 50 iterations, from the
-*extrapolated* initial guess :math:`\mathbf u_n + h\mathbf v_n + h^2\mathbf a_n`
-(:math:`\mathbf a_n` the last step's acceleration; ``predictor="constant_velocity"`` drops
-the last term). It stops at the first of
-
-* the increment test: the last update has :math:`\|\delta\mathbf u\|_\infty \le
-  \epsilon_v L h` with :math:`L` the rest shape's bounding-box diagonal and
-  :math:`\epsilon_v` = ``velocity_tol`` = 1e-5 per second (the step's velocity is known to
-  1e-5 body lengths per second; the criterion of an increment in displacement per time
-  step is the usual one of elastodynamics solvers, e.g. IPC's Newton tolerance). It does
-  not depend on how good the initial guess was, which a residual ``rtol`` does;
-* PETSc's tests: ``rtol = 1e-8``, ``atol = 1e-10`` times the norm of the nodal weights at
-  1 m/s^2 (raised per step to the rounding level of the load), ``stol = 1e-12``.
-
-Static solves (:meth:`solve_static`) use PETSc's tests only. The Jacobian is refreshed when
-a reused one contracts by less than ``refresh_ratio`` = 0.5 per iteration (a refresh, i.e.
-assembly plus factorisation, costs about 15-20 iterations on 8k DOFs). The solver error of
-these defaults, measured against tight solves (``snes_rtol = 1e-11``, ``velocity_tol =
-None``) in ``bench/step.py``, is ~1e-7 of the body size after 100 steps, far below the
-time-discretisation error of h = 0.005 (~1e-2..1e-1 of the size against h/8) and below the
-1e-6 that parallel runs must reproduce. For tight solves pass ``velocity_tol=None`` and a
-smaller ``snes_rtol``.
-
-In serial the Jacobian's nonlinear part is assembled into a DOLFINx block CSR matrix and
-copied into PETSc's in one call (half the time of DOLFINx's cell-by-cell insertion into
-the PETSc matrix, which is used in parallel).
-
-Failure handling: a step whose SNES does not converge (or gives a non-finite state) is
-restored to :math:`\mathbf u_n` and retried as two half steps, at most ``max_halvings``
-times; after that :class:`StepError` is raised with the state of the step's start.
-
-Parallel: call every method on all ranks with the same arguments (those marked
-Collective communicate); results that are arrays are identical on every rank.
-"""
+"""The example-guided soft body: backward-Euler steps with PETSc SNES."""
 
 from __future__ import annotations
 
@@ -102,20 +11,29 @@ from typing import Any
 
 import numpy as np
 
-from fem_lb.mesh import SurfaceMesh, boundary_of_tetrahedra
+from fem_lb.geometry import SurfaceMesh, boundary_of_tetrahedra
 from fem_lb.parallel import allreduce, info, petsc_options
 
 __all__ = [
+    "ATOL_PER_WEIGHT",
     "DEFAULT_DT",
+    "DEFAULT_KAPPA",
+    "DEFAULT_REFRESH_RATIO",
     "DEFAULT_SLIP_VELOCITY",
-    "MATERIALS",
-    "SNES_PREFIX",
+    "DEFAULT_VELOCITY_TOL",
     "Energies",
+    "MATERIALS",
+    "MAX_HALVINGS",
+    "PREDICTORS",
+    "ROUNDING_FLOOR",
+    "SNES_DEFAULTS",
+    "SNES_PREFIX",
     "SoftBody",
     "StepError",
     "StepStats",
-    "benchmark_steps",
+    "VertexSelection",
 ]
+
 
 #: Options prefix of the SNES (and its KSP/PC) of every :class:`SoftBody`.
 SNES_PREFIX = "fem_lb_snes_"
@@ -123,6 +41,8 @@ SNES_PREFIX = "fem_lb_snes_"
 DEFAULT_DT = 0.005
 #: Elastic models understood by :class:`SoftBody`.
 MATERIALS = ("stable_neo_hookean", "linear", "stvk")
+#: Default penalty stiffness of ground, walls and spheres (Pa/m); see fem_lb.forms.contact
+DEFAULT_KAPPA = 1e7
 #: Default number of step halvings before a step is given up.
 MAX_HALVINGS = 4
 #: Default Jacobian reuse threshold of the modified Newton method (see the module docstring).
@@ -134,7 +54,6 @@ PREDICTORS = ("extrapolated", "constant_velocity")
 #: Default regularisation velocity of the smoothed Coulomb friction (m/s), see
 #: :meth:`SoftBody.add_wall`.
 DEFAULT_SLIP_VELOCITY = 1e-3
-
 #: Library defaults under :data:`SNES_PREFIX` (``snes_atol`` is set from the body's mass).
 SNES_DEFAULTS: dict[str, Any] = {
     "snes_type": "newtonls",
@@ -595,7 +514,7 @@ class SoftBody:
     def add_ground(
         self,
         height: float = 0.0,
-        kappa: float = 1e7,
+        kappa: float = DEFAULT_KAPPA,
         *,
         axis: int = 2,
         friction: float = 0.0,
@@ -1578,147 +1497,3 @@ def _reverse():
     from petsc4py import PETSc
 
     return PETSc.ScatterMode.REVERSE
-
-
-# ---------------------------------------------------------------------------------------
-# benchmark (not a test)
-# ---------------------------------------------------------------------------------------
-def benchmark_steps(
-    n_steps: int = 100,
-    *,
-    mesh_size: float = 0.3,
-    material: str = "stable_neo_hookean",
-    scene: str = "cantilever",
-    assembly: str = "fast",
-    refresh_ratio: float | None = DEFAULT_REFRESH_RATIO,
-    E: float = 1e6,
-    nu: float = 0.3,
-    rho: float = 1000.0,
-    h: float = DEFAULT_DT,
-    warmup: int = 3,
-    options: Mapping[str, Any] | None = None,
-    comm=None,
-) -> dict[str, Any]:
-    """Time :meth:`SoftBody.step` on a 4 x 1 x 1 bar. Collective.
-
-    Scenes: ``"cantilever"`` (clamped at x = 0, swinging down under gravity) and
-    ``"drop"`` (free bar falling 0.1 onto the ground, kappa = 1e7, bouncing).
-
-    Args:
-        n_steps: Timed steps (after ``warmup`` untimed ones: JIT, first factorisation).
-        mesh_size: Target element size of :func:`fem_lb.meshes.bars.cuboid_bar`
-            (0.3: about 1000 DOFs, 0.16: about 4000).
-        material: Elastic model.
-        scene: ``"cantilever"`` or ``"drop"``.
-        assembly: ``"fast"`` or ``"ufl"`` (see :class:`SoftBody`).
-        refresh_ratio: Jacobian reuse threshold (``None``: full Newton).
-        E: Young's modulus.
-        nu: Poisson's ratio.
-        rho: Density.
-        h: Time step.
-        warmup: Untimed steps first.
-        options: Caller PETSc options.
-        comm: Communicator (default ``COMM_WORLD``).
-
-    Returns:
-        ``n_dofs``, ``ms_per_step`` (mean), ``ms_median``, ``ms_max``, ``newton_per_step``,
-        ``jacobians_per_step``, ``setup_s`` (construction + warm-up).
-    """
-    from mpi4py import MPI
-
-    from fem_lb.meshes.bars import cuboid_bar
-
-    comm = comm or MPI.COMM_WORLD
-    t0 = time.perf_counter()
-    mesh = cuboid_bar(4.0, 1.0, 1.0, h=mesh_size, volume=True)
-    points, tets = mesh.points, mesh.cells[0].data
-    body = SoftBody(
-        comm,
-        points,
-        tets,
-        material=material,
-        E=E,
-        nu=nu,
-        rho=rho,
-        name=f"bench-{scene}",
-        assembly=assembly,
-        refresh_ratio=refresh_ratio,
-        options=options,
-    )
-    body.add_gravity()
-    if scene == "cantilever":
-        body.add_dirichlet(lambda x: x[:, 0] < 1e-9)
-    elif scene == "drop":
-        body.add_ground(-0.6, 1e7)
-    else:
-        raise ValueError(f"unknown scene {scene!r}")
-    for _ in range(warmup):
-        body.step(h)
-    setup = time.perf_counter() - t0
-    times, its, jacs = [], 0, 0
-    for _ in range(n_steps):
-        comm.barrier()
-        stats = body.step(h)
-        times.append(stats.seconds)
-        its += stats.newton_iterations
-        jacs += stats.jacobian_assemblies
-    times = allreduce(comm, np.asarray(times), "max")
-    out = {
-        "scene": scene,
-        "material": material,
-        "assembly": assembly,
-        "refresh_ratio": refresh_ratio,
-        "n_dofs": body.n_dofs,
-        "ranks": comm.size,
-        "ms_per_step": 1e3 * float(np.mean(times)),
-        "ms_median": 1e3 * float(np.median(times)),
-        "ms_max": 1e3 * float(np.max(times)),
-        "newton_per_step": its / n_steps,
-        "jacobians_per_step": jacs / n_steps,
-        "setup_s": setup,
-    }
-    info(comm, "%s", out)
-    return out
-
-
-if __name__ == "__main__":
-    import argparse
-    import json
-
-    parser = argparse.ArgumentParser(description="Time SoftBody.step (fem_lb.body)")
-    parser.add_argument("--steps", type=int, default=100)
-    parser.add_argument("--mesh-size", type=float, nargs="+", default=[0.3, 0.16])
-    parser.add_argument("--material", nargs="+", default=["linear", "stable_neo_hookean"])
-    parser.add_argument("--scene", nargs="+", default=["cantilever", "drop"])
-    parser.add_argument("--assembly", nargs="+", default=["fast", "ufl"])
-    parser.add_argument("--E", type=float, default=1e6)
-    parser.add_argument(
-        "--refresh-ratio",
-        nargs="+",
-        default=[str(DEFAULT_REFRESH_RATIO)],
-        help="floats, or 'none' (full Newton)",
-    )
-    args, _ = parser.parse_known_args()
-    ratios = [None if r.lower() == "none" else float(r) for r in args.refresh_ratio]
-    rows = []
-    for size in args.mesh_size:
-        for scene in args.scene:
-            for material in args.material:
-                for asm in args.assembly:
-                    for ratio in ratios if asm == "fast" else [None]:
-                        rows.append(
-                            benchmark_steps(
-                                args.steps,
-                                mesh_size=size,
-                                material=material,
-                                scene=scene,
-                                assembly=asm,
-                                refresh_ratio=ratio,
-                                E=args.E,
-                            )
-                        )
-    from mpi4py import MPI
-
-    if MPI.COMM_WORLD.rank == 0:
-        for r in rows:
-            print(json.dumps(r))

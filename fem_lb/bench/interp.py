@@ -1,39 +1,4 @@
-r"""Benchmark of the per-time-step example interpolation (paper Section 8.1, Tables 1--3).
-
-Used by ``bench/interp.py`` (which writes the ``interp`` section of ``BENCHMARKS.md`` and the
-plots) and by ``fem-lb bench interp --json PATH``. Serial (``COMM_SELF``), one process.
-Times are medians over many repetitions in one process; every time is reported with an
-error (how far the answer is from a tightly converged reference).
-
-Scenes (all bars are ``cuboid_bar(4, 1, 1, h)``, axis ``x`` from 0 to 4):
-
-* Table 1, "Bar (cuboid ex.)": the object is the bar with ``h = 0.1822`` (683 surface
-  vertices), 14 eigenfunctions, 3 examples -- twisted +90 deg, bent +60 deg and an S-shape --
-  made analytically (:func:`bar_pose`) on bars of three *other* resolutions, each with its own
-  eigenpairs registered to the object's (:func:`fem_lb.registration.register`,
-  ``method="procrustes"``: the shapes are the same). The object follows a trajectory of 50
-  current configurations whose pose parameters move from the twist to the bend to the S (so
-  the configurations are off the example manifold), while the whole bar rotates rigidly by
-  up to 40 deg and translates (exercising the rotation invariance). Measured: the whole
-  :meth:`fem_lb.interpolation.ExampleInterpolator.step` (coefficients, alignment, weights,
-  target, displacement) per step.
-* Table 2: ms per Gauss--Newton iteration for 1, 2, 3, 4, 8, 12 examples (poses of one
-  registered example bar), the Table 1 object.
-* Table 3: ms per iteration on bars of about 1000 ... 10 000 vertices (14 eigenfunctions;
-  the 3 example poses made on each bar itself and projected on its own basis -- the cost
-  does not depend on where the examples come from).
-* Speed vs error: the Table 1 scene against ``m`` and against the number of iterations.
-
-Errors. ``target_rel_error``: :math:`\|t - t_{ref}\|_F / \|t_{ref} - c_{rest}\|_F`
-(relative to the target's deformation from the rest shape), with :math:`t_{ref}` from a
-cold solve to ``tol = 1e-12`` for the same configuration; ``energy_rel_error``:
-:math:`(E - E_{ref}) / E_{ref}`; per-iteration tables: the fraction of the start's energy
-excess left after the timed iterations, :math:`(E_5 - E_{ref}) / (E_0 - E_{ref})`;
-iteration sweep: energy error as above and :math:`\|t_j - t_{ref}\| / \|t_0 - t_{ref}\|`;
-``reconstruction_error``: max over the examples of the max-vertex distance between the
-example reconstructed on the object's mesh (Eq. 9) and the analytic pose of the object's
-mesh (translation removed), divided by the pose's max displacement from rest.
-"""
+"""Interpolation benchmark kernel: Tables 1-3 of the interpolation."""
 
 from __future__ import annotations
 
@@ -43,6 +8,37 @@ from collections.abc import Callable
 
 import numpy as np
 
+__all__ = [
+    "EXAMPLE_H",
+    "EXAMPLE_POSES",
+    "ITERATIONS",
+    "LENGTH",
+    "M_VALUES",
+    "N_STEPS",
+    "OBJECT_H",
+    "PAPER",
+    "POOL_POSES",
+    "TARGETS",
+    "VERTEX_H",
+    "bar_pose",
+    "bar_regions",
+    "interp_rows",
+    "object_basis",
+    "per_iteration",
+    "reconstruction_error",
+    "registered_example_basis",
+    "rotation",
+    "run_trajectory",
+    "speed_vs_iterations",
+    "speed_vs_m",
+    "table1",
+    "table1_examples",
+    "table2",
+    "table3",
+    "trajectory",
+]
+
+
 #: the paper's numbers (Intel Core i5 2.8 GHz, single core, "no particular optimization")
 PAPER = {
     "bar_t_interp_ms": 51.2,
@@ -51,7 +47,6 @@ PAPER = {
 }
 #: targets of this implementation
 TARGETS = {"bar_t_interp_ms": 2.0, "examples_ratio_12_1": 1.3, "ms_per_iteration_10000": 10.0}
-
 LENGTH = 4.0
 #: object bar of Table 1: 683 surface vertices (the paper's has 682)
 OBJECT_H = 0.1822
@@ -138,26 +133,10 @@ def trajectory(x: np.ndarray, n_steps: int = N_STEPS) -> list[np.ndarray]:
 
 
 def bar_regions(x: np.ndarray, slabs: int = 12, groups: int = 3, sectors: int = 8) -> list:
-    """Correspondence regions of a bar: slabs along the axis, and angular sectors of the
-    cross-section in ``groups`` parts of the length (they break the section's symmetry).
-    The same list (some regions may be empty on a coarse mesh) for every bar."""
-    out = []
-    edges = np.linspace(0.0, LENGTH, slabs + 1)
-    edges[-1] += 1e-9
-    out += [
-        np.flatnonzero((x[:, 0] >= a) & (x[:, 0] < b))
-        for a, b in zip(edges[:-1], edges[1:], strict=True)
-    ]
-    theta = np.arctan2(x[:, 2], x[:, 1])
-    rim = np.abs(x[:, 1:]).max(axis=1) > 0.2
-    gx = np.linspace(0.0, LENGTH, groups + 1)
-    gx[-1] += 1e-9
-    for a, b in zip(gx[:-1], gx[1:], strict=True):
-        sel = (x[:, 0] >= a) & (x[:, 0] < b) & rim
-        for s in range(sectors):
-            lo = -np.pi + 2 * np.pi * s / sectors
-            out.append(np.flatnonzero(sel & (theta >= lo) & (theta < lo + 2 * np.pi / sectors)))
-    return out
+    """Correspondence regions of the benchmark's 4 x 1 x 1 bar (the scene bars' regions)."""
+    from fem_lb.simulation import bar_regions as regions
+
+    return regions(x, LENGTH, 0.5, 0.5, slabs=slabs, groups=groups, sectors=sectors)
 
 
 # --------------------------------------------------------------------------- set-up
@@ -168,7 +147,7 @@ def _comm():
 
 
 def _bar(h: float, name: str):
-    from fem_lb.mesh import from_meshio
+    from fem_lb.geometry import from_meshio
     from fem_lb.meshes.bars import cuboid_bar
 
     return from_meshio(cuboid_bar(LENGTH, 1.0, 1.0, h=h), name=name)
@@ -368,8 +347,8 @@ def table1(repeat: int) -> tuple[dict, object, list, list]:
 
 
 def table2(obj, repeat: int) -> tuple[dict, dict]:
+    from fem_lb.interpolation import TargetSolver
     from fem_lb.shape_space import example_matrix
-    from fem_lb.target import TargetSolver
 
     basis = obj.truncate(14)
     eb = registered_example_basis(basis, EXAMPLE_H[0], 14)
@@ -403,7 +382,7 @@ def table2(obj, repeat: int) -> tuple[dict, dict]:
 
 
 def table3(repeat: int, quick: bool = False) -> tuple[dict, ...]:
-    from fem_lb.target import TargetSolver
+    from fem_lb.interpolation import TargetSolver
 
     ms, err, nv, qn, qn_err = {}, {}, {}, {}, {}
     sizes = {k: v for k, v in VERTEX_H.items() if not quick or k <= 4000}

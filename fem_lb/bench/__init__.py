@@ -1,0 +1,3 @@
+"""Benchmark kernels; the scripts under bench/ plot them and write BENCHMARKS.md."""
+
+__all__ = []

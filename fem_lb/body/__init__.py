@@ -1,0 +1,41 @@
+"""The tetrahedral soft body and its backward-Euler step with PETSc SNES."""
+
+from fem_lb.body.soft_body import (
+    ATOL_PER_WEIGHT,
+    DEFAULT_DT,
+    DEFAULT_KAPPA,
+    DEFAULT_REFRESH_RATIO,
+    DEFAULT_SLIP_VELOCITY,
+    DEFAULT_VELOCITY_TOL,
+    MATERIALS,
+    MAX_HALVINGS,
+    PREDICTORS,
+    ROUNDING_FLOOR,
+    SNES_DEFAULTS,
+    SNES_PREFIX,
+    Energies,
+    SoftBody,
+    StepError,
+    StepStats,
+    VertexSelection,
+)
+
+__all__ = [
+    "ATOL_PER_WEIGHT",
+    "DEFAULT_DT",
+    "DEFAULT_KAPPA",
+    "DEFAULT_REFRESH_RATIO",
+    "DEFAULT_SLIP_VELOCITY",
+    "DEFAULT_VELOCITY_TOL",
+    "Energies",
+    "MATERIALS",
+    "MAX_HALVINGS",
+    "PREDICTORS",
+    "ROUNDING_FLOOR",
+    "SNES_DEFAULTS",
+    "SNES_PREFIX",
+    "SoftBody",
+    "StepError",
+    "StepStats",
+    "VertexSelection",
+]

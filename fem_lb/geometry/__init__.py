@@ -1,0 +1,65 @@
+"""Meshes as arrays (surfaces, tetrahedra), their masses, and the bridge to DOLFINx."""
+
+from fem_lb.geometry.dolfinx_mesh import (
+    to_dolfinx,
+    to_dolfinx_tetrahedra,
+)
+from fem_lb.geometry.mass import (
+    MASS_KINDS,
+    check_positions,
+    region_vertices,
+    tet_mass,
+    vertex_mass,
+)
+from fem_lb.geometry.simplices import (
+    tet_volumes,
+    triangle_areas,
+)
+from fem_lb.geometry.surface import (
+    IGNORED_TYPES,
+    TRIANGLE_TYPES,
+    VOLUME_TYPES,
+    MeshError,
+    SurfaceMesh,
+    boundary_of_tetrahedra,
+    connected_components,
+    from_arrays,
+    from_meshio,
+    read_surface,
+    unique_edges,
+    validate,
+)
+from fem_lb.geometry.tets import (
+    TetMesh,
+    VolumeMesh,
+    tet_components,
+    validate_tetrahedra,
+)
+
+__all__ = [
+    "IGNORED_TYPES",
+    "MASS_KINDS",
+    "MeshError",
+    "SurfaceMesh",
+    "TRIANGLE_TYPES",
+    "TetMesh",
+    "VOLUME_TYPES",
+    "VolumeMesh",
+    "boundary_of_tetrahedra",
+    "check_positions",
+    "connected_components",
+    "from_arrays",
+    "from_meshio",
+    "read_surface",
+    "region_vertices",
+    "tet_components",
+    "tet_mass",
+    "tet_volumes",
+    "to_dolfinx",
+    "to_dolfinx_tetrahedra",
+    "triangle_areas",
+    "unique_edges",
+    "validate",
+    "validate_tetrahedra",
+    "vertex_mass",
+]

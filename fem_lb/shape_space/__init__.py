@@ -1,0 +1,35 @@
+"""The LB shape space: projection, bases, examples and regions (Secs. 5.2-7)."""
+
+from fem_lb.shape_space.basis import (
+    ShapeBasis,
+    VolumeBasis,
+)
+from fem_lb.shape_space.examples import (
+    Example,
+    example_matrix,
+)
+from fem_lb.shape_space.projection import (
+    project,
+    reconstruct,
+)
+from fem_lb.shape_space.regions import (
+    LocalRegion,
+    MaskedBasis,
+    MaskedRegion,
+    RegionExample,
+    region_submesh,
+)
+
+__all__ = [
+    "Example",
+    "LocalRegion",
+    "MaskedBasis",
+    "MaskedRegion",
+    "RegionExample",
+    "ShapeBasis",
+    "VolumeBasis",
+    "example_matrix",
+    "project",
+    "reconstruct",
+    "region_submesh",
+]

@@ -1,0 +1,267 @@
+"""Run output: the per-step record, the summary, CSV, VTX and progress."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from fem_lb.parallel import log
+
+if TYPE_CHECKING:
+    from fem_lb.simulation.core import Simulation
+from fem_lb.simulation.demo import STRIP_PANELS, render_strip
+
+__all__ = [
+    "CSV_COLUMNS",
+    "RunSummary",
+    "StepRecord",
+]
+
+
+#: Columns of ``steps.csv`` (times in ms; ``newton_its`` over all attempts of the step).
+CSV_COLUMNS = (
+    "step",
+    "t",
+    "h",
+    "t_interp_ms",
+    "t_tot_ms",
+    "newton_its",
+    "jacobians",
+    "substeps",
+    "halvings",
+    "interp_its",
+    "example_set",
+    "weights",
+)
+
+
+# ---------------------------------------------------------------------------------------
+# records
+# ---------------------------------------------------------------------------------------
+@dataclass
+class StepRecord:
+    """What one :meth:`Simulation.step` did (one row of ``steps.csv``).
+
+    Attributes:
+        step: Step number (1 for the first step).
+        t: Time at the end of the step.
+        h: Step size.
+        t_interp_ms: Wall time of the example interpolation (0 without examples).
+        t_tot_ms: Wall time of the whole step (no file output).
+        newton_its: SNES iterations, all attempts.
+        jacobians: Jacobian assemblies (each also a factorisation).
+        substeps: Accepted substeps (more than 1 after halvings).
+        halvings: Deepest halving level.
+        interp_its: Iterations of the target solve.
+        example_set: Active example set during the step (empty without examples).
+        weights: Example weights of the step.
+        switched_to: Example set a trigger activated after the step, or ``None``.
+    """
+
+    step: int
+    t: float
+    h: float
+    t_interp_ms: float
+    t_tot_ms: float
+    newton_its: int
+    jacobians: int
+    substeps: int
+    halvings: int
+    interp_its: int = 0
+    example_set: str = ""
+    weights: tuple[float, ...] = ()
+    switched_to: str | None = None
+
+    def csv_row(self) -> list[str]:
+        """The CSV fields in :data:`CSV_COLUMNS` order."""
+        return [
+            str(self.step),
+            f"{self.t:.9g}",
+            f"{self.h:.9g}",
+            f"{self.t_interp_ms:.4f}",
+            f"{self.t_tot_ms:.4f}",
+            str(self.newton_its),
+            str(self.jacobians),
+            str(self.substeps),
+            str(self.halvings),
+            str(self.interp_its),
+            self.example_set,
+            " ".join(f"{w:.6g}" for w in self.weights),
+        ]
+
+
+@dataclass
+class RunSummary:
+    """Result of :meth:`Simulation.run`.
+
+    Attributes:
+        scene: Scene name.
+        steps: Steps completed in this run.
+        t: Time reached.
+        seconds: Wall time of the run (set-up excluded).
+        t_interp_ms: Median interpolation time per step.
+        t_tot_ms: Median total time per step.
+        newton_its: Mean Newton iterations per step.
+        files: Files written.
+        error: The error that stopped the run, or ``None``.
+        switches: ``(step, set)`` of every example-set switch.
+    """
+
+    scene: str
+    steps: int
+    t: float
+    seconds: float
+    t_interp_ms: float
+    t_tot_ms: float
+    newton_its: float
+    files: list[str] = field(default_factory=list)
+    error: str | None = None
+    switches: list[tuple[int, str]] = field(default_factory=list)
+
+    def line(self) -> str:
+        """One human line."""
+        state = "" if self.error is None else f" -- stopped: {self.error}"
+        return (
+            f"{self.scene}: {self.steps} steps to t = {self.t:.6g} s in {self.seconds:.2f} s "
+            f"(median {self.t_tot_ms:.2f} ms/step, interpolation {self.t_interp_ms:.2f} ms, "
+            f"{self.newton_its:.2f} Newton its/step){state}"
+        )
+
+
+# ---------------------------------------------------------------------------------------
+# output
+# ---------------------------------------------------------------------------------------
+class _Output:
+    """The files of one run (module docstring); rank 0 writes all but the VTX."""
+
+    def __init__(self, sim: Simulation, out: Path):
+        self.sim, self.out, self.opt = sim, out, sim.scene.output
+        self.comm = sim.comm
+        self.vtx = None
+        self.csv_file = None
+        self.csv = None
+        self.files: list[str] = []
+        self.frames: list[tuple[float, np.ndarray]] = []
+        self.n_steps = 0
+        self._strip_at: set[int] = {0}
+
+    def start(self) -> None:
+        sim, opt = self.sim, self.opt
+        if self.comm.rank == 0:
+            self.out.mkdir(parents=True, exist_ok=True)
+        self.comm.barrier()
+        if opt.vtx:
+            import dolfinx.io
+
+            path = self.out / "displacement.bp"
+            self.vtx = dolfinx.io.VTXWriter(self.comm, str(path), [sim.body.u], engine="BP4")
+            self.vtx.write(sim.body.t)
+            self.files.append(str(path))
+        if opt.csv and self.comm.rank == 0:
+            path = self.out / "steps.csv"
+            self.csv_file = open(path, "w", newline="")  # noqa: SIM115 - closed in close()
+            self.csv = csv.writer(self.csv_file)
+            self.csv.writerow(CSV_COLUMNS)
+            self.csv_file.flush()
+            self.files.append(str(path))
+        self._frame(0)
+
+    def plan(self, n: int) -> None:
+        """The run will take ``n`` steps: choose the steps shown in the strip."""
+        self._strip_at = {int(round(x)) for x in np.linspace(0, n, STRIP_PANELS)}
+
+    def _frame(self, k: int) -> None:
+        if self.opt.png and self.comm.rank == 0 and k in self._strip_at:
+            self.frames.append((self.sim.body.t, self.sim.positions().copy()))
+
+    def after_step(self, rec: StepRecord) -> None:
+        """Write what follows a *successful* step."""
+        self.n_steps += 1
+        if self.vtx is not None and self.n_steps % self.opt.every == 0:
+            self.vtx.write(rec.t)
+        if self.csv is not None:
+            self.csv.writerow(rec.csv_row())
+            self.csv_file.flush()
+        self._frame(self.n_steps)
+
+    def close(self, summary: RunSummary) -> list[str]:
+        if self.vtx is not None:
+            self.vtx.close()
+            self.vtx = None
+        if self.csv_file is not None:
+            self.csv_file.close()
+            self.csv_file = None
+        if self.comm.rank == 0:
+            if self.opt.png and self.n_steps not in self._strip_at:  # stopped early
+                self.frames.append((self.sim.body.t, self.sim.positions().copy()))
+            if self.opt.png and self.frames:
+                path = self.out / "frames.png"
+                try:
+                    render_strip(self.sim, self.frames, path)
+                    self.files.append(str(path))
+                except Exception as exc:  # noqa: BLE001 - a picture never fails a run
+                    log.warning("frames.png not written: %s", exc)
+            path = self.out / "summary.json"
+            from fem_lb import io
+
+            data = dataclasses.asdict(summary)
+            data["files"] = self.files + [str(path)]
+            data.update(
+                dofs=self.sim.n_dofs,
+                surface_vertices=None if self.sim.surface is None else self.sim.surface.n_vertices,
+                terms=list(self.sim.body_terms()),
+                setup_seconds=self.sim.setup_seconds,
+            )
+            io.write_json(data, str(path))
+            self.files.append(str(path))
+        files = self.comm.bcast(self.files, root=0)
+        self.comm.barrier()
+        return files
+
+
+class _Progress:
+    """Plain-text progress bar with ETA on standard error (rank 0, terminals only)."""
+
+    WIDTH = 30
+
+    def __init__(self, total: int, root: bool, enabled: bool | None):
+        self.total = max(int(total), 1)
+        self.root = root
+        if enabled is None:
+            enabled = bool(getattr(sys.stderr, "isatty", lambda: False)())
+        self.enabled = root and enabled
+        self.t0 = time.perf_counter()
+        self.last = 0.0
+        self.done = 0
+
+    def update(self, rec: StepRecord) -> None:
+        self.done += 1
+        if not self.enabled:
+            return
+        now = time.perf_counter()
+        if now - self.last < 0.1 and self.done < self.total:
+            return
+        self.last = now
+        frac = self.done / self.total
+        fill = int(round(self.WIDTH * frac))
+        eta = (now - self.t0) / self.done * (self.total - self.done)
+        sys.stderr.write(
+            f"\r[{'#' * fill}{'.' * (self.WIDTH - fill)}] {self.done}/{self.total} "
+            f"t={rec.t:.4g} s {rec.t_tot_ms:6.2f} ms/step ETA {eta:5.1f} s "
+        )
+        sys.stderr.flush()
+
+    def close(self, line: str) -> None:
+        if not self.root:
+            return
+        if self.enabled:
+            sys.stderr.write("\n")
+        sys.stderr.write(line + "\n")
+        sys.stderr.flush()

@@ -1,0 +1,114 @@
+"""Eigenpairs of the volume Laplacian on a tetrahedral mesh."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fem_lb.geometry.dolfinx_mesh import to_dolfinx_tetrahedra
+from fem_lb.geometry.tets import TetMesh, tet_components, validate_tetrahedra
+from fem_lb.spectra.laplace_beltrami import LaplaceBeltrami
+from fem_lb.spectra.spectrum import Spectrum
+
+__all__ = [
+    "VolumeLaplacian",
+    "volume_eigenpairs",
+]
+
+
+class VolumeLaplacian(LaplaceBeltrami):
+    """Assembled Neumann Laplacian of a tetrahedral mesh, ready for eigen-solves. Collective.
+
+    ``solve(k, ...)`` is :meth:`LaplaceBeltrami.solve` (same options, guarantees and
+    errors); its :class:`~fem_lb.spectra.Spectrum` has ``eigenvectors`` of shape
+    ``(N, k)`` at the input vertices in input order, on every rank.
+
+    Args:
+        points: ``(N, 3)`` vertex coordinates (identical on all ranks).
+        tets: ``(C, 4)`` positively oriented tetrahedra.
+        comm: MPI communicator.
+        degree: Lagrange degree (1, 2 or 3).
+        lumped: Lumped (vertex-rule) mass; degree 1 only (the nodal weights of P2 and P3
+            tetrahedra are not all positive).
+        name: Used in error messages.
+
+    Raises:
+        MeshError: The mesh fails :func:`validate_tetrahedra`.
+    """
+
+    def __init__(
+        self,
+        points,
+        tets,
+        comm,
+        *,
+        degree: int = 1,
+        lumped: bool = False,
+        name: str = "<tetra>",
+    ):
+        if degree not in (1, 2, 3):
+            raise ValueError(f"degree must be 1, 2 or 3, got {degree}")
+        if lumped and degree != 1:
+            raise ValueError(
+                f"lumped mass is only available for degree 1 on tetrahedra (degree {degree} "
+                "nodal weights are not all positive); use the consistent mass"
+            )
+        self.surface = validate_tetrahedra(points, tets, name=name)  # what solve() reads
+        # (the P1 branch of lb.lumped_mass, the vertex rule, is cell independent)
+        self._assemble(to_dolfinx_tetrahedra(self.surface, comm), degree, lumped)
+        self.components = tet_components(self.surface.n_vertices, self.surface.tets)
+        self._vertex_dofs, self._vertex_ids = self._owned_vertex_dofs()
+
+    @property
+    def tet_mesh(self) -> TetMesh:
+        """The validated input mesh."""
+        return self.surface
+
+    def _owned_vertex_dofs(self) -> tuple[np.ndarray, np.ndarray]:
+        """Owned dofs at the tetrahedra's vertices, and those vertices' input indices."""
+        geo = self.mesh.geometry
+        gdofs = geo.dofmaps[0]
+        igi = np.asarray(geo.input_global_indices, dtype=np.int64)
+        layout = self.V.dofmap.dof_layout
+        local = [layout.entity_dofs(0, i)[0] for i in range(4)]
+        dofs = self.V.dofmap.list[:, local].ravel()
+        verts = igi[gdofs[:, :4]].ravel()
+        owned = dofs < self.V.dofmap.index_map.size_local
+        dofs, verts = dofs[owned], verts[owned]
+        dofs, first = np.unique(dofs, return_index=True)
+        return dofs.astype(np.int32), verts[first]
+
+
+def volume_eigenpairs(
+    points,
+    tets,
+    k: int,
+    *,
+    comm=None,
+    degree: int = 1,
+    lumped: bool = False,
+    name: str = "<tetra>",
+    **solve_kwargs,
+) -> Spectrum:
+    """The ``k`` smallest nonzero Neumann eigenpairs of a tetrahedral mesh. Collective.
+
+    Args:
+        points: ``(N, 3)`` vertex coordinates.
+        tets: ``(C, 4)`` tetrahedra.
+        k: Number of nonzero eigenpairs.
+        comm: MPI communicator (default ``COMM_WORLD``).
+        degree: Lagrange degree 1, 2 or 3.
+        lumped: Lumped P1 mass.
+        name: Used in error messages.
+        **solve_kwargs: Passed to :meth:`LaplaceBeltrami.solve`.
+    """
+    import time
+
+    from mpi4py import MPI
+
+    t0 = time.perf_counter()
+    op = VolumeLaplacian(
+        points, tets, comm or MPI.COMM_WORLD, degree=degree, lumped=lumped, name=name
+    )
+    spec = op.solve(k, **solve_kwargs)
+    spec.seconds = time.perf_counter() - t0
+    return spec
