@@ -13,7 +13,8 @@ import ufl
 from mpi4py import MPI
 
 from fem_lb.forms import laplace_beltrami as lb
-from fem_lb.geometry import from_meshio, to_dolfinx
+from fem_lb.geometry import from_meshio
+from fem_lb.geometry.dolfinx_mesh import to_dolfinx
 from fem_lb.meshes import primitives
 from fem_lb.parallel import allreduce
 

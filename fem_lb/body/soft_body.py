@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from fem_lb.geometry import SurfaceMesh, boundary_of_tetrahedra
+from fem_lb.geometry.dolfinx_mesh import VertexOrder, distributed_mesh
 from fem_lb.parallel import allreduce, info, petsc_options
 
 __all__ = [
@@ -234,10 +235,8 @@ class SoftBody:
         velocity_tol: float | None = DEFAULT_VELOCITY_TOL,
         predictor: str = "extrapolated",
     ):
-        import basix.ufl
         import dolfinx.fem
         import dolfinx.mesh
-        import ufl
 
         from fem_lb.forms.elasticity import lame_from_youngs
 
@@ -277,33 +276,20 @@ class SoftBody:
         self.size = float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
         self.surface: SurfaceMesh = boundary_of_tetrahedra(points, tets, name=name)
 
-        coord = basix.ufl.element("Lagrange", "tetrahedron", 1, shape=(3,))
-        if comm.rank == 0:
-            cells, x = tets, points
-        else:
-            cells, x = np.empty((0, 4), dtype=np.int64), np.empty((0, 3))
-        self.mesh = dolfinx.mesh.create_mesh(comm, cells, ufl.Mesh(coord), x)
+        self.mesh = distributed_mesh(comm, "tetrahedron", points, tets)
         self.V = dolfinx.fem.functionspace(self.mesh, ("Lagrange", 1, (3,)))
         self._Q = dolfinx.fem.functionspace(self.mesh, ("Lagrange", 1))
         self.u = dolfinx.fem.Function(self.V, name="u")
         self.u_n = dolfinx.fem.Function(self.V, name="u_n")
         self.v_n = dolfinx.fem.Function(self.V, name="v_n")
 
-        im = self.V.dofmap.index_map
-        self._n_owned = im.size_local
-        n_local = im.size_local + im.num_ghosts
-        geo = self.mesh.geometry
-        igi = np.asarray(geo.input_global_indices, dtype=np.int64)
-        node_input = np.full(n_local, -1, dtype=np.int64)
-        node_input[self.V.dofmap.list.ravel()] = igi[np.asarray(geo.dofmaps[0]).ravel()]
+        #: local nodes (owned first, then ghosts) <-> input vertices
+        self.vertex_order = VertexOrder(self.V, 4, len(points))
+        self._n_owned = self.vertex_order.n_owned
+        n_local = self.vertex_order.node_vertex.size
+        node_input = self.vertex_order.node_vertex
         #: input vertex of every local node (owned first, then ghosts)
         self._node_input = node_input
-        owned_input = node_input[: self._n_owned]
-        counts = comm.allgather(owned_input.size)
-        self._gather_counts = np.asarray(counts, dtype=np.int64) * 3
-        all_input = np.empty(sum(counts), dtype=np.int64)
-        comm.Allgatherv(owned_input, (all_input, counts))
-        self._gather_order = all_input
         #: rest coordinates of the local nodes (from the input, bit-identical)
         self._X = points[node_input]
 
@@ -351,19 +337,14 @@ class SoftBody:
 
     def _gather(self, local: np.ndarray) -> np.ndarray:
         """Owned nodal values ``(n_local, 3)`` to ``(N, 3)`` in input order. Collective."""
-        owned = np.ascontiguousarray(local[: self._n_owned], dtype=np.float64).reshape(-1)
-        buf = np.empty(int(self._gather_counts.sum()))
-        self.comm.Allgatherv(owned, (buf, self._gather_counts))
-        out = np.empty((self.n_vertices, 3))
-        out[self._gather_order] = buf.reshape(-1, 3)
-        return out
+        return self.vertex_order.gather(local)
 
     def _scatter(self, values: np.ndarray, what: str) -> np.ndarray:
         """``(N, 3)`` input-order values to the local nodal array (ghosts included)."""
         values = np.asarray(values, dtype=np.float64)
         if values.shape != (self.n_vertices, 3):
             raise ValueError(f"{self.name}: {what} must have shape ({self.n_vertices}, 3)")
-        return values[self._node_input].reshape(-1)
+        return self.vertex_order.scatter(values).reshape(-1)
 
     def displacement(self) -> np.ndarray:
         """Displacement ``(N, 3)`` at the input vertices, in input order. Collective."""

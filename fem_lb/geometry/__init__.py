@@ -1,9 +1,5 @@
 """Meshes as arrays (surfaces, tetrahedra), their masses, and the bridge to DOLFINx."""
 
-from fem_lb.geometry.dolfinx_mesh import (
-    to_dolfinx,
-    to_dolfinx_tetrahedra,
-)
 from fem_lb.geometry.mass import (
     MASS_KINDS,
     check_positions,
@@ -55,8 +51,6 @@ __all__ = [
     "tet_components",
     "tet_mass",
     "tet_volumes",
-    "to_dolfinx",
-    "to_dolfinx_tetrahedra",
     "triangle_areas",
     "unique_edges",
     "validate",

@@ -6,7 +6,8 @@ import time
 
 import numpy as np
 
-from fem_lb.geometry import MeshError, SurfaceMesh, connected_components, to_dolfinx
+from fem_lb.geometry import MeshError, SurfaceMesh, connected_components
+from fem_lb.geometry.dolfinx_mesh import VertexOrder, to_dolfinx
 from fem_lb.parallel import allreduce, info, petsc_options
 from fem_lb.spectra.spectrum import CLUSTER_RTOL, Spectrum, SpectrumError, clusters_of
 
@@ -50,7 +51,7 @@ class LaplaceBeltrami:
         self.surface = surface
         self._assemble(to_dolfinx(surface, comm), degree, lumped)
         self.components = connected_components(surface.n_vertices, surface.triangles)[0]
-        self._vertex_dofs, self._vertex_ids = self._owned_vertex_dofs()
+        self.vertex_order = VertexOrder(self.V, 3, surface.n_vertices)
 
     def _assemble(self, mesh, degree: int, lumped: bool) -> None:
         """The Lagrange space of ``degree`` on ``mesh`` and the stiffness ``K`` and mass
@@ -88,35 +89,15 @@ class LaplaceBeltrami:
         im = self.V.dofmap.index_map
         return im.size_global * self.V.dofmap.index_map_bs
 
-    def _owned_vertex_dofs(self) -> tuple[np.ndarray, np.ndarray]:
-        """Owned dofs that sit at corner vertices, and those vertices' input indices."""
-        geo = self.mesh.geometry
-        gdofs = geo.dofmaps[0]
-        igi = np.asarray(geo.input_global_indices, dtype=np.int64)
-        cdofs = self.V.dofmap.list
-        layout = self.V.dofmap.dof_layout
-        local = [layout.entity_dofs(0, i)[0] for i in range(3)]
-        dofs = cdofs[:, local].ravel()
-        verts = igi[gdofs[:, :3]].ravel()
-        owned = dofs < self.V.dofmap.index_map.size_local
-        dofs, verts = dofs[owned], verts[owned]
-        dofs, first = np.unique(dofs, return_index=True)
-        return dofs.astype(np.int32), verts[first]
-
     def vertex_values(self, arrays: list[np.ndarray]) -> np.ndarray:
         """Gather owned dof values to ``(n_vertices, len(arrays))`` on every rank. Collective.
 
         Args:
             arrays: Local owned dof arrays (one per function).
         """
-        local = np.column_stack([a[self._vertex_dofs] for a in arrays]) if arrays else None
-        ids = self.comm.allgather(self._vertex_ids)
-        vals = self.comm.allgather(local)
-        out = np.zeros((self.surface.n_vertices, len(arrays)))
-        for i, v in zip(ids, vals, strict=True):
-            if v is not None and len(i):
-                out[i] = v
-        return out
+        if not arrays:
+            return np.zeros((self.vertex_order.n_vertices, 0))
+        return self.vertex_order.gather(np.column_stack(arrays))
 
     def count_below(self, theta: float) -> int:
         """Number of eigenvalues below ``theta`` by Sylvester's inertia. Collective.

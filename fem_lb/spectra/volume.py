@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import numpy as np
-
-from fem_lb.geometry.dolfinx_mesh import to_dolfinx_tetrahedra
+from fem_lb.geometry.dolfinx_mesh import VertexOrder, to_dolfinx_tetrahedra
 from fem_lb.geometry.tets import TetMesh, tet_components, validate_tetrahedra
 from fem_lb.spectra.laplace_beltrami import LaplaceBeltrami
 from fem_lb.spectra.spectrum import Spectrum
@@ -56,26 +54,12 @@ class VolumeLaplacian(LaplaceBeltrami):
         # (the P1 branch of lb.lumped_mass, the vertex rule, is cell independent)
         self._assemble(to_dolfinx_tetrahedra(self.surface, comm), degree, lumped)
         self.components = tet_components(self.surface.n_vertices, self.surface.tets)
-        self._vertex_dofs, self._vertex_ids = self._owned_vertex_dofs()
+        self.vertex_order = VertexOrder(self.V, 4, self.surface.n_vertices)
 
     @property
     def tet_mesh(self) -> TetMesh:
         """The validated input mesh."""
         return self.surface
-
-    def _owned_vertex_dofs(self) -> tuple[np.ndarray, np.ndarray]:
-        """Owned dofs at the tetrahedra's vertices, and those vertices' input indices."""
-        geo = self.mesh.geometry
-        gdofs = geo.dofmaps[0]
-        igi = np.asarray(geo.input_global_indices, dtype=np.int64)
-        layout = self.V.dofmap.dof_layout
-        local = [layout.entity_dofs(0, i)[0] for i in range(4)]
-        dofs = self.V.dofmap.list[:, local].ravel()
-        verts = igi[gdofs[:, :4]].ravel()
-        owned = dofs < self.V.dofmap.index_map.size_local
-        dofs, verts = dofs[owned], verts[owned]
-        dofs, first = np.unique(dofs, return_index=True)
-        return dofs.astype(np.int32), verts[first]
 
 
 def volume_eigenpairs(
