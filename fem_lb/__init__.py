@@ -1,21 +1,40 @@
 """fem-lb: example-based elastic materials in Laplace-Beltrami shape space.
 
-The pipeline reads like the paper (Zhu, Li, Wang): :mod:`fem_lb.mesh` (load and
-validate surfaces) -> :mod:`fem_lb.spectra` (LB eigenpairs with SLEPc) ->
-registration -> shape space -> weights/target -> control energy -> stepping.
+The sub-packages follow the paper's pipeline (Zhu, Li, Wang); imports only go down:
+
+==================  ===============================================================
+precompute
+``geometry``        surfaces and tet meshes as arrays, masses, the DOLFINx bridge
+``spectra``         LB and volume Laplacian eigenpairs (SLEPc), verified by inertia
+``registration``    example eigenfunctions registered to the object's (Sec. 5.1)
+``shape_space``     projection, bases, examples, regions (Secs. 5.2-7)
+run time
+``interpolation``   example weights (QP), rigid alignment, discrete shells, target
+``control``         coupling and transfer: from the target to the body's control
+``body``            the tetrahedral soft body and its backward-Euler SNES step
+application
+``scene``           scene files: model and parser
+``simulation``      a scene simulated: build, correspondences, core, output, demo
+``bench``           benchmark kernels (the scripts under ``bench/`` plot them)
+``cli``, ``io``     the ``fem-lb`` command, file writers
+==================  ===============================================================
+
+``fem_lb.forms`` holds the UFL energy densities and ``fem_lb.meshes`` the gmsh generators.
 
 Importing ``fem_lb`` first (before numpy, dolfinx or petsc4py):
 
 * imports ``dolfinx_solver`` (the PyPI DOLFINx wheel needs it before dolfinx, petsc4py and
-  slepc4py; its absence is tolerated so a conda or Docker DOLFINx >= 0.10 works too);
-* initialises petsc4py with the PETSc options of ``sys.argv`` (those starting with
-  ``-fem_lb_`` and a few diagnostics such as ``-log_view``) so that options on a script's
-  command line (e.g. ``-fem_lb_eps_eps_view``) are seen;
-* defaults BLAS/OpenMP to one thread per process (an MPI code; oversubscribed BLAS
-  threads made small dense products 10x slower here). Set the variables to override.
+  slepc4py; its absence is tolerated so a conda or Docker DOLFINx works too);
+* initialises petsc4py, unless the script did already, with the PETSc options of
+  ``sys.argv`` (:func:`petsc_argv`): a script's own ``-my_snes_monitor`` reaches PETSc as
+  it would with ``petsc4py.init(sys.argv)``, while the script's and pytest's short flags
+  (``-h``, ``-k``, ``--out``) stay out of the options database;
+* defaults BLAS/OpenMP to one thread per process (an MPI code). Set the variables to
+  override.
 """
 
 import os as _os
+import re as _re
 import sys as _sys
 
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -23,38 +42,59 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 try:  # The PyPI wheel must be imported before dolfinx, petsc4py and slepc4py.
     import dolfinx_solver  # noqa: F401
-except ImportError:  # conda / Docker DOLFINx >= 0.10 works without it
+except ImportError:  # conda / Docker DOLFINx works without it
     pass
 
-#: PETSc options taken from a script's command line: fem-lb's own prefixes and a few
-#: global diagnostics (other arguments belong to the script, or to pytest)
-PETSC_ARGV_PREFIXES = ("-fem_lb_",)
+__all__ = ["PETSC_ARGV_GLOBAL", "__version__", "petsc_argv"]
+
+#: PETSc options without an underscore in their name (the others all have one)
 PETSC_ARGV_GLOBAL = (
-    "-log_view",
     "-info",
     "-help",
-    "-options_left",
-    "-options_view",
-    "-on_error_abort",
-    "-malloc_debug",
-    "-start_in_debugger",
+    "-version",
+    "-malloc",
+    "-log_view",
 )
+
+#: a PETSc option name: one dash, a letter, and an underscore somewhere (``-ksp_type``,
+#: ``-my_snes_monitor``, ``-fem_lb_eps_view``); short flags and ``--long`` options are not
+_PETSC_OPTION = _re.compile(r"^-[A-Za-z][A-Za-z0-9]*_[A-Za-z0-9_]*(=.*)?$")
+
+
+def _is_petsc_option(arg: str) -> bool:
+    return bool(_PETSC_OPTION.match(arg)) or arg.split("=")[0] in PETSC_ARGV_GLOBAL
 
 
 def petsc_argv(argv: list[str]) -> list[str]:
-    """The PETSc options in ``argv`` (with their values), program name first."""
+    """The PETSc options in ``argv`` (with their values), program name first.
+
+    An option is ``-name`` with an underscore in the name (every prefixed PETSc option, and
+    a script's own), or one of :data:`PETSC_ARGV_GLOBAL`; a following argument that does not
+    start with ``-`` (or is a negative number) is its value.
+
+    Args:
+        argv: A command line, ``sys.argv`` style.
+    """
     out = [argv[0] if argv and not argv[0].startswith("-") else "python"]
     take = False
     for arg in argv[1:]:
-        if arg.startswith(PETSC_ARGV_PREFIXES) or arg.split("=")[0] in PETSC_ARGV_GLOBAL:
+        if _is_petsc_option(arg):
             out.append(arg)
-            take = True
-        elif take and not arg.startswith("-"):
+            take = "=" not in arg
+        elif take and (not arg.startswith("-") or _is_number(arg)):
             out.append(arg)
             take = False
         else:
             take = False
     return out
+
+
+def _is_number(arg: str) -> bool:
+    try:
+        float(arg)
+    except ValueError:
+        return False
+    return True
 
 
 if "petsc4py.PETSc" not in _sys.modules:
