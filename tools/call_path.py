@@ -1,11 +1,14 @@
 """The call path of one scene parameter from ``fem-lb run`` to the SNES solve.
 
 Runs ``fem-lb run SCENE --steps 1`` in-process with ``[solver] snes_rtol`` set to a marker
-value and records, with ``sys.setprofile``, every call into fem-lb's own files whose
+value and records, with ``sys.settrace``, every call into fem-lb's own files whose
 arguments carry the marker (directly, or one or two levels down in mappings, sequences,
-dataclasses and fem-lb objects, ``self`` included), until the first SNES solve. It
+dataclasses and fem-lb objects; ``self`` does not count), and the calls on the stack of
+the first SNES solve. It
 prints the files in call order (consecutive calls in one file merged), the number of files,
 the moves between files and how many of those return to a file the path had already left.
+For the whole run up to that solve it also counts the calls from one fem-lb file into
+another and those of them that go back up the pipeline (into a later stage).
 
 Usage: ``python tools/call_path.py [scene.toml]`` (default ``scenes/bar_twist.toml``).
 """
@@ -13,11 +16,13 @@ Usage: ``python tools/call_path.py [scene.toml]`` (default ``scenes/bar_twist.to
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import linecache
 import re
 import sys
 import tempfile
 import tomllib
+from collections import Counter
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -25,6 +30,31 @@ import fem_lb  # noqa: F401  (first: dolfinx_solver, PETSc)
 
 MARKER = 1.234567e-7
 ROOT = Path(__file__).resolve().parents[1]
+
+
+#: pipeline stage of a top-level module (old flat names too, for the comparison)
+STAGES = {
+    "parallel": 0, "io": 0, "render": 0, "forms": 0,
+    "geometry": 1, "mesh": 1,
+    "meshes": 2,
+    "spectra": 3, "volumetric": 3,
+    "registration": 4,
+    "shape_space": 5,
+    "interpolation": 6, "weights": 6, "target": 6,
+    "control": 7, "transfer": 7,
+    "body": 8,
+    "scene": 9,
+    "simulation": 10,
+    "bench": 11, "benchmarks": 11, "bench_step": 11, "bench_interp": 11, "bench_fig14": 11,
+    "cli": 12,
+}  # fmt: skip
+
+
+def stage(rel: str) -> int:
+    """Stage of a file ``fem_lb/<module or package>/...``, ``forms/...`` or ``meshes/...``."""
+    parts = Path(rel).parts
+    name = parts[1] if parts[0] == "fem_lb" else parts[0]
+    return STAGES[name.removesuffix(".py")]
 
 
 def carries(value, depth: int = 2) -> bool:
@@ -61,6 +91,8 @@ def main() -> None:
 
     from fem_lb.cli import main as cli_main
 
+    counter = itertools.count()
+    moves: list[tuple[str, str]] = []  # (caller file, callee file) of every call between files
     path: list[tuple[int, str, str]] = []  # (entry order, file, function) carrying it
     entered: dict[int, int] = {}  # id(frame) -> entry order of the live frames
     stack_at_solve: list[tuple[int, str, str]] = []
@@ -90,10 +122,18 @@ def main() -> None:
         file = frame.f_code.co_filename
         if not mine(file):
             return None
-        order = len(entered) + len(path)
+        rel_file = str(Path(file).relative_to(ROOT))
+        caller = frame.f_back
+        while caller is not None and not mine(caller.f_code.co_filename):
+            caller = caller.f_back
+        if caller is not None:
+            rel_caller = str(Path(caller.f_code.co_filename).relative_to(ROOT))
+            if rel_caller != rel_file:
+                moves.append((rel_caller, rel_file))
+        order = next(counter)
         entered[id(frame)] = order
         loc = frame.f_locals
-        if any(carries(v) for k, v in loc.items() if k != "cls"):
+        if any(carries(v) for k, v in loc.items() if k not in ("self", "cls")):
             path.append((order, str(Path(file).relative_to(ROOT)), frame.f_code.co_qualname))
         return local
 
@@ -124,6 +164,14 @@ def main() -> None:
         print(f"  {'*' if call in on_stack else ' '} {call[1]}: {call[2]}")
     print(f"files: {len(seen)}, moves: {len(files) - 1}, returns to a file left: {returns}")
     print("path:", " -> ".join(files))
+    up = [(a, b) for a, b in moves if stage(b) > stage(a)]
+    entered_files = {b for _, b in moves} | {a for a, _ in moves}
+    print(
+        f"whole run to the first solve: {len(entered_files)} files, {len(moves)} calls "
+        f"between files, {len(up)} of them back up the pipeline (into a later stage)"
+    )
+    for (a, b), n in sorted(Counter(up).items(), key=lambda x: -x[1]):
+        print(f"  up {n:4d} x {a} -> {b}")
 
 
 if __name__ == "__main__":
