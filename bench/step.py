@@ -1,38 +1,32 @@
 """One simulation step (example interpolation + body step): paper Table 1, speed vs error,
 strong scaling.
 
-Run: ``.venv/bin/python bench/step.py [--quick] [--repeat N]`` (about 3 minutes on 2 cores;
-``--quick`` about 40 s). Writes the ``step`` section of BENCHMARKS.md, bench/step_speed_error.png,
-bench/step_scaling.png and bench/step.json. (``fem-lb bench step --json PATH`` gives the same
-numbers as JSON.) The scenes and the error definitions are in ``fem_lb/bench/step.py``.
+Run: ``.venv/bin/python bench/step.py [--quick] [--repeat N]``. Writes the ``step`` section of
+BENCHMARKS.md, bench/step_speed_error.png, bench/step_scaling.png and bench/step.json (the
+JSON of ``fem-lb bench step``). The scenes and the error definitions are in
+:mod:`fem_lb.bench.step`.
 """
 
-import argparse
-import json
-import os
 import sys
 
 import fem_lb  # noqa: F401  (dolfinx_solver first; one BLAS thread)
-from fem_lb.bench.common import machine, write_section
+from fem_lb.bench.common import Report, markdown_table, new_figure, save_figure
 from fem_lb.bench.step import BASELINE, PAPER, TARGETS, TUNED, step_rows
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-ROOT = os.path.dirname(HERE)
 
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+def _sweep(ax, rows, key, style, label, **kw):
+    """One solver sweep of the speed-vs-error plot, each point annotated by its ``key``."""
+    ys = [max(r["error_solver"], 1e-16) for r in rows]
+    ax.loglog([r["t_tot_ms"] for r in rows], ys, style, label=label, **kw)
+    for r, y in zip(rows, ys, strict=True):
+        note = "full" if r[key] is None else f"{r[key]:g}"
+        ax.annotate(note, (r["t_tot_ms"], y), fontsize=8)
 
 
 def plot_speed_error(res, path):
-    plt = _plt()
     se = res["speed_error"]
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.5), dpi=110)
+    fig = new_figure(11, 4.5)
+    axes = fig.subplots(1, 2)
     ax = axes[0]
     hs = se["h"]
     ax.loglog([r["ms_per_simulated_s"] / 1e3 for r in hs], [r["error_ref"] for r in hs], "o-",
@@ -48,24 +42,10 @@ def plot_speed_error(res, path):
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     ax = axes[1]
-    vt = se["vtol"]
-    ax.loglog([r["t_tot_ms"] for r in vt], [max(r["error_solver"], 1e-16) for r in vt], "o-",
-              lw=2, label="velocity_tol (default 1e-5): error vs tight solve")  # fmt: skip
-    for r in vt:
-        ax.annotate(f"{r['velocity_tol']:g}", (r["t_tot_ms"], max(r["error_solver"], 1e-16)),
-                    fontsize=8)  # fmt: skip
-    tol = se["tol"]
-    ax.loglog([r["t_tot_ms"] for r in tol], [max(r["error_solver"], 1e-16) for r in tol], "s-",
-              label="SNES rtol alone (no increment test)")  # fmt: skip
-    for r in tol:
-        ax.annotate(f"{r['snes_rtol']:g}", (r["t_tot_ms"], max(r["error_solver"], 1e-16)),
-                    fontsize=8)  # fmt: skip
-    ref = se["refresh"]
-    ax.loglog([r["t_tot_ms"] for r in ref], [max(r["error_solver"], 1e-16) for r in ref], "^--",
-              label="Jacobian refresh ratio (velocity_tol 1e-5)")  # fmt: skip
-    for r in ref:
-        lab = "full" if r["refresh_ratio"] is None else f"{r['refresh_ratio']:g}"
-        ax.annotate(lab, (r["t_tot_ms"], max(r["error_solver"], 1e-16)), fontsize=8)
+    _sweep(ax, se["vtol"], "velocity_tol", "o-", "velocity_tol (default 1e-5): error vs tight "
+           "solve", lw=2)  # fmt: skip
+    _sweep(ax, se["tol"], "snes_rtol", "s-", "SNES rtol alone (no increment test)")
+    _sweep(ax, se["refresh"], "refresh_ratio", "^--", "Jacobian refresh ratio (velocity_tol 1e-5)")
     h005 = next(r for r in hs if r["h"] == 0.005)
     ax.axhline(h005["error_ref"], color="gray", ls=":", label="time-discretisation error, h=0.005")
     ax.set_xlabel("ms per step (median), h = 0.005")
@@ -73,22 +53,16 @@ def plot_speed_error(res, path):
     ax.set_title("Solver tolerance and Jacobian reuse")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def plot_scaling(res, path):
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(7, 4.5), dpi=110)
-    items = list(res["scaling"])
-    m = res["mpi"]
-    items.insert(0, {"scene": "Table 1 bar (945 DOFs)", "t_tot_ms": m["t_tot_ms"],
-                     "t_interp_ms": None})  # fmt: skip
-    labels, s_tot = [], []
-    for it in items:
-        labels.append(it["scene"].replace(", ", "\n", 1))
-        s_tot.append(it["t_tot_ms"][0] / it["t_tot_ms"][1])
+    fig = new_figure(7, 4.5)
+    ax = fig.subplots()
+    items = [{"scene": "Table 1 bar (945 DOFs)", "t_tot_ms": res["mpi"]["t_tot_ms"]},
+             *res["scaling"]]  # fmt: skip
+    labels = [it["scene"].replace(", ", "\n", 1) for it in items]
+    s_tot = [it["t_tot_ms"][0] / it["t_tot_ms"][1] for it in items]
     x = range(len(items))
     ax.bar(x, s_tot, color="tab:blue", label="speed-up of t_tot, 2 processes vs 1")
     ax.axhline(TARGETS["speedup_2"], color="gray", ls=":", label=f"target {TARGETS['speedup_2']}")
@@ -99,9 +73,7 @@ def plot_scaling(res, path):
     ax.set_ylabel("speed-up")
     ax.set_title("Strong scaling on 2 shared cores (mpiexec -n 2)")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def _met(ok):
@@ -112,173 +84,169 @@ def _fmt(x, f="{:.1e}"):
     return "" if x is None else f.format(x)
 
 
-def tables(res):
-    rows = res["rows"]
-    by = {r["scene"]: r for r in rows}
-    bar = by["Bar (cuboid ex.), fem-lb"]
-    bar_t = by["Bar (cuboid ex.), fem-lb, loose"]
+def _pair(a, b, key, f="{:.1e}"):
+    """``a / b`` of ``key``, each formatted by ``f`` (blank where not measured)."""
+    return f"{_fmt(a.get(key), f)} / {_fmt(b.get(key), f)}"
+
+
+def _target_row(what, r, r_loose, f, limit, paper, errors):
+    """A target row: ``r`` (default) and ``r_loose``, t_tot in format ``f`` against ``limit``."""
+    return [
+        f"{what}: t_tot <= {limit} ms",
+        f"{f.format(r['t_tot_ms'])} ms (default), {f.format(r_loose['t_tot_ms'])} ms (loose)",
+        errors,
+        paper,
+        f"default {_met(r['t_tot_ms'] <= limit)}, loose {_met(r_loose['t_tot_ms'] <= limit)}",
+    ]
+
+
+def targets_table(res):
+    by = {r["scene"]: r for r in res["rows"]}
+    bar, bar_t = by["Bar (cuboid ex.), fem-lb"], by["Bar (cuboid ex.), fem-lb, loose"]
     cyl = by["Cylinder, 8k DOFs (Armadillo size), fem-lb"]
     cyl_t = by["Cylinder, 8k DOFs (Armadillo size), fem-lb, loose"]
-    b4 = by["Bar, 4k DOFs, fem-lb"]
-    b4_t = by["Bar, 4k DOFs, fem-lb, loose"]
-    out = []
-    out.append("| target | fem-lb | error | paper | met? |\n|---|---:|---|---:|---|")
-    tb = TARGETS["bar_t_tot_ms"]
-    out.append(
-        f"| Table 1 bar (cuboid ex.), {bar['dofs']} DOFs, {bar['surface_vertices']} vertices, "
-        f"m = {bar['eigen']}: t_tot <= {tb} ms | {bar['t_tot_ms']:.2f} ms (default), "
-        f"{bar_t['t_tot_ms']:.2f} ms (loose) | vs reference {_fmt(bar['error_ref'])} / "
-        f"{_fmt(bar_t['error_ref'])}; solver {_fmt(bar['error_solver'])} / "
-        f"{_fmt(bar_t['error_solver'])} | 55.5 ms | default {_met(bar['t_tot_ms'] <= tb)}, "
-        f"loose {_met(bar_t['t_tot_ms'] <= tb)} |"
-    )
-    tc = TARGETS["cylinder8k_t_tot_ms"]
-    out.append(
-        f"| {cyl['dofs']}-DOF body, {cyl['surface_vertices']} vertices, m = {cyl['eigen']} "
-        f"(Armadillo size): t_tot <= {tc} ms | {cyl['t_tot_ms']:.1f} ms (default), "
-        f"{cyl_t['t_tot_ms']:.1f} ms (loose) | vs reference {_fmt(cyl['error_ref'])} / "
-        f"{_fmt(cyl_t['error_ref'])}; solver {_fmt(cyl['error_solver'])} / "
-        f"{_fmt(cyl_t['error_solver'])} | 396.5 ms | default {_met(cyl['t_tot_ms'] <= tc)}, "
-        f"loose {_met(cyl_t['t_tot_ms'] <= tc)} |"
-    )
-    nb = by["Bar (cuboid ex.), naive DOLFINx"]
-    n4 = by["Bar, 4k DOFs, naive DOLFINx"]
-    out.append(
-        f"| beat the naive baseline, {bar['dofs']} DOFs (given: 10 ms at 924; this run's naive "
-        f"{nb['t_tot_ms']:.1f} ms) | {bar['t_tot_ms']:.2f} / {bar_t['t_tot_ms']:.2f} ms | "
-        f"vs naive {_fmt(bar['error_naive'])} | | {_met(bar['t_tot_ms'] < BASELINE[924])} |"
-    )
-    out.append(
-        f"| beat the naive baseline, {b4['dofs']} DOFs (given: 59 ms at 3990; this run's naive "
-        f"{n4['t_tot_ms']:.1f} ms) | {b4['t_tot_ms']:.1f} / {b4_t['t_tot_ms']:.1f} ms | "
-        f"vs naive {_fmt(b4['error_naive'])} | | {_met(b4['t_tot_ms'] < BASELINE[3990])} |"
-    )
+    b4, b4_t = by["Bar, 4k DOFs, fem-lb"], by["Bar, 4k DOFs, fem-lb, loose"]
+    nb, n4 = by["Bar (cuboid ex.), naive DOLFINx"], by["Bar, 4k DOFs, naive DOLFINx"]
+
+    def errors(r, r_t):
+        return (f"vs reference {_pair(r, r_t, 'error_ref')}; "
+                f"solver {_pair(r, r_t, 'error_solver')}")  # fmt: skip
+
+    rows = [
+        _target_row(f"Table 1 bar (cuboid ex.), {bar['dofs']} DOFs, {bar['surface_vertices']} "
+                    f"vertices, m = {bar['eigen']}", bar, bar_t, "{:.2f}",
+                    TARGETS["bar_t_tot_ms"], "55.5 ms", errors(bar, bar_t)),
+        _target_row(f"{cyl['dofs']}-DOF body, {cyl['surface_vertices']} vertices, m = "
+                    f"{cyl['eigen']} (Armadillo size)", cyl, cyl_t, "{:.1f}",
+                    TARGETS["cylinder8k_t_tot_ms"], "396.5 ms", errors(cyl, cyl_t)),
+        [f"beat the naive baseline, {bar['dofs']} DOFs (given: 10 ms at 924; this run's naive "
+         f"{nb['t_tot_ms']:.1f} ms)", f"{bar['t_tot_ms']:.2f} / {bar_t['t_tot_ms']:.2f} ms",
+         f"vs naive {_fmt(bar['error_naive'])}", "", _met(bar["t_tot_ms"] < BASELINE[924])],
+        [f"beat the naive baseline, {b4['dofs']} DOFs (given: 59 ms at 3990; this run's naive "
+         f"{n4['t_tot_ms']:.1f} ms)", f"{b4['t_tot_ms']:.1f} / {b4_t['t_tot_ms']:.1f} ms",
+         f"vs naive {_fmt(b4['error_naive'])}", "", _met(b4["t_tot_ms"] < BASELINE[3990])],
+    ]  # fmt: skip
     for s in res["scaling"]:
-        out.append(
-            f"| strong scaling, {s['scene']} ({s['dofs']} DOFs): 2 processes >= "
-            f"{TARGETS['speedup_2']}x | {s['speedup']:.2f}x ({s['t_tot_ms'][0]:.0f} -> "
-            f"{s['t_tot_ms'][1]:.0f} ms) | 2 vs 1 process {_fmt(s['error_mpi'])} | | "
-            f"{_met(s['speedup'] >= TARGETS['speedup_2'])} |"
-        )
+        rows.append(
+            [f"strong scaling, {s['scene']} ({s['dofs']} DOFs): 2 processes >= "
+             f"{TARGETS['speedup_2']}x", f"{s['speedup']:.2f}x ({s['t_tot_ms'][0]:.0f} -> "
+             f"{s['t_tot_ms'][1]:.0f} ms)", f"2 vs 1 process {_fmt(s['error_mpi'])}", "",
+             _met(s["speedup"] >= TARGETS["speedup_2"])]
+        )  # fmt: skip
     m = res["mpi"]
-    out.append(
-        f"| MPI = serial after {m['steps']} steps (Table 1 bar): <= 1e-6 x size | "
-        f"{m['error_mpi']:.1e} x size | | | {_met(m['error_mpi'] <= 1e-6)} |"
-    )
-    out.append("")
-    out.append(
+    rows.append(
+        [f"MPI = serial after {m['steps']} steps (Table 1 bar): <= 1e-6 x size",
+         f"{m['error_mpi']:.1e} x size", "", "", _met(m["error_mpi"] <= 1e-6)]
+    )  # fmt: skip
+    return markdown_table(["target", "fem-lb", "error", "paper", "met?"], rows, "lrlrl")
+
+
+def rows_table(rows):
+    return markdown_table(
+        ["scene", "ranks", "DOFs", "surface vertices", "eigen", "steps", "t_interp_ms",
+         "t_tot_ms", "mean t_tot", "newton_its", "error_ref", "error_solver", "error_naive",
+         "error_mpi"],
+        [[r["scene"], r.get("ranks", 1), r["dofs"], r["surface_vertices"], r["eigen"],
+          r["steps"], f"{r['t_interp_ms']:.2f}", f"{r['t_tot_ms']:.2f}",
+          f"{r['t_tot_mean_ms']:.2f}", f"{r['newton_its']:.2f}",
+          *(_fmt(r.get(k)) for k in ("error_ref", "error_solver", "error_naive", "error_mpi"))]
+         for r in rows],
+        "lrrrrrrrrrrrrr",
+    )  # fmt: skip
+
+
+def h_table(se):
+    return markdown_table(
+        ["h", "ms per step", "s per simulated s", "Newton its", "error vs reference",
+         "body alone: ms per step", "body alone: error"],
+        [[f"{r['h']:g}", f"{r['t_tot_ms']:.2f}", f"{r['ms_per_simulated_s'] / 1e3:.2f}",
+          f"{r['newton_its']:.2f}", f"{r['error_ref']:.2e}", f"{b['t_tot_ms']:.2f}",
+          f"{b['error_ref']:.2e}"] for r, b in zip(se["h"], se["h_body"], strict=True)],
+        "rrrrrrr",
+    )  # fmt: skip
+
+
+def solver_table(se):
+    def row(vtol, rtol, ratio, r):
+        jac = "" if "jacobians" not in r else f"{r['jacobians']:.2f}"
+        return [vtol, rtol, ratio, f"{r['t_tot_ms']:.2f}", f"{r['newton_its']:.2f}", jac,
+                f"{r['error_solver']:.1e}", f"{r['error_ref']:.2e}"]  # fmt: skip
+
+    rows = [row(f"{r['velocity_tol']:g}", "1e-8", "0.5", r) for r in se["vtol"]]
+    rows += [row("none", f"{r['snes_rtol']:g}", "0.5", r) for r in se["tol"]]
+    rows += [
+        row(f"{r['velocity_tol']:g}", "1e-8",
+            "full Newton" if r["refresh_ratio"] is None else f"{r['refresh_ratio']:g}", r)
+        for r in se["refresh"]
+    ]  # fmt: skip
+    return markdown_table(
+        ["velocity_tol (1/s)", "SNES rtol", "Jacobian refresh ratio", "ms per step",
+         "Newton its", "Jacobians per step", "error_solver", "error vs reference"],
+        rows,
+        "rrrrrrrr",
+    )  # fmt: skip
+
+
+def scaling_table(scaling):
+    def pair(s, key, f):
+        return f"{s[key][0]:{f}} / {s[key][1]:{f}}"
+
+    return markdown_table(
+        ["scene", "DOFs", "steps", "t_tot 1 / 2 (ms)", "body 1 / 2 (ms)", "t_interp 1 / 2 (ms)",
+         "Jacobians per step 1 / 2", "set-up 1 / 2 (s)", "speed-up", "error 2 vs 1"],
+        [[s["scene"], s["dofs"], s["steps"], pair(s, "t_tot_ms", ".1f"),
+          pair(s, "t_body_ms", ".1f"), pair(s, "t_interp_ms", ".2f"),
+          pair(s, "jacobians", ".2f"), pair(s, "setup_s", ".1f"), f"{s['speedup']:.2f}x",
+          f"{s['error_mpi']:.1e}"] for s in scaling],
+        "lrrrrrrrrr",
+    )  # fmt: skip
+
+
+def tables(res):
+    se = res["speed_error"]
+    out = [
+        targets_table(res),
         "All rows (t_* are medians over the steps after 2 warm-up steps, ms; errors are "
-        "max-vertex distances / body size; blank: not measured for that row):\n"
-    )
-    out.append(
-        "| scene | ranks | DOFs | surface vertices | eigen | steps | t_interp_ms | t_tot_ms | "
-        "mean t_tot | newton_its | error_ref | error_solver | error_naive | error_mpi |\n"
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
-    )
-    for r in rows:
-        out.append(
-            f"| {r['scene']} | {r.get('ranks', 1)} | {r['dofs']} | {r['surface_vertices']} | "
-            f"{r['eigen']} | {r['steps']} | {r['t_interp_ms']:.2f} | {r['t_tot_ms']:.2f} | "
-            f"{r['t_tot_mean_ms']:.2f} | {r['newton_its']:.2f} | {_fmt(r.get('error_ref'))} | "
-            f"{_fmt(r.get('error_solver'))} | {_fmt(r.get('error_naive'))} | "
-            f"{_fmt(r.get('error_mpi'))} |"
-        )
-    out.append(
-        f"\nPaper Table 1 (one core of an Intel Core i5 2.8 GHz): bar {PAPER['bar']['dofs']} DOFs, "
+        "max-vertex distances / body size; blank: not measured for that row):\n\n"
+        + rows_table(res["rows"]),
+        f"Paper Table 1 (one core of an Intel Core i5 2.8 GHz): bar {PAPER['bar']['dofs']} DOFs, "
         f"t_interp {PAPER['bar']['t_interp_ms']} ms, t_tot {PAPER['bar']['t_tot_ms']} ms; "
         f"Armadillo {PAPER['armadillo']['dofs']} DOFs, t_interp "
-        f"{PAPER['armadillo']['t_interp_ms']} ms, t_tot {PAPER['armadillo']['t_tot_ms']} ms.\n"
-    )
-    se = res["speed_error"]
-    out.append(
+        f"{PAPER['armadillo']['t_interp_ms']} ms, t_tot {PAPER['armadillo']['t_tot_ms']} ms.",
         f"Speed vs error, Table 1 bar over {se['duration']:g} s against a reference with "
-        f"h = {se['h_ref']:g} and SNES rtol 1e-11 (error: max over the times 0.02, 0.04, ...):\n"
-    )
-    out.append(
-        "| h | ms per step | s per simulated s | Newton its | error vs reference | "
-        "body alone: ms per step | body alone: error |\n"
-        "|---:|---:|---:|---:|---:|---:|---:|"
-    )
-    for r, b in zip(se["h"], se["h_body"], strict=True):
-        out.append(
-            f"| {r['h']:g} | {r['t_tot_ms']:.2f} | {r['ms_per_simulated_s'] / 1e3:.2f} | "
-            f"{r['newton_its']:.2f} | {r['error_ref']:.2e} | {b['t_tot_ms']:.2f} | "
-            f"{b['error_ref']:.2e} |"
-        )
-    out.append(
-        "\nThe body alone converges at first order (backward Euler); with the example the "
+        f"h = {se['h_ref']:g} and SNES rtol 1e-11 (error: max over the times 0.02, 0.04, "
+        f"...):\n\n{h_table(se)}",
+        "The body alone converges at first order (backward Euler); with the example the "
         "error is dominated by the fast twist oscillation the control excites, which backward "
         "Euler damps the more the larger h (the reference keeps it), and by the explicit "
-        "target (computed from the state at the start of each step)."
-    )
-    out.append(
-        "\nSolver settings at h = 0.005 (error_solver: against the same h with rtol 1e-11 and "
-        "no increment test; the defaults are velocity_tol 1e-5, rtol 1e-8, refresh 0.5):\n"
-    )
-    out.append(
-        "| velocity_tol (1/s) | SNES rtol | Jacobian refresh ratio | ms per step | Newton its | "
-        "Jacobians per step | error_solver | error vs reference |\n"
-        "|---:|---:|---:|---:|---:|---:|---:|---:|"
-    )
-    for r in se["vtol"]:
-        out.append(
-            f"| {r['velocity_tol']:g} | 1e-8 | 0.5 | {r['t_tot_ms']:.2f} | {r['newton_its']:.2f} | "
-            f"{r['jacobians']:.2f} | {r['error_solver']:.1e} | {r['error_ref']:.2e} |"
-        )
-    for r in se["tol"]:
-        out.append(
-            f"| none | {r['snes_rtol']:g} | 0.5 | {r['t_tot_ms']:.2f} | {r['newton_its']:.2f} | | "
-            f"{r['error_solver']:.1e} | {r['error_ref']:.2e} |"
-        )
-    for r in se["refresh"]:
-        ratio = "full Newton" if r["refresh_ratio"] is None else f"{r['refresh_ratio']:g}"
-        out.append(
-            f"| {r['velocity_tol']:g} | 1e-8 | {ratio} | {r['t_tot_ms']:.2f} | "
-            f"{r['newton_its']:.2f} | {r['jacobians']:.2f} | {r['error_solver']:.1e} | "
-            f"{r['error_ref']:.2e} |"
-        )
+        "target (computed from the state at the start of each step).",
+        "Solver settings at h = 0.005 (error_solver: against the same h with rtol 1e-11 and "
+        "no increment test; the defaults are velocity_tol 1e-5, rtol 1e-8, refresh "
+        f"0.5):\n\n{solver_table(se)}",
+    ]
     if res["scaling"]:
-        out.append("\nStrong scaling (fresh `mpiexec -n 1` / `-n 2` processes, medians):\n")
         out.append(
-            "| scene | DOFs | steps | t_tot 1 / 2 (ms) | body 1 / 2 (ms) | t_interp 1 / 2 (ms) | "
-            "Jacobians per step 1 / 2 | set-up 1 / 2 (s) | speed-up | error 2 vs 1 |\n"
-            "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+            "Strong scaling (fresh `mpiexec -n 1` / `-n 2` processes, medians):\n\n"
+            + scaling_table(res["scaling"])
         )
-        for s in res["scaling"]:
-            out.append(
-                f"| {s['scene']} | {s['dofs']} | {s['steps']} | {s['t_tot_ms'][0]:.1f} / "
-                f"{s['t_tot_ms'][1]:.1f} | {s['t_body_ms'][0]:.1f} / {s['t_body_ms'][1]:.1f} | "
-                f"{s['t_interp_ms'][0]:.2f} / {s['t_interp_ms'][1]:.2f} | "
-                f"{s['jacobians'][0]:.2f} / {s['jacobians'][1]:.2f} | "
-                f"{s['setup_s'][0]:.1f} / {s['setup_s'][1]:.1f} | {s['speedup']:.2f}x | "
-                f"{s['error_mpi']:.1e} |"
-            )
-    return "\n".join(out)
+    return "\n\n".join(out)
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__)
-    p.add_argument("--quick", action="store_true", help="short runs, no 50k-DOF scaling")
-    p.add_argument("--repeat", type=int, default=None, help="steps of the Table 1 rows")
-    args = p.parse_args(argv)
-    res = step_rows(quick=args.quick, repeat=args.repeat)
-    info = machine()
-    res["machine"] = info
-    with open(os.path.join(HERE, "step.json"), "w") as f:
-        json.dump(res, f, indent=1)
-    plot_speed_error(res, os.path.join(HERE, "step_speed_error.png"))
-    plot_scaling(res, os.path.join(HERE, "step_scaling.png"))
-    cmd = "python bench/step.py" + (" --quick" if args.quick else "")
-    if args.repeat is not None:
-        cmd += f" --repeat {args.repeat}"
+    rep = Report(__file__, argv, description=__doc__, quick="short runs, no 50k-DOF scaling",
+                 repeat=None, repeat_help="steps of the Table 1 rows")  # fmt: skip
+    res = step_rows(quick=rep.quick, repeat=rep.repeat)
+    rep.write_json(res)
+    plot_speed_error(res, rep.figure("step_speed_error.png"))
+    plot_scaling(res, rep.figure("step_scaling.png"))
     tuned = f"velocity_tol = {TUNED['body_options']['velocity_tol']:g}"
-    body = f"""## One simulation step: interpolation + body (`bench/step.py`)
-
-Machine: {info["cpu"]}, {info["cores"]} cores (shared with other jobs while measured),
-Python {info["python"]}, DOLFINx {info["dolfinx"]}, PETSc {info["petsc"]}; {info["date"]}.
-Command: `{cmd}` (or `fem-lb bench step --json PATH`), {res["seconds"]:.0f} s. One process
-unless stated; one BLAS thread per process. Times are medians over the steps of one run
-(ratios inside one run are meaningful; absolute numbers move with the machine's load).
+    head = rep.header(
+        "One simulation step: interpolation + body",
+        f" (or `fem-lb bench step --json PATH`), {res['seconds']:.0f} s",
+    )
+    body = f"""{head}
+One process unless stated; one BLAS thread per process. Times are medians over the steps of
+one run (ratios inside one run are meaningful; absolute numbers move with the machine's load).
 
 What is timed: `Simulation.step` as `fem-lb run` calls it: t_interp = the
 `ExampleInterpolator.step` (coefficients, alignment, weights, target, surface displacement);
@@ -301,7 +269,7 @@ error_mpi 2 processes against 1.
 
 {tables(res)}
 """
-    write_section(os.path.join(ROOT, "BENCHMARKS.md"), "step", body)
+    rep.write_section(body)
     print(tables(res))
 
 

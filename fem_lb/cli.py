@@ -56,7 +56,7 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--steps", type=int, default=None, help=argparse.SUPPRESS)
 
     b = sub.add_parser("bench", help="benchmarks")
-    b.add_argument("which", choices=("spectra", "interp", "step"))
+    b.add_argument("which", choices=("spectra", "interp", "step", "rates", "fig14"))
     b.add_argument("--json", metavar="PATH", default="-")
     b.add_argument("--quick", action="store_true", help="smallest sizes only")
     b.add_argument("--repeat", type=int, default=None, help="default 3 (spectra), 20 (interp)")
@@ -177,37 +177,16 @@ def cmd_demo(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    """``fem-lb bench spectra | interp | step``: benchmark rows as JSON."""
-    from fem_lb import io
-    from fem_lb.bench import common as benchmarks
-
-    if args.which == "step":
-        from fem_lb.bench import step as bench_step
-
-        result = bench_step.step_rows(quick=args.quick, repeat=args.repeat)
-        from mpi4py import MPI
-
-        if MPI.COMM_WORLD.rank == 0:
-            io.write_json({"machine": benchmarks.machine(), **result}, args.json)
-        return 0
-    if args.which == "interp":
-        from fem_lb.bench import interp as bench_interp
-
-        repeat = 20 if args.repeat is None else args.repeat
-        result = bench_interp.interp_rows(quick=args.quick, repeat=repeat)
-        from mpi4py import MPI
-
-        if MPI.COMM_WORLD.rank == 0:
-            io.write_json({"machine": benchmarks.machine(), **result}, args.json)
-        return 0
-    repeat = 3 if args.repeat is None else args.repeat
-    from fem_lb.bench.spectra import spectra_rows
-
-    rows = spectra_rows(quick=args.quick, repeat=repeat)
+    """``fem-lb bench spectra | interp | step | rates | fig14``: benchmark rows as JSON."""
     from mpi4py import MPI
 
+    from fem_lb import io
+    from fem_lb.bench.common import machine
+    from fem_lb.bench.kernels import run_kernel
+
+    result = run_kernel(args.which, quick=args.quick, repeat=args.repeat)
     if MPI.COMM_WORLD.rank == 0:
-        io.write_json({"machine": benchmarks.machine(), "rows": rows}, args.json)
+        io.write_json({"machine": machine(), **result}, args.json)
     return 0
 
 

@@ -1,12 +1,25 @@
-"""Interpolation benchmark kernel: Tables 1-3 of the interpolation."""
+"""Interpolation benchmark kernel: the paper's Tables 1-3 and speed vs error. Serial."""
 
 from __future__ import annotations
 
+import os
 import statistics
 import time
-from collections.abc import Callable
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
+from mpi4py import MPI
+from numpy.typing import ArrayLike
+
+from fem_lb.bench.common import median_time
+from fem_lb.geometry import SurfaceMesh, from_meshio
+from fem_lb.interpolation import ExampleInterpolator, InterpResult, TargetSolver
+from fem_lb.meshes import cuboid_bar
+from fem_lb.registration import register
+from fem_lb.shape_space import Example, ShapeBasis, example_matrix
+from fem_lb.simulation import bar_regions as scene_bar_regions
+from fem_lb.spectra import eigenpairs
 
 __all__ = [
     "EXAMPLE_H",
@@ -18,6 +31,7 @@ __all__ = [
     "OBJECT_H",
     "PAPER",
     "POOL_POSES",
+    "REPEAT",
     "TARGETS",
     "VERTEX_H",
     "bar_pose",
@@ -45,6 +59,8 @@ PAPER = {
     "by_examples": {1: 8.5, 2: 15.9, 3: 23.2, 4: 30.5, 8: 59.8, 12: 85.1},
     "by_vertices": {1000: 21.2, 2000: 45.4, 4000: 112.6, 6000: 155.1, 8000: 213.5, 10000: 297.0},
 }
+#: default number of timed passes (``--repeat``)
+REPEAT = 20
 #: targets of this implementation
 TARGETS = {"bar_t_interp_ms": 2.0, "examples_ratio_12_1": 1.3, "ms_per_iteration_10000": 10.0}
 LENGTH = 4.0
@@ -52,7 +68,7 @@ LENGTH = 4.0
 OBJECT_H = 0.1822
 #: the example bars: other resolutions (386, 999 and 577 vertices)
 EXAMPLE_H = (0.25, 0.15, 0.2)
-#: bars of Table 3: approximate vertex count -> h (gmsh gives 1000, 1986, 4010, 6081, 7910, 10006)
+#: bars of Table 3: approximate vertex count -> h (the exact counts are in the rows)
 VERTEX_H = {1000: 0.149, 2000: 0.1055, 4000: 0.0735, 6000: 0.0605, 8000: 0.0525, 10000: 0.0465}
 #: pose parameters (twist, bend, S amplitude; radians) of the three Table 1 examples
 EXAMPLE_POSES = (
@@ -112,7 +128,7 @@ def bar_pose(
     )
 
 
-def rotation(axis, angle: float) -> np.ndarray:
+def rotation(axis: ArrayLike, angle: float) -> np.ndarray:
     """Rotation matrix (Rodrigues)."""
     a = np.asarray(axis, dtype=float)
     a = a / np.linalg.norm(a)
@@ -134,42 +150,26 @@ def trajectory(x: np.ndarray, n_steps: int = N_STEPS) -> list[np.ndarray]:
 
 def bar_regions(x: np.ndarray, slabs: int = 12, groups: int = 3, sectors: int = 8) -> list:
     """Correspondence regions of the benchmark's 4 x 1 x 1 bar (the scene bars' regions)."""
-    from fem_lb.simulation import bar_regions as regions
-
-    return regions(x, LENGTH, 0.5, 0.5, slabs=slabs, groups=groups, sectors=sectors)
+    return scene_bar_regions(x, LENGTH, 0.5, 0.5, slabs=slabs, groups=groups, sectors=sectors)
 
 
 # --------------------------------------------------------------------------- set-up
-def _comm():
-    from mpi4py import MPI
-
-    return MPI.COMM_SELF
-
-
-def _bar(h: float, name: str):
-    from fem_lb.geometry import from_meshio
-    from fem_lb.meshes.bars import cuboid_bar
-
+def _bar(h: float, name: str) -> SurfaceMesh:
     return from_meshio(cuboid_bar(LENGTH, 1.0, 1.0, h=h), name=name)
 
 
-def object_basis(h: float = OBJECT_H, m: int = 14):
+def object_basis(h: float = OBJECT_H, m: int = 14) -> ShapeBasis:
     """The object bar and its :class:`~fem_lb.shape_space.ShapeBasis` with ``m`` modes."""
-    from fem_lb.shape_space import ShapeBasis
-    from fem_lb.spectra import eigenpairs
-
     surface = _bar(h, f"cuboid bar h={h}")
-    return ShapeBasis(surface, eigenpairs(surface, m, comm=_comm(), complete_clusters=True), m)
+    return ShapeBasis(
+        surface, eigenpairs(surface, m, comm=MPI.COMM_SELF, complete_clusters=True), m
+    )
 
 
-def registered_example_basis(obj, h: float, m: int):
+def registered_example_basis(obj: ShapeBasis, h: float, m: int) -> ShapeBasis:
     """A bar of resolution ``h`` with eigenpairs registered to ``obj`` (Procrustes)."""
-    from fem_lb.registration import register
-    from fem_lb.shape_space import ShapeBasis
-    from fem_lb.spectra import eigenpairs
-
     ex = _bar(h, f"example bar h={h}")
-    spec = eigenpairs(ex, m + 8, comm=_comm(), complete_clusters=True)
+    spec = eigenpairs(ex, m + 8, comm=MPI.COMM_SELF, complete_clusters=True)
     pairs = zip(bar_regions(obj.surface.vertices), bar_regions(ex.vertices), strict=True)
     corr = [(a, b) for a, b in pairs if a.size and b.size]
     reg = register(
@@ -181,15 +181,13 @@ def registered_example_basis(obj, h: float, m: int):
         m=m,
         method="procrustes",
         cache=False,
-        comm=_comm(),
+        comm=MPI.COMM_SELF,
     )
     return ShapeBasis(ex, reg.spectrum, m)
 
 
-def table1_examples(obj, m: int | None = None):
+def table1_examples(obj: ShapeBasis, m: int | None = None) -> list[Example]:
     """The three examples of Table 1, each on its own bar, as ``Example`` objects."""
-    from fem_lb.shape_space import Example
-
     m = obj.m if m is None else m
     out = []
     for (name, pose), h in zip(EXAMPLE_POSES, EXAMPLE_H, strict=True):
@@ -198,8 +196,11 @@ def table1_examples(obj, m: int | None = None):
     return out
 
 
-def reconstruction_error(obj, examples, poses) -> float:
-    """Max over the examples of the relative max-vertex error of Eq. (9) on the object."""
+def reconstruction_error(
+    obj: ShapeBasis, examples: ArrayLike, poses: Sequence[Sequence[float]]
+) -> float:
+    """Max over the examples (``(k, m, 3)`` coefficients on ``obj``) of the relative
+    max-vertex error of Eq. (9) against the analytic ``poses``."""
     worst = 0.0
     for e, pose in zip(examples, poses, strict=True):
         target = bar_pose(obj.x_rest, *pose)
@@ -213,23 +214,11 @@ def reconstruction_error(obj, examples, poses) -> float:
 
 
 # --------------------------------------------------------------------------- timing
-def _median(fn: Callable[[], object], repeat: int) -> float:
-    fn()
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
-
-
-def _reference(interp, path):
-    """Tight per-step references (tol 1e-12, cold) for the errors."""
-    from fem_lb.interpolation import ExampleInterpolator
-
+def _reference(interp: ExampleInterpolator, path: list[np.ndarray]) -> list[InterpResult]:
+    """Tight per-step references (tol 1e-12, cold) for the errors (one example set)."""
     ref = ExampleInterpolator(
         interp.basis,
-        {n: interp._sets[n].examples for n in interp.set_names},
+        interp.examples,
         warm_start=False,
         quasi_newton=False,
         tol=1e-12,
@@ -238,7 +227,12 @@ def _reference(interp, path):
     return [ref.step(x) for x in path]
 
 
-def run_trajectory(interp, path, repeat: int, refs=None) -> tuple[dict, list]:
+def run_trajectory(
+    interp: ExampleInterpolator,
+    path: list[np.ndarray],
+    repeat: int,
+    refs: list[InterpResult] | None = None,
+) -> tuple[dict, list[InterpResult]]:
     """Median step time over ``repeat`` passes of ``path``; the errors and results of the
     last pass."""
     times, cpu, results = [], [], []
@@ -283,7 +277,12 @@ def run_trajectory(interp, path, repeat: int, refs=None) -> tuple[dict, list]:
 
 
 def per_iteration(
-    solver, w, start, repeat: int, iters: int = 5, quasi_newton: bool = False
+    solver: TargetSolver,
+    w: np.ndarray,
+    start: np.ndarray,
+    repeat: int,
+    iters: int = 5,
+    quasi_newton: bool = False,
 ) -> tuple[float, float]:
     """ms per iteration (``iters`` iterations from ``start``, setup and first residual
     included) and the error after them: the fraction of the start's energy excess that is
@@ -303,7 +302,7 @@ def per_iteration(
         e0 = solver.solve(w, start).energy
         solver.tol, solver.max_iter = 0.0, iters
         res = run()
-        sec = _median(run, repeat)
+        sec = median_time(run, repeat)[0]
     finally:
         solver.tol, solver.max_iter = tol, max_iter
     excess = max(e0 - ref.energy, 1e-300)
@@ -311,9 +310,8 @@ def per_iteration(
 
 
 # --------------------------------------------------------------------------- tables
-def table1(repeat: int) -> tuple[dict, object, list, list]:
-    from fem_lb.interpolation import ExampleInterpolator
-
+def table1(repeat: int) -> tuple[dict, ShapeBasis, list[Example], list[np.ndarray]]:
+    """Table 1 scene: the row, the object with 30 modes, its 30-mode examples, the path."""
     obj = object_basis(OBJECT_H, 30)
     basis = obj.truncate(14)
     examples30 = table1_examples(obj, 30)
@@ -346,29 +344,26 @@ def table1(repeat: int) -> tuple[dict, object, list, list]:
     return row, obj, examples30, path
 
 
-def table2(obj, repeat: int) -> tuple[dict, dict]:
-    from fem_lb.interpolation import TargetSolver
-    from fem_lb.shape_space import example_matrix
+def _solver(basis: ShapeBasis, examples: np.ndarray) -> TargetSolver:
+    return TargetSolver(
+        basis.x_rest,
+        basis.surface.corner_triangles,
+        basis.eigenvalues,
+        basis.eigenvectors,
+        basis.rest_coefficients,
+        examples,
+    )
 
+
+def table2(obj: ShapeBasis, repeat: int) -> tuple[dict[int, float], dict[int, float]]:
+    """Table 2: ms per Gauss-Newton iteration and the error left, against the example count."""
     basis = obj.truncate(14)
     eb = registered_example_basis(basis, EXAMPLE_H[0], 14)
-    from fem_lb.shape_space import Example
-
     pool = example_matrix(
         basis, [Example(eb, positions=bar_pose(eb.x_rest, *p)) for p in POOL_POSES]
     )
     ks = (1, 2, 3, 4, 8, 12)
-    solvers = {
-        k: TargetSolver(
-            basis.x_rest,
-            basis.surface.corner_triangles,
-            basis.eigenvalues,
-            basis.eigenvectors,
-            basis.rest_coefficients,
-            pool[:k],
-        )
-        for k in ks
-    }
+    solvers = {k: _solver(basis, pool[:k]) for k in ks}
     ms = dict.fromkeys(ks, np.inf)
     err = {}
     for _ in range(3):  # round robin: load changes hit all k alike
@@ -381,22 +376,15 @@ def table2(obj, repeat: int) -> tuple[dict, dict]:
     return ms, err
 
 
-def table3(repeat: int, quick: bool = False) -> tuple[dict, ...]:
-    from fem_lb.interpolation import TargetSolver
-
+def table3(repeat: int, quick: bool = False) -> tuple[dict[int, Any], ...]:
+    """Table 3 against the vertex count: ms per Gauss-Newton iteration, its error, the exact
+    vertex counts, ms per quasi-Newton iteration and its error (``quick``: up to 4000)."""
     ms, err, nv, qn, qn_err = {}, {}, {}, {}, {}
     sizes = {k: v for k, v in VERTEX_H.items() if not quick or k <= 4000}
     for approx, h in sizes.items():
         basis = object_basis(h, 14)
         ex = np.stack([basis.coefficients(bar_pose(basis.x_rest, *p)) for _, p in EXAMPLE_POSES])
-        solver = TargetSolver(
-            basis.x_rest,
-            basis.surface.corner_triangles,
-            basis.eigenvalues,
-            basis.eigenvectors,
-            basis.rest_coefficients,
-            ex,
-        )
+        solver = _solver(basis, ex)
         w = np.array([0.3, 0.5, 0.2])
         ms[approx], err[approx] = per_iteration(
             solver, w, basis.rest_coefficients, max(repeat // 2, 3)
@@ -408,9 +396,10 @@ def table3(repeat: int, quick: bool = False) -> tuple[dict, ...]:
     return ms, err, nv, qn, qn_err
 
 
-def speed_vs_m(obj, examples30, path, repeat: int) -> list[dict]:
-    from fem_lb.interpolation import ExampleInterpolator
-
+def speed_vs_m(
+    obj: ShapeBasis, examples30: list[Example], path: list[np.ndarray], repeat: int
+) -> list[dict]:
+    """The Table 1 trajectory against the number of modes :data:`M_VALUES`."""
     rows = []
     for m in M_VALUES:
         basis = obj.truncate(m)
@@ -425,11 +414,11 @@ def speed_vs_m(obj, examples30, path, repeat: int) -> list[dict]:
     return rows
 
 
-def speed_vs_iterations(obj, examples30, path, repeat: int) -> list[dict]:
+def speed_vs_iterations(
+    obj: ShapeBasis, examples30: list[Example], path: list[np.ndarray], repeat: int
+) -> list[dict]:
     """Cold solves (from the current configuration, as in the paper) with a fixed number of
     iterations, at the middle of the twist -> bend segment."""
-    from fem_lb.interpolation import ExampleInterpolator
-
     basis = obj.truncate(14)
     interp = ExampleInterpolator(basis, examples30, warm_start=False)
     x = path[len(path) // 4]
@@ -449,7 +438,7 @@ def speed_vs_iterations(obj, examples30, path, repeat: int) -> list[dict]:
             row = {"iterations": it}
             for label, curv in (("gn", None), ("qn", np.zeros((3 * basis.m, 3 * basis.m)))):
                 out = solver.solve(w, start, curvature=curv)
-                sec = _median(lambda curv=curv: solver.solve(w, start, curvature=curv), repeat)
+                sec = median_time(lambda c=curv: solver.solve(w, start, curvature=c), repeat)[0]
                 row[label] = {
                     "ms": 1e3 * sec,
                     "energy": out.energy,
@@ -462,7 +451,7 @@ def speed_vs_iterations(obj, examples30, path, repeat: int) -> list[dict]:
     return rows
 
 
-def interp_rows(*, quick: bool = False, repeat: int = 20) -> dict:
+def interp_rows(*, quick: bool = False, repeat: int = REPEAT) -> dict[str, Any]:
     """All interpolation benchmarks; the JSON of ``fem-lb bench interp``.
 
     Keys: ``bar_t_interp_ms`` (Table 1 scene, median ms per step), ``iterations`` (mean
@@ -474,8 +463,6 @@ def interp_rows(*, quick: bool = False, repeat: int = 20) -> dict:
     ``by_iterations`` (speed vs error rows), ``bar`` (all of the Table 1 row), ``paper``,
     ``targets``.
     """
-    import os
-
     repeat = max(int(repeat), 2)
     load = list(os.getloadavg())
     bar, obj, examples30, path = table1(repeat)

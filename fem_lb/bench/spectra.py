@@ -2,13 +2,24 @@
 
 from __future__ import annotations
 
-import statistics
-import time
-from collections.abc import Callable
-
 import numpy as np
+from mpi4py import MPI
 
+from fem_lb.bench.common import median_time
+from fem_lb.geometry import SurfaceMesh, from_meshio
+from fem_lb.meshes import BENCH_SPHERE_SIZES, sphere
 from fem_lb.meshes.exact import sphere_eigenvalues
+from fem_lb.spectra import LaplaceBeltrami
+
+try:  # the peers, installed by ``pip install .[bench]``
+    import lapy
+except ImportError:
+    lapy = None
+try:
+    import robust_laplacian
+    import scipy.sparse.linalg as spla
+except ImportError:
+    robust_laplacian = None
 
 __all__ = [
     "COARSE_METHODS",
@@ -16,6 +27,7 @@ __all__ = [
     "FEM_LB_METHODS",
     "MAX_SIZE",
     "N_EIGS",
+    "REPEAT",
     "spectra_rows",
     "sphere_exact",
 ]
@@ -23,21 +35,13 @@ __all__ = [
 
 #: number of nonzero eigenvalues compared in the spectra benchmark
 N_EIGS = 30
+#: default number of timed runs (``--repeat``)
+REPEAT = 3
 
 
 def sphere_exact(n: int = N_EIGS) -> np.ndarray:
     """The first ``n`` nonzero eigenvalues l(l+1) of the unit sphere (multiplicity 2l+1)."""
     return sphere_eigenvalues(19)[:n]
-
-
-def _median_time(fn: Callable[[], np.ndarray], repeat: int) -> tuple[float, np.ndarray]:
-    fn()  # warm-up: JIT caches, first-touch allocations
-    times, out = [], None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), out
 
 
 def _error(lam: np.ndarray) -> float:
@@ -76,24 +80,25 @@ COARSE_METHODS = ("fem-lb P2 curved", "fem-lb P3 curved")
 
 
 def spectra_rows(
-    *, quick: bool = False, repeat: int = 3, methods: list[str] | None = None
+    *, quick: bool = False, repeat: int = REPEAT, methods: list[str] | None = None
 ) -> list[dict]:
-    """Max relative error of the first 30 nonzero sphere eigenvalues vs seconds.
+    """Max relative error of the first :data:`N_EIGS` nonzero sphere eigenvalues vs seconds.
 
-    Unstructured gmsh unit spheres at about 700, 2.7k, 10.7k and 42.6k vertices; fem-lb
-    variants, LaPy (CHOLMOD through cholespy) and robust_laplacian + scipy ``eigsh``
-    when installed (``pip install .[bench]``). Serial (``COMM_SELF``).
+    Unstructured gmsh unit spheres (:data:`~fem_lb.meshes.BENCH_SPHERE_SIZES`, and
+    :data:`COARSE_SIZES` for :data:`COARSE_METHODS`); fem-lb variants, LaPy (CHOLMOD through
+    cholespy) and robust_laplacian + scipy ``eigsh`` when installed (``pip install .[bench]``).
+    Serial (``COMM_SELF``).
 
-    Each row: ``method, n_vertices, degree, geometry_order, seconds`` (mesh arrays to
-    eigenvalues, median), ``solve_seconds`` (matrices assembled beforehand, median),
-    ``max_rel_error``.
+    Args:
+        quick: The four smallest spheres only.
+        repeat: Timed runs of each method (median; one warm-up run before).
+        methods: Only these method labels (default all).
+
+    Returns:
+        One row a method and sphere: ``method, n_vertices, degree, geometry_order,
+        seconds`` (mesh arrays to eigenvalues, median), ``solve_seconds`` (matrices
+        assembled beforehand, median), ``max_rel_error``.
     """
-    from mpi4py import MPI
-
-    from fem_lb.geometry import from_meshio
-    from fem_lb.meshes.primitives import BENCH_SPHERE_SIZES, sphere
-    from fem_lb.spectra import LaplaceBeltrami
-
     sizes = sorted({**COARSE_SIZES, **BENCH_SPHERE_SIZES}.items())
     if quick:
         sizes = sizes[:4]
@@ -120,9 +125,9 @@ def spectra_rows(
                 lb = LaplaceBeltrami(surface, MPI.COMM_SELF, degree=degree, lumped=lumped)
                 return lb.solve(N_EIGS, **solve_kw).eigenvalues
 
-            seconds, lam = _median_time(total, repeat)
+            seconds, lam = median_time(total, repeat)
             lb = LaplaceBeltrami(surface, MPI.COMM_SELF, degree=degree, lumped=lumped)
-            solve_seconds, _ = _median_time(
+            solve_seconds, _ = median_time(
                 lambda lb=lb, kw=solve_kw: lb.solve(N_EIGS, **kw).eigenvalues, repeat
             )
             rows.append(_row(label, surface.n_vertices, degree, order, seconds, solve_seconds, lam))
@@ -143,29 +148,20 @@ def _row(method, n, degree, order, seconds, solve_seconds, lam) -> dict:
     }
 
 
-def _peer_rows(surface, repeat: int, methods: list[str] | None) -> list[dict]:
+def _peer_rows(surface: SurfaceMesh, repeat: int, methods: list[str] | None) -> list[dict]:
     """LaPy + CHOLMOD and robust_laplacian + scipy on the same flat sphere."""
     rows = []
     pts, tri = surface.vertices, surface.corner_triangles
-    try:
-        import lapy
-    except ImportError:
-        lapy = None
     if lapy is not None and (not methods or "LaPy+CHOLMOD" in methods):
 
         def lapy_total():
             solver = lapy.Solver(lapy.TriaMesh(pts, tri), lump=False, use_cholmod=True)
             return solver.eigs(k=N_EIGS + 1)[0][1:]
 
-        seconds, lam = _median_time(lapy_total, repeat)
+        seconds, lam = median_time(lapy_total, repeat)
         solver = lapy.Solver(lapy.TriaMesh(pts, tri), lump=False, use_cholmod=True)
-        solve_seconds, _ = _median_time(lambda: solver.eigs(k=N_EIGS + 1)[0], repeat)
+        solve_seconds, _ = median_time(lambda: solver.eigs(k=N_EIGS + 1)[0], repeat)
         rows.append(_row("LaPy+CHOLMOD", len(pts), 1, 1, seconds, solve_seconds, lam))
-    try:
-        import robust_laplacian
-        import scipy.sparse.linalg as spla
-    except ImportError:
-        robust_laplacian = None
     if robust_laplacian is not None and (not methods or "robust_laplacian+eigsh" in methods):
 
         def solve(L, M):
@@ -175,8 +171,8 @@ def _peer_rows(surface, repeat: int, methods: list[str] | None) -> list[dict]:
             L, M = robust_laplacian.mesh_laplacian(pts, tri)
             return solve(L, M)
 
-        seconds, lam = _median_time(robust_total, repeat)
+        seconds, lam = median_time(robust_total, repeat)
         L, M = robust_laplacian.mesh_laplacian(pts, tri)
-        solve_seconds, _ = _median_time(lambda: solve(L, M), repeat)
+        solve_seconds, _ = median_time(lambda: solve(L, M), repeat)
         rows.append(_row("robust_laplacian+eigsh", len(pts), 1, 1, seconds, solve_seconds, lam))
     return rows

@@ -1,7 +1,15 @@
-"""Step benchmark kernel: per-step time and solver error of the body."""
+"""Step benchmark kernel: per-step time and solver error of the scene pipeline.
+
+The scenes are the demo's Fig. 6 bar (:data:`~fem_lb.simulation.DEMO_SCENE`) at other
+resolutions, and an Armadillo-sized cylinder. Serial rows run in this process; the
+multi-process rows in fresh ``mpiexec -n N python -m fem_lb.bench.step --worker NAME``
+processes.
+"""
 
 from __future__ import annotations
 
+import argparse
+import copy
 import json
 import os
 import shutil
@@ -11,10 +19,15 @@ import sys
 import tempfile
 import time
 import tomllib
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from mpi4py import MPI
+
+from fem_lb.scene import Scene, parse_scene
+from fem_lb.simulation import DEMO_SCENE, Simulation
 
 __all__ = [
     "BASELINE",
@@ -27,6 +40,7 @@ __all__ = [
     "TIGHT",
     "TIGHT_BODY",
     "TUNED",
+    "main",
     "run_ranks",
     "scene",
     "simulate",
@@ -50,76 +64,59 @@ BASELINE = {924: 10.0, 3990: 59.0}
 SIZE = 4.0
 #: times at which trajectories are compared (multiples of this)
 COMPARE_EVERY = 0.02
-_COMMON = """
-[material]
-model = "stable_neo_hookean"
-E = 1.0e7
-nu = 0.3
-rho = 1000.0
-
-[time]
-h = 0.005
-steps = 100
-
-[gravity]
-g = [0.0, 0.0, -9.81]
-
-[[dirichlet]]
-region = { box = [[-0.01, -1.0, -1.0], [0.01, 1.0, 1.0]] }
-"""
 
 
-def _cuboid_scene(
-    h: float, surface_h: float | None, model: str = "stable_neo_hookean", example: bool = True
-) -> str:
-    sh = "" if surface_h is None else f"surface_h = {surface_h}\n"
-    common = _COMMON.replace('model = "stable_neo_hookean"', f'model = "{model}"')
+def _demo() -> dict[str, Any]:
+    """The demo scene's document without its output, 100 steps: the Fig. 6 bar, its
+    material, twisted example, time step, gravity and clamp (all benchmark scenes')."""
+    data = tomllib.loads(DEMO_SCENE)
+    del data["output"]
+    data["time"]["steps"] = 100
+    return data
+
+
+def _bar(
+    h: float, surface_h: float | None = None, *, model: str | None = None, example: bool = True
+) -> dict[str, Any]:
+    """The demo bar with tetrahedra of size ``h`` (and eigen-surface ``surface_h``)."""
+    data = _demo()
+    data["object"]["params"]["h"] = h
+    if surface_h is not None:
+        data["object"]["surface_h"] = surface_h
+    if model is not None:
+        data["material"]["model"] = model
     if not example:
-        return f"""
-[object]
-generator = "cuboid_bar"
-params = {{ length = 4.0, width = 1.0, height = 1.0, h = {h} }}
-{common}"""
-    return f"""
-[object]
-generator = "cuboid_bar"
-params = {{ length = 4.0, width = 1.0, height = 1.0, h = {h} }}
-{sh}
-[shape_space]
-m = 14
-alpha = 0.5
-registration = "coupled"
-
-[[examples]]
-generator = "cuboid_bar"
-params = {{ length = 4.0, width = 1.0, height = 1.0, h = 0.25 }}
-deform = {{ type = "twist", angle = 90.0, axis = "x" }}
-{common}"""
+        del data["shape_space"], data["examples"]
+    return data
 
 
-#: scene name -> TOML text
+def _cylinder() -> dict[str, Any]:
+    """The demo scene with an Armadillo-sized cylinder bent by a cylinder example."""
+    data = _demo()
+    data["object"] = {
+        "generator": "cylinder_bar",
+        "params": {"length": 4.0, "radius": 0.5, "h": 0.11},
+        "surface_h": 0.075,
+    }
+    data["shape_space"]["m"] = 5
+    data["examples"] = [
+        {
+            "generator": "cylinder_bar",
+            "params": {"length": 4.0, "radius": 0.5, "h": 0.1},
+            "deform": {"type": "bend", "angle": 60.0, "axis": "y"},
+        }
+    ]
+    return data
+
+
+#: scene name -> scene document (as :func:`tomllib.loads` returns it)
 SCENES = {
-    "bar": _cuboid_scene(0.31, 0.1822),
-    "bar_noex": _cuboid_scene(0.31, None, example=False),
-    "bar4k": _cuboid_scene(0.16, 0.1822),
-    "bar50k": _cuboid_scene(0.06, 0.1822),
-    "bar50k_linear": _cuboid_scene(0.06, 0.1822, "linear"),
-    "cylinder8k": f"""
-[object]
-generator = "cylinder_bar"
-params = {{ length = 4.0, radius = 0.5, h = 0.11 }}
-surface_h = 0.075
-
-[shape_space]
-m = 5
-alpha = 0.5
-registration = "coupled"
-
-[[examples]]
-generator = "cylinder_bar"
-params = {{ length = 4.0, radius = 0.5, h = 0.1 }}
-deform = {{ type = "bend", angle = 60.0, axis = "y" }}
-{_COMMON}""",
+    "bar": _bar(0.31, 0.1822),
+    "bar_noex": _bar(0.31, example=False),
+    "bar4k": _bar(0.16, 0.1822),
+    "bar50k": _bar(0.06, 0.1822),
+    "bar50k_linear": _bar(0.06, 0.1822, model="linear"),
+    "cylinder8k": _cylinder(),
 }
 #: body options of the naive baseline
 NAIVE = {"assembly": "ufl", "refresh_ratio": None, "velocity_tol": None,
@@ -128,13 +125,20 @@ NAIVE = {"assembly": "ufl", "refresh_ratio": None, "velocity_tol": None,
 TIGHT = {"snes_rtol": 1e-11}
 #: body options of the reference runs (no increment test: PETSc's rtol alone)
 TIGHT_BODY = {"velocity_tol": None}
+#: "loose" solver setting of the second fem-lb rows (the defaults are SoftBody's): a ten
+#: times looser Newton increment test
+TUNED = {"body_options": {"velocity_tol": 1e-4}}
 
 
-def scene(name: str, *, h: float | None = None, steps: int | None = None, options=None):
+def scene(
+    name: str,
+    *,
+    h: float | None = None,
+    steps: int | None = None,
+    options: dict[str, Any] | None = None,
+) -> Scene:
     """The benchmark scene ``name`` with another step, step count or SNES options."""
-    from fem_lb.scene import parse_scene
-
-    data = tomllib.loads(SCENES[name])
+    data = copy.deepcopy(SCENES[name])
     if h is not None or steps is not None:
         data["time"] = {"h": h or data["time"]["h"], "steps": steps or data["time"]["steps"]}
     if options:
@@ -147,21 +151,20 @@ def simulate(
     steps: int,
     *,
     h: float = 0.005,
-    options: dict | None = None,
-    body_options: dict | None = None,
+    options: dict[str, Any] | None = None,
+    body_options: dict[str, Any] | None = None,
     snap_every: int | None = None,
     warmup: int = 2,
-    comm=None,
+    comm: MPI.Intracomm | None = None,
 ) -> dict[str, Any]:
     """Run a benchmark scene; times of the steps after ``warmup``. Collective.
 
     Returns:
         ``sim`` (the :class:`~fem_lb.simulation.Simulation`), ``records``, ``snaps`` (positions
-        every ``snap_every`` steps), and the medians ``t_interp_ms``, ``t_tot_ms``, the mean
-        ``newton_its``, ``setup_s``.
+        every ``snap_every`` steps); over the timed steps the medians ``t_interp_ms``,
+        ``t_tot_ms`` and ``t_body_ms`` (``t_tot - t_interp``), the means ``t_tot_mean_ms``,
+        ``newton_its`` and ``jacobians``; ``setup_s``.
     """
-    from fem_lb.simulation import Simulation
-
     sim = Simulation(
         scene(name, h=h, steps=steps, options=options),
         comm,
@@ -180,8 +183,10 @@ def simulate(
         "snaps": snaps,
         "t_interp_ms": statistics.median(r.t_interp_ms for r in timed),
         "t_tot_ms": statistics.median(r.t_tot_ms for r in timed),
+        "t_body_ms": statistics.median(r.t_tot_ms - r.t_interp_ms for r in timed),
         "t_tot_mean_ms": statistics.fmean(r.t_tot_ms for r in timed),
         "newton_its": statistics.fmean(r.newton_its for r in timed),
+        "jacobians": statistics.fmean(r.jacobians for r in timed),
         "setup_s": sim.setup_seconds,
     }
 
@@ -190,7 +195,22 @@ def _err(a: list[np.ndarray], b: list[np.ndarray]) -> float:
     return max(float(np.abs(x - y).max()) for x, y in zip(a, b, strict=True)) / SIZE
 
 
-def _row(name: str, label: str, run: dict, **errors) -> dict[str, Any]:
+def _e(run: dict[str, Any], ref: dict[str, Any] | None) -> float | None:
+    """Error of ``run`` against ``ref`` over their common snapshots (``None``: no ref)."""
+    if ref is None:
+        return None
+    k = min(len(run["snaps"]), len(ref["snaps"]))
+    return _err(run["snaps"][:k], ref["snaps"][:k])
+
+
+def _measured(run: dict[str, Any], *keys: str, **refs: dict[str, Any]) -> dict[str, Any]:
+    """``keys`` of ``run`` and its ``error_<name>`` against every run of ``refs``."""
+    out = {k: run[k] for k in keys}
+    out.update({f"error_{n}": _err(run["snaps"], r["snaps"]) for n, r in refs.items()})
+    return out
+
+
+def _row(name: str, label: str, run: dict[str, Any], **errors: float | None) -> dict[str, Any]:
     sim = run["sim"]
     return {
         "scene": label,
@@ -208,100 +228,68 @@ def _row(name: str, label: str, run: dict, **errors) -> dict[str, Any]:
     }
 
 
-def speed_vs_error(duration: float, hs=(0.02, 0.01, 0.005, 0.0025), tols=None) -> dict:
-    """Trajectory error against the h/8 reference for several h and SNES tolerances."""
-    from mpi4py import MPI
+def speed_vs_error(
+    duration: float,
+    hs: Sequence[float] = (0.02, 0.01, 0.005, 0.0025),
+    tols: Sequence[float] = (1e-2, 1e-3, 1e-4, 1e-6, 1e-8),
+) -> dict[str, Any]:
+    """Trajectory error against the h/8 reference for several h and solver settings.
 
+    Serial (``COMM_SELF``). Returns the rows ``h`` and ``h_body`` (the body alone, against
+    its own reference), ``tol``, ``vtol`` and ``refresh`` (at h = 0.005, also against the
+    tight solve of that h), and the snapshots ``ref_snaps`` and ``tight_snaps``.
+    """
     comm = MPI.COMM_SELF
-    tols = tols if tols is not None else (1e-2, 1e-3, 1e-4, 1e-6, 1e-8)
-    vtols = (1e-2, 1e-3, 1e-4, 1e-5, 1e-6)
     h_ref = min(hs) / 8
     every = round(COMPARE_EVERY / h_ref)
     n_ref = round(duration / h_ref)
+    tight_kw = {"options": TIGHT, "body_options": TIGHT_BODY, "comm": comm}
     t0 = time.perf_counter()
-    ref = simulate(
-        "bar", n_ref, h=h_ref, options=TIGHT, body_options=TIGHT_BODY, snap_every=every, comm=comm
-    )
+    ref = simulate("bar", n_ref, h=h_ref, snap_every=every, **tight_kw)
     out = {"duration": duration, "h_ref": h_ref, "ref_seconds": time.perf_counter() - t0}
     # the body alone (no example): the same h sweep against its own h/8 reference
-    ref0 = simulate(
-        "bar_noex",
-        n_ref,
-        h=h_ref,
-        options=TIGHT,
-        body_options=TIGHT_BODY,
-        snap_every=every,
-        comm=comm,
-    )
-    out["h_body"] = []
-    for h in hs:
-        run = simulate("bar_noex", round(duration / h), h=h, snap_every=round(COMPARE_EVERY / h),
-                       comm=comm)  # fmt: skip
-        out["h_body"].append(
-            {"h": h, "t_tot_ms": run["t_tot_ms"], "newton_its": run["newton_its"],
-             "error_ref": _err(run["snaps"], ref0["snaps"])}
-        )  # fmt: skip
+    ref0 = simulate("bar_noex", n_ref, h=h_ref, snap_every=every, **tight_kw)
+
+    def run_h(name: str, h: float) -> dict[str, Any]:
+        return simulate(name, round(duration / h), h=h, snap_every=round(COMPARE_EVERY / h),
+                        comm=comm)  # fmt: skip
+
+    out["h_body"] = [
+        {"h": h, **_measured(run_h("bar_noex", h), "t_tot_ms", "newton_its", ref=ref0)} for h in hs
+    ]
     out["h"] = []
     for h in hs:
-        run = simulate("bar", round(duration / h), h=h, snap_every=round(COMPARE_EVERY / h),
-                       comm=comm)  # fmt: skip
+        run = run_h("bar", h)
         out["h"].append(
-            {
-                "h": h,
-                "t_tot_ms": run["t_tot_ms"],
-                "t_interp_ms": run["t_interp_ms"],
-                "newton_its": run["newton_its"],
-                "error_ref": _err(run["snaps"], ref["snaps"]),
-                "ms_per_simulated_s": run["t_tot_ms"] / h,
-            }
-        )
+            {"h": h, **_measured(run, "t_tot_ms", "t_interp_ms", "newton_its", ref=ref),
+             "ms_per_simulated_s": run["t_tot_ms"] / h}
+        )  # fmt: skip
     h = 0.005
     n = round(duration / h)
     e = round(COMPARE_EVERY / h)
-    tight = simulate("bar", n, h=h, options=TIGHT, body_options=TIGHT_BODY, snap_every=e, comm=comm)
-    out["tol"] = []
-    for tol in tols:
-        run = simulate("bar", n, h=h, options={"snes_rtol": tol}, snap_every=e, comm=comm,
-                       body_options=TIGHT_BODY)  # fmt: skip
-        out["tol"].append(
-            {
-                "snes_rtol": tol,
-                "t_tot_ms": run["t_tot_ms"],
-                "newton_its": run["newton_its"],
-                "error_solver": _err(run["snaps"], tight["snaps"]),
-                "error_ref": _err(run["snaps"], ref["snaps"]),
-            }
-        )
-    out["vtol"] = []
-    for vtol in vtols:
-        run = simulate("bar", n, h=h, snap_every=e, comm=comm,
-                       body_options={"velocity_tol": vtol})  # fmt: skip
-        out["vtol"].append(
-            {
-                "velocity_tol": vtol,
-                "t_tot_ms": run["t_tot_ms"],
-                "t_tot_mean_ms": run["t_tot_mean_ms"],
-                "newton_its": run["newton_its"],
-                "jacobians": statistics.fmean(r.jacobians for r in run["records"][2:]),
-                "error_solver": _err(run["snaps"], tight["snaps"]),
-                "error_ref": _err(run["snaps"], ref["snaps"]),
-            }
-        )
-    out["refresh"] = []
-    for ratio in (None, 0.1, 0.3, 0.5, 0.8):
-        run = simulate("bar", n, h=h, snap_every=e, comm=comm,
-                       body_options={"refresh_ratio": ratio})  # fmt: skip
-        out["refresh"].append(
-            {
-                "refresh_ratio": ratio,
-                "velocity_tol": 1e-5,
-                "t_tot_ms": run["t_tot_ms"],
-                "newton_its": run["newton_its"],
-                "jacobians": statistics.fmean(r.jacobians for r in run["records"][2:]),
-                "error_solver": _err(run["snaps"], tight["snaps"]),
-                "error_ref": _err(run["snaps"], ref["snaps"]),
-            }
-        )
+    tight = simulate("bar", n, h=h, snap_every=e, **tight_kw)
+
+    def run_05(**kw: Any) -> dict[str, Any]:
+        return simulate("bar", n, h=h, snap_every=e, comm=comm, **kw)
+
+    out["tol"] = [
+        {"snes_rtol": tol,
+         **_measured(run_05(options={"snes_rtol": tol}, body_options=TIGHT_BODY), "t_tot_ms",
+                     "newton_its", solver=tight, ref=ref)}
+        for tol in tols
+    ]  # fmt: skip
+    out["vtol"] = [
+        {"velocity_tol": vtol,
+         **_measured(run_05(body_options={"velocity_tol": vtol}), "t_tot_ms", "t_tot_mean_ms",
+                     "newton_its", "jacobians", solver=tight, ref=ref)}
+        for vtol in (1e-2, 1e-3, 1e-4, 1e-5, 1e-6)
+    ]  # fmt: skip
+    out["refresh"] = [
+        {"refresh_ratio": ratio, "velocity_tol": 1e-5,
+         **_measured(run_05(body_options={"refresh_ratio": ratio}), "t_tot_ms", "newton_its",
+                     "jacobians", solver=tight, ref=ref)}
+        for ratio in (None, 0.1, 0.3, 0.5, 0.8)
+    ]  # fmt: skip
     out["ref_snaps"] = ref["snaps"]
     out["tight_snaps"] = tight["snaps"]
     return out
@@ -321,10 +309,10 @@ def run_ranks(
     steps: int,
     *,
     warmup: int = 2,
-    options: dict | None = None,
-    body_options: dict | None = None,
+    options: dict[str, Any] | None = None,
+    body_options: dict[str, Any] | None = None,
     timeout: float = 600,
-) -> dict:
+) -> dict[str, Any]:
     """Run a scene in a fresh ``mpiexec -n ranks`` process; its row and final positions."""
     with tempfile.TemporaryDirectory() as tmp:
         npz = os.path.join(tmp, "x.npz")
@@ -341,38 +329,56 @@ def run_ranks(
     return out
 
 
-def _worker(name: str, steps: int, warmup: int, npz: str, options, body_options) -> None:
-    from mpi4py import MPI
+def main(argv: Sequence[str] | None = None) -> int:
+    """The worker of :func:`run_ranks`: ``python -m fem_lb.bench.step --worker NAME ...``.
 
+    Runs the scene on ``COMM_WORLD``; rank 0 prints the row as one JSON line and writes the
+    final positions to ``--npz``. Collective.
+    """
+    p = argparse.ArgumentParser(description="fem_lb.bench.step worker")
+    p.add_argument("--worker", required=True, choices=sorted(SCENES))
+    p.add_argument("--steps", type=int, default=20)
+    p.add_argument("--warmup", type=int, default=2)
+    p.add_argument("--npz", required=True)
+    p.add_argument("--options", default="{}", help="SNES options (JSON)")
+    p.add_argument("--body-options", default="{}", help="SoftBody keywords (JSON)")
+    a = p.parse_args(argv)
     comm = MPI.COMM_WORLD
-    run = simulate(name, steps, warmup=warmup, comm=comm, options=options or None,
-                   body_options=body_options or None)  # fmt: skip
-    sim = run["sim"]
-    timed = run["records"][warmup:]
+    run = simulate(a.worker, a.steps, warmup=a.warmup, comm=comm,
+                   options=json.loads(a.options) or None,
+                   body_options=json.loads(a.body_options) or None)  # fmt: skip
     if comm.rank == 0:
-        np.savez(npz, x=sim.positions())
-        row = _row(name, name, run)
-        row.update(
-            t_body_ms=statistics.median(r.t_tot_ms - r.t_interp_ms for r in timed),
-            jacobians=statistics.fmean(r.jacobians for r in timed),
-            setup_s=run["setup_s"],
-        )
+        np.savez(a.npz, x=run["sim"].positions())
+        row = _row(a.worker, a.worker, run)
+        row.update({k: run[k] for k in ("t_body_ms", "jacobians", "setup_s")})
         print(json.dumps(row), flush=True)
+    return 0
 
 
 # ---------------------------------------------------------------------------------------
 # all rows
 # ---------------------------------------------------------------------------------------
-#: "loose" solver setting of the second fem-lb rows (the defaults are SoftBody's: increment
-#: test 1e-5 body lengths per second, refresh ratio 0.5): a ten times looser increment test
-TUNED = {"body_options": {"velocity_tol": 1e-4}}
+def _variants(name: str, steps: int, every: int, comm: MPI.Intracomm) -> dict[str, dict]:
+    """fem-lb with the default and the loose setting, and the naive baseline."""
+    return {
+        "fem-lb": simulate(name, steps, snap_every=every, comm=comm),
+        "fem-lb, loose": simulate(name, steps, snap_every=every, comm=comm, **TUNED),
+        "naive DOLFINx": simulate(name, steps, body_options=NAIVE, snap_every=every, comm=comm),
+    }
 
 
-def _e(run: dict, ref: dict | None) -> float | None:
-    if ref is None:
-        return None
-    k = min(len(run["snaps"]), len(ref["snaps"]))
-    return _err(run["snaps"][:k], ref["snaps"][:k])
+def _scaling(key: str, label: str, steps: int) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """Strong scaling of a scene: 1 and 2 fresh processes; the summary and both rows."""
+    s1 = run_ranks(key, 1, steps + 1, warmup=1)
+    s2 = run_ranks(key, 2, steps + 1, warmup=1)
+    e = float(np.abs(s1["positions"] - s2["positions"]).max()) / SIZE
+    both = ("t_tot_ms", "t_body_ms", "t_interp_ms", "jacobians", "setup_s")
+    summary = {"scene": label, "dofs": s1["dofs"], "steps": steps,
+               **{k: [s1[k], s2[k]] for k in both},
+               "speedup": s1["t_tot_ms"] / s2["t_tot_ms"], "error_mpi": e}  # fmt: skip
+    rows = [{**_strip(s), "scene": f"{label}, {r} process{'es' * (r > 1)}", "error_mpi": e}
+            for s, r in ((s1, 1), (s2, 2))]  # fmt: skip
+    return summary, rows
 
 
 def step_rows(*, quick: bool = False, repeat: int | None = None) -> dict[str, Any]:
@@ -380,10 +386,9 @@ def step_rows(*, quick: bool = False, repeat: int | None = None) -> dict[str, An
 
     Args:
         quick: Shorter runs, no 50k-DOF scaling, a shorter speed-vs-error trajectory.
-        repeat: Steps of the Table 1 bar rows (default 200; a third for the larger bodies).
+        repeat: Steps of the Table 1 bar rows (default 200, 60 with ``quick``; a third for
+            the larger bodies).
     """
-    from mpi4py import MPI
-
     comm = MPI.COMM_SELF
     n = repeat or (60 if quick else 200)
     n_big = max(20, n // 3)
@@ -397,29 +402,18 @@ def step_rows(*, quick: bool = False, repeat: int | None = None) -> dict[str, An
     tight = {"snaps": se.pop("tight_snaps")}
 
     # Table 1 bar: fem-lb (default and tuned) and naive, the same scene
-    n_bar = max(n, round(duration / 0.005))
-    runs = {
-        "fem-lb": simulate("bar", n_bar, snap_every=every, comm=comm),
-        "fem-lb, loose": simulate("bar", n_bar, snap_every=every, comm=comm, **TUNED),
-        "naive DOLFINx": simulate("bar", n_bar, body_options=NAIVE, snap_every=every, comm=comm),
-    }
+    runs = _variants("bar", max(n, round(duration / 0.005)), every, comm)
     for label, run in runs.items():
         rows.append(
             _row("bar", f"Bar (cuboid ex.), {label}", run, error_ref=_e(run, ref),
                  error_solver=_e(run, tight), error_naive=_e(run, runs["naive DOLFINx"]))
         )  # fmt: skip
     # ~4k DOFs
-    e4 = max(1, n_big // 5)
-    runs4 = {
-        "fem-lb": simulate("bar4k", n_big, snap_every=e4, comm=comm),
-        "fem-lb, loose": simulate("bar4k", n_big, snap_every=e4, comm=comm, **TUNED),
-        "naive DOLFINx": simulate("bar4k", n_big, body_options=NAIVE, snap_every=e4, comm=comm),
-    }
-    for label, run in runs4.items():
+    runs = _variants("bar4k", n_big, max(1, n_big // 5), comm)
+    for label, run in runs.items():
         rows.append(
-            _row("bar4k", f"Bar, 4k DOFs, {label}", run,
-                 error_naive=_e(run, runs4["naive DOLFINx"]))
-        )  # fmt: skip
+            _row("bar4k", f"Bar, 4k DOFs, {label}", run, error_naive=_e(run, runs["naive DOLFINx"]))
+        )
     # Armadillo-sized body, against its own h/8 reference (tight) over the run
     nc = 20 if quick else n_big
     ec = max(1, nc // 5)
@@ -447,30 +441,13 @@ def step_rows(*, quick: bool = False, repeat: int | None = None) -> dict[str, An
         )
     scaling = []
     if not quick:
-        for key, label, steps, kw in (
-            ("bar50k_linear", "Bar, 51k DOFs, linear material", 20, {}),
-            ("bar50k", "Bar, 51k DOFs, stable neo-Hookean", 6, {}),
+        for key, label, steps in (
+            ("bar50k_linear", "Bar, 51k DOFs, linear material", 20),
+            ("bar50k", "Bar, 51k DOFs, stable neo-Hookean", 6),
         ):
-            s1 = run_ranks(key, 1, steps + 1, warmup=1, **kw)
-            s2 = run_ranks(key, 2, steps + 1, warmup=1, **kw)
-            e = float(np.abs(s1["positions"] - s2["positions"]).max()) / SIZE
-            scaling.append(
-                {
-                    "scene": label,
-                    "dofs": s1["dofs"],
-                    "steps": steps,
-                    "t_tot_ms": [s1["t_tot_ms"], s2["t_tot_ms"]],
-                    "t_body_ms": [s1["t_body_ms"], s2["t_body_ms"]],
-                    "t_interp_ms": [s1["t_interp_ms"], s2["t_interp_ms"]],
-                    "jacobians": [s1["jacobians"], s2["jacobians"]],
-                    "setup_s": [s1["setup_s"], s2["setup_s"]],
-                    "speedup": s1["t_tot_ms"] / s2["t_tot_ms"],
-                    "error_mpi": e,
-                }
-            )
-            for s, r in ((s1, 1), (s2, 2)):
-                rows.append({**_strip(s), "scene": f"{label}, {r} process{'es' * (r > 1)}",
-                             "error_mpi": e})  # fmt: skip
+            summary, pair = _scaling(key, label, steps)
+            scaling.append(summary)
+            rows += pair
     return {
         "rows": rows,
         "speed_error": se,
@@ -486,21 +463,9 @@ def step_rows(*, quick: bool = False, repeat: int | None = None) -> dict[str, An
     }
 
 
-def _strip(row: dict) -> dict:
+def _strip(row: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in row.items() if k != "positions"}
 
 
 if __name__ == "__main__":
-    import argparse
-
-    import fem_lb  # noqa: F401
-
-    p = argparse.ArgumentParser(description="fem_lb.bench.step worker")
-    p.add_argument("--worker", required=True, choices=sorted(SCENES))
-    p.add_argument("--steps", type=int, default=20)
-    p.add_argument("--warmup", type=int, default=2)
-    p.add_argument("--npz", required=True)
-    p.add_argument("--options", default="{}", help="SNES options (JSON)")
-    p.add_argument("--body-options", default="{}", help="SoftBody keywords (JSON)")
-    a = p.parse_args()
-    _worker(a.worker, a.steps, a.warmup, a.npz, json.loads(a.options), json.loads(a.body_options))
+    sys.exit(main())
