@@ -76,8 +76,7 @@ def _progress(line: str) -> None:
 def main(argv=None):
     rep = Report(__file__, argv, description=__doc__, quick="m = 2, 14, 30 only, no extras")
     res = fig14_rows(quick=rep.quick, log=_progress)
-    rep.write_json(res)
-    plot(res, rep.figure("fig14.png"))
+    rep.save(res, {"fig14.png": plot})
     r0 = res["same_mesh"][0]
     scale = r0["max_displacement"]
     umax_t = scale * r0["max"] / r0["max_t"]

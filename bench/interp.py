@@ -220,9 +220,7 @@ def main(argv=None):
     rep = Report(__file__, argv, description=__doc__, quick="bars up to 4000 vertices, no m sweep",
                  repeat=REPEAT, repeat_help="timed passes over the trajectory")  # fmt: skip
     res = interp_rows(quick=rep.quick, repeat=rep.repeat)
-    rep.write_json(res)
-    plot_scaling(res, rep.figure("interp_scaling.png"))
-    plot_speed_error(res, rep.figure("interp_speed_error.png"))
+    rep.save(res, {"interp_scaling.png": plot_scaling, "interp_speed_error.png": plot_speed_error})
     load = res["load_average"]
     head = rep.header(
         "Example interpolation per time step", " (or `fem-lb bench interp --json PATH`)"

@@ -27,7 +27,7 @@ def main(argv=None):
     t0 = time.perf_counter()
     res = rates_rows()
     seconds = time.perf_counter() - t0
-    rep.write_json({**res, "seconds": seconds})
+    rep.save({**res, "seconds": seconds})
     body = f"""{rep.header("Convergence rates", f" ({seconds:.0f} s)")}
 The same cases are asserted in `tests/test_spectra.py` (serial and `mpiexec -n 2`).
 

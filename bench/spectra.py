@@ -11,7 +11,8 @@ from fem_lb.bench.common import Report, markdown_table, new_figure, save_figure
 from fem_lb.bench.spectra import N_EIGS, REPEAT, spectra_rows
 
 
-def plot(rows, path):
+def plot(res, path):
+    rows = res["rows"]
     fig = new_figure(8, 5.5)
     ax = fig.subplots()
     for m in dict.fromkeys(r["method"] for r in rows):
@@ -42,8 +43,7 @@ def main(argv=None):
     rep = Report(__file__, argv, description=__doc__, quick="the smallest spheres only",
                  repeat=REPEAT, repeat_help="timed runs of each method (median)")  # fmt: skip
     rows = spectra_rows(quick=rep.quick, repeat=rep.repeat)
-    rep.write_json({"rows": rows})
-    plot(rows, rep.figure("spectra.png"))
+    rep.save({"rows": rows}, {"spectra.png": plot})
     head = rep.header("Laplace–Beltrami spectra", f" (median of {rep.repeat} runs, one process)")
     rep.write_section(f"""{head}
 

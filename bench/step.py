@@ -236,9 +236,7 @@ def main(argv=None):
     rep = Report(__file__, argv, description=__doc__, quick="short runs, no 50k-DOF scaling",
                  repeat=None, repeat_help="steps of the Table 1 rows")  # fmt: skip
     res = step_rows(quick=rep.quick, repeat=rep.repeat)
-    rep.write_json(res)
-    plot_speed_error(res, rep.figure("step_speed_error.png"))
-    plot_scaling(res, rep.figure("step_scaling.png"))
+    rep.save(res, {"step_speed_error.png": plot_speed_error, "step_scaling.png": plot_scaling})
     tuned = f"velocity_tol = {TUNED['body_options']['velocity_tol']:g}"
     head = rep.header(
         "One simulation step: interpolation + body",

@@ -318,3 +318,35 @@ def test_demo_writes_outputs(out_dir):
     with np.load(demo / "bar.npz") as f:
         assert f["eigenvectors"].shape == (data["n_vertices"], 6)
         np.testing.assert_array_equal(f["eigenvalues"], lam)
+
+
+# --- bench --------------------------------------------------------------------------------
+
+
+def test_bench_rates_json(tmp_path):
+    """``fem-lb bench rates``: the rows of ``bench/rates.py`` as JSON, with the machine
+    record; every asserted rate is met (the cases of ``tests/test_spectra.py``)."""
+    path = shared_dir(tmp_path) / "rates.json"
+    assert main(["bench", "rates", "--json", str(path)]) == 0
+    data = read_json(path)
+    assert {"cpu", "cores", "python", "dolfinx", "petsc", "slepc", "date"} <= set(data["machine"])
+    assert len(data["rows"]) == 7
+    for row in data["rows"]:
+        assert len(row["errors"]) == len(row["sizes"]) >= 2
+        if row["minimum"] is not None:
+            assert row["rate"] >= row["minimum"], row
+    assert 0 < data["hemisphere_error"] < 1e-3
+
+
+def test_bench_step_worker_entry():
+    """The step benchmark's worker runs as ``python -m fem_lb.bench.step`` and knows the
+    benchmark scenes (a real process on one process only, as above)."""
+    if COMM.size > 1:
+        return
+    launcher = ("PMI_", "PMIX_", "HYDRA_", "MPIR_", "OMPI_")
+    env = {key: val for key, val in os.environ.items() if not key.startswith(launcher)}
+    cmd = [sys.executable, "-m", "fem_lb.bench.step", "--help"]
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    for name in ("bar", "bar4k", "bar50k", "bar50k_linear", "bar_noex", "cylinder8k"):
+        assert name in proc.stdout

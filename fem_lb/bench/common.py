@@ -13,7 +13,7 @@ import os
 import platform
 import statistics
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -219,13 +219,19 @@ class Report:
         path.parent.mkdir(parents=True, exist_ok=True)
         return path
 
-    def write_json(self, result: dict[str, Any]) -> None:
-        """Write ``{"machine": ..., **result}`` (the JSON of ``fem-lb bench``), if any."""
-        if self._json is None:
-            return
-        self._json.parent.mkdir(parents=True, exist_ok=True)
-        with open(self._json, "w") as f:
-            json.dump({"machine": self.machine, **result}, f, indent=1, default=float)
+    def save(
+        self,
+        result: dict[str, Any],
+        figures: Mapping[str, Callable[[dict[str, Any], Path], None]] | None = None,
+    ) -> None:
+        """Write the JSON ``{"machine": ..., **result}`` (that of ``fem-lb bench``; where the
+        script writes one) and the figures: ``filename -> plot(result, path)``."""
+        if self._json is not None:
+            self._json.parent.mkdir(parents=True, exist_ok=True)
+            with open(self._json, "w") as f:
+                json.dump({"machine": self.machine, **result}, f, indent=1, default=float)
+        for filename, plot in (figures or {}).items():
+            plot(result, self.figure(filename))
 
     def write_section(self, body: str) -> None:
         """Rewrite this script's section of ``ROOT/BENCHMARKS.md``."""
