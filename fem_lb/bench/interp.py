@@ -64,9 +64,9 @@ REPEAT = 20
 #: targets of this implementation
 TARGETS = {"bar_t_interp_ms": 2.0, "examples_ratio_12_1": 1.3, "ms_per_iteration_10000": 10.0}
 LENGTH = 4.0
-#: object bar of Table 1: 683 surface vertices (the paper's has 682)
+#: object bar of Table 1 (close to the paper's vertex count; the exact count is in the rows)
 OBJECT_H = 0.1822
-#: the example bars: other resolutions (386, 999 and 577 vertices)
+#: the example bars: other resolutions than the object's
 EXAMPLE_H = (0.25, 0.15, 0.2)
 #: bars of Table 3: approximate vertex count -> h (the exact counts are in the rows)
 VERTEX_H = {1000: 0.149, 2000: 0.1055, 4000: 0.0735, 6000: 0.0605, 8000: 0.0525, 10000: 0.0465}
