@@ -1,4 +1,8 @@
-"""Meshes as arrays (surfaces, tetrahedra), their masses, and the bridge to DOLFINx."""
+"""Meshes as arrays (surfaces, tetrahedra) and their vertex masses (numpy layer).
+
+The bridge to DOLFINx, :mod:`fem_lb.geometry.dolfinx_mesh`, is imported from its module:
+this package does not re-export it (its other modules import no DOLFINx, PETSc or MPI).
+"""
 
 from fem_lb.geometry.mass import (
     MASS_KINDS,
@@ -18,6 +22,7 @@ from fem_lb.geometry.surface import (
     MeshError,
     SurfaceMesh,
     boundary_of_tetrahedra,
+    check_finite,
     connected_components,
     from_arrays,
     from_meshio,
@@ -42,6 +47,7 @@ __all__ = [
     "VOLUME_TYPES",
     "VolumeMesh",
     "boundary_of_tetrahedra",
+    "check_finite",
     "check_positions",
     "connected_components",
     "from_arrays",

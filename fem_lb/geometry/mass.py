@@ -7,7 +7,7 @@ import scipy.sparse as sp
 from numpy.typing import ArrayLike
 
 from fem_lb.geometry.simplices import tet_volumes, triangle_areas
-from fem_lb.geometry.surface import MeshError
+from fem_lb.geometry.surface import MeshError, check_finite
 
 __all__ = [
     "MASS_KINDS",
@@ -21,7 +21,6 @@ __all__ = [
 MASS_KINDS = ("consistent", "lumped")
 
 
-# --------------------------------------------------------------------------- helpers
 def vertex_mass(
     vertices: ArrayLike, triangles: ArrayLike, *, lumped: bool = False
 ) -> sp.csr_matrix:
@@ -73,12 +72,7 @@ def check_positions(x: ArrayLike, n: int, *, name: str = "positions") -> np.ndar
     arr = np.asarray(arr, dtype=np.float64)
     if arr.shape != (n, 3):
         raise MeshError(f"{name}: expected positions of shape ({n}, 3), got {arr.shape}")
-    bad = np.flatnonzero(~np.isfinite(arr).all(axis=1))
-    if bad.size:
-        raise MeshError(
-            f"{name}: vertex {bad[0]} has a non-finite coordinate {arr[bad[0]].tolist()} "
-            f"({bad.size} such vertices)"
-        )
+    check_finite(arr, name)
     return arr
 
 
@@ -112,7 +106,6 @@ def region_vertices(region: ArrayLike, n: int, *, name: str = "region") -> np.nd
     return arr
 
 
-# --------------------------------------------------------------------------- volumetric
 def tet_mass(points: ArrayLike, tets: ArrayLike, *, lumped: bool = False) -> sp.csr_matrix:
     r"""The P1 mass matrix of a tetrahedral mesh (the s-inner product over the volume).
 

@@ -7,7 +7,10 @@ import io
 import os
 from dataclasses import dataclass, field
 
+import meshio
 import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components as _graph_components
 
 from fem_lb.geometry.simplices import tet_volumes, triangle_areas
 
@@ -18,6 +21,7 @@ __all__ = [
     "TRIANGLE_TYPES",
     "VOLUME_TYPES",
     "boundary_of_tetrahedra",
+    "check_finite",
     "connected_components",
     "from_arrays",
     "from_meshio",
@@ -37,6 +41,24 @@ VOLUME_TYPES = {"tetra"}
 
 class MeshError(ValueError):
     """A mesh that cannot be used; the message names the source and the offending item."""
+
+
+def check_finite(points: np.ndarray, name: str) -> None:
+    """Refuse a NaN or infinite coordinate.
+
+    Args:
+        points: ``(N, 3)`` coordinates.
+        name: What they are, the start of the message.
+
+    Raises:
+        MeshError: Naming the first vertex with a non-finite coordinate and their number.
+    """
+    bad = np.flatnonzero(~np.isfinite(points).all(axis=1))
+    if bad.size:
+        raise MeshError(
+            f"{name}: vertex {bad[0]} has a non-finite coordinate {points[bad[0]].tolist()}"
+            f" ({bad.size} such vertices)"
+        )
 
 
 @dataclass
@@ -95,14 +117,11 @@ def connected_components(n_vertices: int, triangles: np.ndarray) -> tuple[int, n
     Returns:
         ``(count, label per vertex)``.
     """
-    import scipy.sparse as sp
-    from scipy.sparse.csgraph import connected_components as cc
-
     t = triangles[:, :3]
     rows = np.concatenate([t[:, 0], t[:, 1], t[:, 2]])
     cols = np.concatenate([t[:, 1], t[:, 2], t[:, 0]])
     g = sp.coo_matrix((np.ones(rows.size), (rows, cols)), shape=(n_vertices, n_vertices))
-    return cc(g, directed=False)
+    return _graph_components(g, directed=False)
 
 
 def validate(surface: SurfaceMesh, *, area_rtol: float = 1e-12) -> SurfaceMesh:
@@ -128,12 +147,7 @@ def validate(surface: SurfaceMesh, *, area_rtol: float = 1e-12) -> SurfaceMesh:
         raise MeshError(f"{name}: points must have shape (N, 3), got {pts.shape}")
     if tri.size == 0 or pts.shape[0] == 0:
         raise MeshError(f"{name}: empty mesh (no triangles)")
-    bad = np.flatnonzero(~np.isfinite(pts).all(axis=1))
-    if bad.size:
-        raise MeshError(
-            f"{name}: vertex {bad[0]} has a non-finite coordinate {pts[bad[0]].tolist()}"
-            f" ({bad.size} such vertices)"
-        )
+    check_finite(pts, name)
     if tri.min() < 0 or tri.max() >= pts.shape[0]:
         raise MeshError(f"{name}: triangle refers to a vertex index outside 0..{pts.shape[0] - 1}")
     corner = tri[:, :3]
@@ -264,8 +278,6 @@ def read_surface(path: str | os.PathLike, *, merge_tol: float = 1e-12) -> Surfac
     Raises:
         MeshError: The file is missing, unreadable or fails :func:`validate`.
     """
-    import meshio
-
     name = os.fspath(path)
     if not os.path.isfile(name):
         raise MeshError(f"{name}: no such file")

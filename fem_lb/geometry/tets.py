@@ -2,12 +2,18 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from fem_lb.geometry.simplices import tet_volumes
-from fem_lb.geometry.surface import MeshError, boundary_of_tetrahedra
+from fem_lb.geometry.simplices import tet_volumes, triangle_areas
+from fem_lb.geometry.surface import (
+    MeshError,
+    boundary_of_tetrahedra,
+    check_finite,
+    connected_components,
+)
 
 __all__ = [
     "TetMesh",
@@ -18,18 +24,24 @@ __all__ = [
 
 
 @dataclass
-class VolumeMesh:
-    """A tetrahedral mesh standing where :class:`ShapeBasis` keeps its surface.
+class TetMesh:
+    """A linear tetrahedral mesh as arrays, identical on every rank, with its boundary.
+
+    It stands where a :class:`~fem_lb.geometry.SurfaceMesh` does: the eigensolvers read
+    ``name``, ``n_vertices``, ``order`` and :meth:`area`; the volume basis and the
+    registration ``vertices`` and ``tets``; the target energy the boundary.
 
     Attributes:
-        vertices: ``(N, 3)`` rest positions.
+        points: ``(N, 3)`` vertex coordinates (rest positions).
         tets: ``(C, 4)`` tetrahedra.
         name: Used in messages.
-        boundary_rows: Volume vertex of each boundary vertex, ``(n_b,)``.
-        boundary_triangles: Boundary triangles in boundary numbering, ``(T, 3)``.
+        boundary_rows: Volume vertex of each boundary vertex, ``(n_b,)``; computed from the
+            tetrahedra when not given.
+        boundary_triangles: Boundary triangles in boundary numbering, ``(T, 3)``; computed
+            with ``boundary_rows``.
     """
 
-    vertices: np.ndarray
+    points: np.ndarray
     tets: np.ndarray
     name: str = "<tetra>"
     boundary_rows: np.ndarray | None = None
@@ -37,45 +49,29 @@ class VolumeMesh:
 
     def __post_init__(self) -> None:
         if self.boundary_rows is None or self.boundary_triangles is None:
-            b = boundary_of_tetrahedra(self.vertices, self.tets, name=self.name, check=False)
+            b = boundary_of_tetrahedra(self.points, self.tets, name=self.name, check=False)
             self.boundary_rows = np.asarray(b.volume_vertices, dtype=np.int64)
             self.boundary_triangles = np.asarray(b.corner_triangles, dtype=np.int64)
 
     @property
-    def n_vertices(self) -> int:
-        """Number of volume vertices."""
-        return int(self.vertices.shape[0])
-
-    @property
-    def corner_triangles(self) -> np.ndarray:
-        """Boundary triangles in volume numbering."""
-        return self.boundary_rows[self.boundary_triangles]
-
-
-@dataclass
-class TetMesh:
-    """A validated linear tetrahedral mesh, identical on every rank.
-
-    It stands where :class:`fem_lb.spectra.LaplaceBeltrami` keeps its surface: the solver
-    reads ``name``, ``n_vertices``, ``order`` and ``area()`` from it.
-
-    Attributes:
-        points: ``(N, 3)`` vertex coordinates (every one used by some tetrahedron).
-        tets: ``(C, 4)`` positively oriented tetrahedra.
-        name: Used in messages.
-        boundary_area: Area of the boundary triangulation.
-    """
-
-    points: np.ndarray
-    tets: np.ndarray
-    name: str = "<tetra>"
-    boundary_area: float = field(default=0.0)
-    order: int = 1
+    def vertices(self) -> np.ndarray:
+        """The vertex coordinates ``points`` (every node of a linear mesh is a vertex)."""
+        return self.points
 
     @property
     def n_vertices(self) -> int:
         """Number of vertices ``N``."""
         return int(self.points.shape[0])
+
+    @property
+    def order(self) -> int:
+        """Geometry order: 1 (linear tetrahedra)."""
+        return 1
+
+    @property
+    def corner_triangles(self) -> np.ndarray:
+        """Boundary triangles in volume numbering, ``(T, 3)``."""
+        return self.boundary_rows[self.boundary_triangles]
 
     def area(self) -> float:
         """Boundary area: the length scale :meth:`LaplaceBeltrami.solve` sets its shift by.
@@ -84,15 +80,19 @@ class TetMesh:
         of the first eigenvalue; with the boundary area it scales like :math:`1/L^2`, as the
         Neumann eigenvalues of a solid do.
         """
-        return self.boundary_area
+        return float(triangle_areas(self.points, self.corner_triangles).sum())
 
     def volumes(self) -> np.ndarray:
         """Signed volumes of the tetrahedra."""
         return tet_volumes(self.points, self.tets)
 
 
+#: the former name of :class:`TetMesh` (shape_space and simulation use it)
+VolumeMesh = TetMesh
+
+
 def validate_tetrahedra(
-    points, tets, *, name: str = "<tetra>", volume_rtol: float = 1e-12
+    points: ArrayLike, tets: ArrayLike, *, name: str = "<tetra>", volume_rtol: float = 1e-12
 ) -> TetMesh:
     """Check a tetrahedral mesh and wrap it as a :class:`TetMesh`.
 
@@ -116,12 +116,7 @@ def validate_tetrahedra(
         if not np.all(np.isfinite(tets)) or np.any(tets != np.round(tets)):
             raise MeshError(f"{name}: tetrahedron indices must be integers")
     tets = tets.astype(np.int64)
-    bad = np.flatnonzero(~np.isfinite(points).all(axis=1))
-    if bad.size:
-        raise MeshError(
-            f"{name}: vertex {bad[0]} has a non-finite coordinate {points[bad[0]].tolist()}"
-            f" ({bad.size} such vertices)"
-        )
+    check_finite(points, name)
     n = points.shape[0]
     bad = np.flatnonzero((tets < 0).any(axis=1) | (tets >= n).any(axis=1))
     if bad.size:
@@ -156,16 +151,10 @@ def validate_tetrahedra(
             f"{name}: tetrahedron {t} (vertices {tets[t].tolist()}) is inverted (signed "
             f"volume {vol[t]:.3e}; {bad.size} inverted tetrahedra; swap two vertices)"
         )
-    boundary = boundary_of_tetrahedra(points, tets, name=name, check=False)
-    return TetMesh(points, tets, name, boundary.area())
+    return TetMesh(points, tets, name)
 
 
 def tet_components(n_vertices: int, tets: np.ndarray) -> int:
     """Number of connected components of the vertex graph of a tetrahedral mesh."""
-    import scipy.sparse as sp
-    from scipy.sparse.csgraph import connected_components
-
-    rows = np.concatenate([tets[:, 0], tets[:, 0], tets[:, 0]])
-    cols = np.concatenate([tets[:, 1], tets[:, 2], tets[:, 3]])
-    g = sp.coo_matrix((np.ones(rows.size), (rows, cols)), shape=(n_vertices, n_vertices))
-    return int(connected_components(g, directed=False)[0])
+    faces = np.concatenate([tets[:, [0, 1, 2]], tets[:, [0, 1, 3]]])  # every vertex linked
+    return int(connected_components(n_vertices, faces)[0])
