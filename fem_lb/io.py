@@ -1,12 +1,26 @@
-"""Writing results: eigenfunctions for ParaView (VTX) and as ``.npz`` at the vertices."""
+"""Writing results: JSON and ``.npz`` files atomically, eigenfunctions for ParaView (VTX).
+
+``write_eigenfunctions`` is collective; the other writers are called by one rank.
+"""
 
 from __future__ import annotations
 
 import json
 import os
 from pathlib import Path
+from typing import Any
 
+import dolfinx.fem
+import dolfinx.io
 import numpy as np
+
+from fem_lb.spectra import LaplaceBeltrami, Spectrum
+
+__all__ = [
+    "write_eigenfunctions",
+    "write_json",
+    "write_npz",
+]
 
 
 def write_json(data: dict, path: str) -> None:
@@ -22,7 +36,7 @@ def write_json(data: dict, path: str) -> None:
     os.replace(tmp, target)
 
 
-def write_npz(path: str | os.PathLike, **arrays) -> None:
+def write_npz(path: str | os.PathLike, **arrays: Any) -> None:
     """Write arrays to ``path`` atomically (no half-written file on failure)."""
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
@@ -32,7 +46,7 @@ def write_npz(path: str | os.PathLike, **arrays) -> None:
 
 
 def write_eigenfunctions(
-    lb, spectrum, out_dir: str | os.PathLike, stem: str = "eigs"
+    lb: LaplaceBeltrami, spectrum: Spectrum, out_dir: str | os.PathLike, stem: str = "eigs"
 ) -> list[Path]:
     """Write the eigenfunctions of ``spectrum`` (computed by ``lb``). Collective.
 
@@ -49,9 +63,6 @@ def write_eigenfunctions(
     Returns:
         The paths written.
     """
-    import dolfinx.fem
-    import dolfinx.io
-
     out = Path(out_dir)
     comm = lb.comm
     if comm.rank == 0:

@@ -1,8 +1,9 @@
 """MPI and PETSc-options helpers shared by every module.
 
-One allreduce helper for global scalars, rank-0 logging, and a context manager that
-applies default and caller options under an options prefix without leaving anything in
-PETSc's global options database (precedence: defaults < caller < command line).
+The communicator type and default, one allreduce for global scalars and arrays, rank-0
+logging, and a context manager that applies default and caller options under an options
+prefix without leaving anything in PETSc's options database (precedence: defaults < caller
+< command line).
 """
 
 from __future__ import annotations
@@ -13,21 +14,45 @@ from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
+from mpi4py import MPI
+from petsc4py import PETSc
+
+__all__ = [
+    "Comm",
+    "allreduce",
+    "default_comm",
+    "info",
+    "log",
+    "petsc_options",
+]
 
 log = logging.getLogger("fem_lb")
 
+#: the communicator type (for modules that import no mpi4py themselves)
+Comm = MPI.Intracomm
 
-def allreduce(comm, value, op: str = "sum"):
+_OPS = {"sum": MPI.SUM, "max": MPI.MAX, "min": MPI.MIN}
+
+
+def default_comm(comm: MPI.Intracomm | None) -> MPI.Intracomm:
+    """``comm``, or ``COMM_WORLD`` where it is ``None`` (the default of every creator)."""
+    return MPI.COMM_WORLD if comm is None else comm
+
+
+def allreduce(
+    comm: MPI.Intracomm, value: float | np.ndarray, op: str = "sum"
+) -> float | np.ndarray:
     """Global reduction of a scalar or numpy array. Collective.
 
     Args:
         comm: MPI communicator.
         value: Local scalar or array.
         op: ``"sum"``, ``"max"`` or ``"min"``.
-    """
-    from mpi4py import MPI
 
-    mpi_op = {"sum": MPI.SUM, "max": MPI.MAX, "min": MPI.MIN}[op]
+    Returns:
+        The reduced value, of the type of ``value`` (an array for an array).
+    """
+    mpi_op = _OPS[op]
     if isinstance(value, np.ndarray):
         out = np.empty_like(value)
         comm.Allreduce(np.ascontiguousarray(value), out, op=mpi_op)
@@ -35,7 +60,7 @@ def allreduce(comm, value, op: str = "sum"):
     return comm.allreduce(value, op=mpi_op)
 
 
-def info(comm, msg: str, *args: Any) -> None:
+def info(comm: MPI.Intracomm, msg: str, *args: Any) -> None:
     """Log an info message on rank 0 only."""
     if comm.rank == 0:
         log.info(msg, *args)
@@ -63,8 +88,6 @@ def petsc_options(
         defaults: Library defaults, keys without the prefix and without ``-``.
         caller: Caller overrides (same form); a value ``None`` sets a flag option.
     """
-    from petsc4py import PETSc
-
     if not prefix.endswith("_"):
         raise ValueError(f"options prefix must end in '_', got {prefix!r}")
     opts = PETSc.Options()

@@ -172,12 +172,12 @@ def test_inertia_count_matches_dense_reference():
         assert lb.count_below(theta) == i + 1
 
 
-def test_skipped_cluster_member_is_detected_and_repaired(monkeypatch):
+def test_skipped_cluster_member_is_detected_and_repaired():
     """If SLEPc skips a member of a repeated cluster, the solve notices and repeats."""
     surface = from_meshio(primitives.icosphere(subdivisions=3), name="icosphere")
     exact, _, _ = _dense_reference(surface)
     lb = LaplaceBeltrami(surface, COMM)
-    real = lb._krylov_schur
+    real = lb.krylov_schur
     calls = []
 
     def skipping(*args, **kwargs):
@@ -190,8 +190,7 @@ def test_skipped_cluster_member_is_detected_and_repaired(monkeypatch):
             vecs = [vecs[i] for i in keep if i < len(vecs)]
         return lam, vecs, res, its
 
-    monkeypatch.setattr(lb, "_krylov_schur", skipping)
-    spec = lb.solve(24)
+    spec = lb.solve(24, eigensolve=skipping)
     assert spec.attempts == 2 and spec.verified
     assert np.max(np.abs(spec.eigenvalues - exact[1:25]) / exact[1:25]) < 1e-10
 

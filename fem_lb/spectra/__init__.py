@@ -4,6 +4,7 @@ from fem_lb.spectra.laplace_beltrami import (
     EPS_PREFIX,
     INERTIA_PREFIX,
     RETRY_KEYS,
+    Eigensolve,
     LaplaceBeltrami,
     eigenpairs,
 )
@@ -23,6 +24,7 @@ from fem_lb.spectra.volume import (
 __all__ = [
     "CLUSTER_RTOL",
     "EPS_PREFIX",
+    "Eigensolve",
     "INERTIA_PREFIX",
     "LaplaceBeltrami",
     "RETRY_KEYS",

@@ -1,14 +1,30 @@
-"""Laplace-Beltrami eigenpairs of a surface with SLEPc, verified by inertia."""
+"""Laplace-Beltrami eigenpairs of a surface with SLEPc, verified by inertia.
+
+``eigenpairs(surface, k)`` (or :class:`LaplaceBeltrami` to keep the operators): the ``k``
+smallest nonzero eigenpairs, zero modes excluded, no cluster member skipped, values at the
+input vertices on every rank. Collective. Options: prefixes ``fem_lb_eps_`` (eigensolver)
+and ``fem_lb_inertia_`` (inertia count). Design: ``docs/design/spectra.md``.
+"""
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Mapping
+from typing import Any
 
+import dolfinx.fem
+import dolfinx.fem.petsc
+import dolfinx.mesh
 import numpy as np
+import ufl
+from mpi4py import MPI
+from petsc4py import PETSc
+from slepc4py import SLEPc
 
-from fem_lb.geometry import MeshError, SurfaceMesh, connected_components
+from fem_lb.forms import laplace_beltrami as lb_forms
+from fem_lb.geometry import MeshError, SurfaceMesh, TetMesh, connected_components
 from fem_lb.geometry.dolfinx_mesh import VertexOrder, to_dolfinx
-from fem_lb.parallel import allreduce, info, petsc_options
+from fem_lb.parallel import allreduce, default_comm, info, petsc_options
 from fem_lb.spectra.spectrum import CLUSTER_RTOL, Spectrum, SpectrumError, clusters_of
 
 __all__ = [
@@ -16,6 +32,7 @@ __all__ = [
     "INERTIA_PREFIX",
     "LaplaceBeltrami",
     "RETRY_KEYS",
+    "Eigensolve",
     "eigenpairs",
 ]
 
@@ -24,6 +41,9 @@ EPS_PREFIX = "fem_lb_eps_"
 INERTIA_PREFIX = "fem_lb_inertia_"
 #: caller options that a retry overrides (the subspace is what it enlarges)
 RETRY_KEYS = ("eps_nev", "eps_ncv", "eps_mpd")
+
+#: one eigen-solve: :meth:`LaplaceBeltrami.krylov_schur`'s signature and result
+Eigensolve = Callable[..., tuple[np.ndarray, list[np.ndarray], np.ndarray, int]]
 
 
 class _MaxIterations(SpectrumError):
@@ -38,9 +58,28 @@ class LaplaceBeltrami:
         comm: MPI communicator.
         degree: Lagrange degree (1, 2 or 3).
         lumped: Use the lumped (nodal-quadrature) mass; refused for degree 2.
+
+    Attributes:
+        surface: The mesh (a :class:`~fem_lb.geometry.TetMesh` for :class:`VolumeLaplacian`).
+        degree: Lagrange degree.
+        lumped: Whether the mass is lumped.
+        mesh: The distributed DOLFINx mesh.
+        V: The Lagrange space.
+        K: Stiffness matrix.
+        M: Mass matrix (lumped or consistent).
+        components: Number of connected components (zero modes).
+        vertex_order: Owned vertex nodes in input vertex order.
+        vectors: Owned-dof arrays of the last :meth:`solve`'s eigenvectors (empty before).
     """
 
-    def __init__(self, surface: SurfaceMesh, comm, *, degree: int = 1, lumped: bool = False):
+    def __init__(
+        self,
+        surface: SurfaceMesh,
+        comm: MPI.Intracomm,
+        *,
+        degree: int = 1,
+        lumped: bool = False,
+    ):
         if degree not in (1, 2, 3):
             raise ValueError(f"degree must be 1, 2 or 3, got {degree}")
         if lumped and degree == 2:
@@ -48,38 +87,44 @@ class LaplaceBeltrami:
                 "lumped mass is singular for degree 2 (the nodal weights at the vertices "
                 "vanish); use the consistent mass or degree 1 or 3"
             )
+        components = connected_components(surface.n_vertices, surface.triangles)[0]
+        self._setup(surface, to_dolfinx(surface, comm), degree, lumped, components, 3)
+
+    def _setup(
+        self,
+        surface: SurfaceMesh | TetMesh,
+        mesh: dolfinx.mesh.Mesh,
+        degree: int,
+        lumped: bool,
+        components: int,
+        corners: int,
+    ) -> None:
+        """Set every attribute: the Lagrange space of ``degree`` on ``mesh`` and the stiffness
+        ``K`` and mass ``M`` (lumped or consistent) of :mod:`fem_lb.forms.laplace_beltrami` on
+        it (any cell type: the forms are written for manifold and volume meshes alike), the
+        vertex order of the cells' ``corners`` vertices. Collective."""
         self.surface = surface
-        self._assemble(to_dolfinx(surface, comm), degree, lumped)
-        self.components = connected_components(surface.n_vertices, surface.triangles)[0]
-        self.vertex_order = VertexOrder(self.V, 3, surface.n_vertices)
-
-    def _assemble(self, mesh, degree: int, lumped: bool) -> None:
-        """The Lagrange space of ``degree`` on ``mesh`` and the stiffness ``K`` and mass
-        ``M`` (lumped or consistent) of :mod:`fem_lb.forms.laplace_beltrami` on it (any cell
-        type: the forms are written for manifold and volume meshes alike). Collective."""
-        import dolfinx.fem
-        import dolfinx.fem.petsc
-        import ufl
-        from petsc4py import PETSc
-
-        from fem_lb.forms import laplace_beltrami as lb
-
         self.degree = degree
         self.lumped = lumped
         self.mesh = mesh
         self.V = dolfinx.fem.functionspace(mesh, ("Lagrange", degree))
         u, v = ufl.TrialFunction(self.V), ufl.TestFunction(self.V)
-        mform = lb.lumped_mass(u, v) if lumped else lb.mass(u, v)
-        self.K = dolfinx.fem.petsc.assemble_matrix(dolfinx.fem.form(lb.stiffness(u, v)))
+        mform = lb_forms.lumped_mass(u, v) if lumped else lb_forms.mass(u, v)
+        self.K: PETSc.Mat = dolfinx.fem.petsc.assemble_matrix(
+            dolfinx.fem.form(lb_forms.stiffness(u, v))
+        )
         self.K.assemble()
-        self.M = dolfinx.fem.petsc.assemble_matrix(dolfinx.fem.form(mform))
+        self.M: PETSc.Mat = dolfinx.fem.petsc.assemble_matrix(dolfinx.fem.form(mform))
         self.M.assemble()
         self.K.setOption(PETSc.Mat.Option.SYMMETRIC, True)
         self.M.setOption(PETSc.Mat.Option.SYMMETRIC, True)
         self.M.setOption(PETSc.Mat.Option.SPD, True)
+        self.components = int(components)
+        self.vertex_order = VertexOrder(self.V, corners, surface.n_vertices)
+        self.vectors: list[np.ndarray] = []
 
     @property
-    def comm(self):
+    def comm(self) -> MPI.Intracomm:
         """The mesh communicator."""
         return self.mesh.comm
 
@@ -104,30 +149,7 @@ class LaplaceBeltrami:
 
         Factorises :math:`K - \\theta M = LDL^T` with MUMPS (prefix ``fem_lb_inertia_``).
         """
-        from petsc4py import PETSc
-
-        A = self.K.duplicate(copy=True)
-        A.axpy(-theta, self.M, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
-        A.setOption(PETSc.Mat.Option.SYMMETRIC, True)
-        ksp = PETSc.KSP().create(self.comm)
-        ksp.setOptionsPrefix(INERTIA_PREFIX)
-        ksp.setOperators(A)
-        defaults = {
-            "ksp_type": "preonly",
-            "pc_type": "cholesky",
-            "pc_factor_mat_solver_type": "mumps",
-            "mat_mumps_icntl_13": 1,  # inertia needs no ScaLAPACK root node in parallel
-            "mat_mumps_icntl_24": 1,  # null pivot detection: a zero eigenvalue at theta
-        }
-        try:
-            with petsc_options(INERTIA_PREFIX, defaults):
-                ksp.setFromOptions()
-                ksp.setUp()
-            nneg, nzero, _ = ksp.getPC().getFactorMatrix().getInertia()
-        finally:
-            ksp.destroy()
-            A.destroy()
-        return int(nneg + nzero)
+        return _inertia_count(self.K, self.M, theta)
 
     def solve(
         self,
@@ -135,10 +157,11 @@ class LaplaceBeltrami:
         *,
         tol: float = 1e-10,
         ncv: int | None = None,
-        options: dict | None = None,
+        options: Mapping[str, Any] | None = None,
         verify: bool = True,
         complete_clusters: bool = False,
         max_attempts: int = 4,
+        eigensolve: Eigensolve | None = None,
     ) -> Spectrum:
         """The ``k`` smallest nonzero eigenpairs. Collective.
 
@@ -150,13 +173,15 @@ class LaplaceBeltrami:
             verify: Check with an inertia count that no eigenvalue was skipped.
             complete_clusters: Extend ``k`` so that the last cluster is returned whole.
             max_attempts: Solves with growing subspaces before giving up.
+            eigensolve: The solve of one attempt (default :meth:`krylov_schur`); a test or a
+                diagnostic wraps it to see or alter what each attempt returns.
 
         Raises:
             MeshError: ``k`` is not below the number of degrees of freedom.
             SpectrumError: SLEPc diverged or the inertia check never agreed.
         """
-
         t0 = time.perf_counter()
+        eigensolve = self.krylov_schur if eigensolve is None else eigensolve
         ncomp = self.components
         ndofs = self.n_dofs
         name = self.surface.name
@@ -184,8 +209,15 @@ class LaplaceBeltrami:
                 else {key: val for key, val in (options or {}).items() if key not in RETRY_KEYS}
             )
             try:
-                lam, vecs, res, its = self._krylov_schur(
-                    nev, ncv_use, sigma, tol, opts, attempts > 1, want, complete_clusters
+                lam, vecs, res, its = eigensolve(
+                    nev,
+                    ncv_use,
+                    sigma,
+                    tol,
+                    opts,
+                    force=attempts > 1,
+                    want=want,
+                    complete=complete_clusters,
                 )
             except _MaxIterations as exc:
                 if attempts >= max_attempts:
@@ -266,47 +298,40 @@ class LaplaceBeltrami:
             residuals=res[ncomp:stop],
         )
 
-    def _krylov_schur(self, nev, ncv, sigma, tol, options, force=False, want=None, complete=False):
-        """One SLEPc solve.
+    def krylov_schur(
+        self,
+        nev: int,
+        ncv: int,
+        sigma: float,
+        tol: float,
+        options: Mapping[str, Any] | None,
+        *,
+        force: bool = False,
+        want: int | None = None,
+        complete: bool = False,
+    ) -> tuple[np.ndarray, list[np.ndarray], np.ndarray, int]:
+        """One SLEPc solve: what :meth:`solve` calls for each attempt. Collective.
+
+        Args:
+            nev: Number of eigenpairs asked for.
+            ncv: Subspace dimension.
+            sigma: Shift (the target).
+            tol: Relative tolerance.
+            options: Caller options under ``fem_lb_eps_``.
+            force: Enlarge what the options set to at least ``nev`` and ``ncv`` (a retry).
+            want: Number of vectors returned (default all converged).
+            complete: Return vectors through the end of the ``want``-th one's cluster.
 
         Returns:
             ``(eigenvalues, vectors, residuals, restarts)``: all converged eigenvalues
             ascending; owned-dof arrays and relative residuals only for the first ``want``
             of them (through the end of that cluster if ``complete``), M-orthonormalised.
-        """
-        from slepc4py import SLEPc
 
-        eps = SLEPc.EPS().create(self.comm)
-        eps.setOptionsPrefix(EPS_PREFIX)
-        eps.setOperators(self.K, self.M)
-        eps.setProblemType(SLEPc.EPS.ProblemType.GHEP)
-        defaults = {
-            "eps_type": "krylovschur",
-            "eps_nev": nev,
-            "eps_ncv": ncv,
-            "eps_tol": tol,
-            "eps_max_it": 300,
-            "eps_target": sigma,
-            "eps_target_magnitude": None,
-            "eps_purify": False,  # M is SPD: purification only costs solves
-            "st_type": "sinvert",
-            "st_ksp_type": "preonly",
-            "st_pc_type": "cholesky",
-            # PETSc's own Cholesky with nested dissection solves twice as fast as MUMPS
-            # on one process (measured, BENCHMARKS.md); MUMPS is the parallel one
-            "st_pc_factor_mat_solver_type": "petsc" if self.comm.size == 1 else "mumps",
-            "st_pc_factor_mat_ordering_type": "nd",
-        }
+        Raises:
+            SpectrumError: SLEPc diverged (at its iteration limit: retried by :meth:`solve`).
+        """
+        eps = _shift_invert_eps(self.K, self.M, nev, ncv, sigma, tol, options, force, self.n_dofs)
         try:
-            with petsc_options(EPS_PREFIX, defaults, options):
-                eps.setFromOptions()
-            # a retry must get at least what it asks for, whatever the options said
-            nev_set, ncv_set, mpd = eps.getDimensions()
-            if force and (nev_set < nev or ncv_set < ncv):
-                nev_set = max(nev_set, nev)
-                ncv_set = max(ncv_set, ncv)
-            # Krylov-Schur needs a subspace larger than nev
-            eps.setDimensions(nev_set, min(max(ncv_set, nev_set + 2), self.n_dofs), mpd)
             eps.solve()
             reason = eps.getConvergedReason()
             nconv = eps.getConverged()
@@ -340,10 +365,15 @@ class LaplaceBeltrami:
         vecs = self._m_orthonormalise(vecs, lam[:n_out])
         return lam, vecs, res, its
 
-    def _m_orthonormalise(self, vecs: list[np.ndarray], lam: np.ndarray) -> list[np.ndarray]:
-        """Löwdin-orthonormalise in the M inner product, cluster by cluster. Collective."""
-        if not vecs:
-            return vecs
+    def gram(self, vecs: list[np.ndarray]) -> np.ndarray:
+        """The global M-Gram matrix :math:`X^TMX` of owned-dof arrays. Collective.
+
+        Args:
+            vecs: Owned-dof arrays (e.g. :attr:`vectors`).
+
+        Returns:
+            ``(len(vecs), len(vecs))``, the same on every rank.
+        """
         x = self.M.createVecRight()
         y = self.M.createVecLeft()
         X = np.column_stack(vecs)
@@ -354,12 +384,95 @@ class LaplaceBeltrami:
             MX[:, j] = y.array
         x.destroy()
         y.destroy()
-        G = allreduce(self.comm, X.T @ MX)
+        return allreduce(self.comm, X.T @ MX)
+
+    def _m_orthonormalise(self, vecs: list[np.ndarray], lam: np.ndarray) -> list[np.ndarray]:
+        """Löwdin-orthonormalise in the M inner product, cluster by cluster. Collective."""
+        if not vecs:
+            return vecs
+        X = np.column_stack(vecs)
+        G = self.gram(vecs)
         out = X.copy()
         for g in clusters_of(lam, 1e-6):
             w, U = np.linalg.eigh(G[np.ix_(g, g)])
             out[:, g] = X[:, g] @ (U / np.sqrt(w)) @ U.T
         return [out[:, j].copy() for j in range(out.shape[1])]
+
+
+def _inertia_count(K: PETSc.Mat, M: PETSc.Mat, theta: float) -> int:
+    """Eigenvalues of :math:`K\\phi = \\lambda M\\phi` below ``theta`` (inertia). Collective."""
+    A = K.duplicate(copy=True)
+    A.axpy(-theta, M, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+    A.setOption(PETSc.Mat.Option.SYMMETRIC, True)
+    ksp = PETSc.KSP().create(K.getComm())
+    ksp.setOptionsPrefix(INERTIA_PREFIX)
+    ksp.setOperators(A)
+    defaults = {
+        "ksp_type": "preonly",
+        "pc_type": "cholesky",
+        "pc_factor_mat_solver_type": "mumps",
+        "mat_mumps_icntl_13": 1,  # inertia needs no ScaLAPACK root node in parallel
+        "mat_mumps_icntl_24": 1,  # null pivot detection: a zero eigenvalue at theta
+    }
+    try:
+        with petsc_options(INERTIA_PREFIX, defaults):
+            ksp.setFromOptions()
+            ksp.setUp()
+        nneg, nzero, _ = ksp.getPC().getFactorMatrix().getInertia()
+    finally:
+        ksp.destroy()
+        A.destroy()
+    return int(nneg + nzero)
+
+
+def _shift_invert_eps(
+    K: PETSc.Mat,
+    M: PETSc.Mat,
+    nev: int,
+    ncv: int,
+    sigma: float,
+    tol: float,
+    options: Mapping[str, Any] | None,
+    force: bool,
+    n_dofs: int,
+) -> SLEPc.EPS:
+    """A configured Krylov–Schur shift-and-invert solver of :math:`K\\phi = \\lambda M\\phi`
+    (prefix ``fem_lb_eps_``) with ``n_dofs`` degrees of freedom. Collective."""
+    eps = SLEPc.EPS().create(K.getComm())
+    eps.setOptionsPrefix(EPS_PREFIX)
+    eps.setOperators(K, M)
+    eps.setProblemType(SLEPc.EPS.ProblemType.GHEP)
+    defaults = {
+        "eps_type": "krylovschur",
+        "eps_nev": nev,
+        "eps_ncv": ncv,
+        "eps_tol": tol,
+        "eps_max_it": 300,
+        "eps_target": sigma,
+        "eps_target_magnitude": None,
+        "eps_purify": False,  # M is SPD: purification only costs solves
+        "st_type": "sinvert",
+        "st_ksp_type": "preonly",
+        "st_pc_type": "cholesky",
+        # PETSc's own Cholesky with nested dissection is the faster one on one process
+        # (docs/design/spectra.md); MUMPS is the parallel one
+        "st_pc_factor_mat_solver_type": "petsc" if K.getComm().getSize() == 1 else "mumps",
+        "st_pc_factor_mat_ordering_type": "nd",
+    }
+    try:
+        with petsc_options(EPS_PREFIX, defaults, options):
+            eps.setFromOptions()
+        # a retry must get at least what it asks for, whatever the options said
+        nev_set, ncv_set, mpd = eps.getDimensions()
+        if force and (nev_set < nev or ncv_set < ncv):
+            nev_set = max(nev_set, nev)
+            ncv_set = max(ncv_set, ncv)
+        # Krylov-Schur needs a subspace larger than nev
+        eps.setDimensions(nev_set, min(max(ncv_set, nev_set + 2), n_dofs), mpd)
+    except BaseException:
+        eps.destroy()
+        raise
+    return eps
 
 
 def _signs(values: np.ndarray) -> np.ndarray:
@@ -376,25 +489,23 @@ def eigenpairs(
     surface: SurfaceMesh,
     k: int,
     *,
-    comm=None,
+    comm: MPI.Intracomm | None = None,
     degree: int = 1,
     lumped: bool = False,
-    **solve_kwargs,
+    **solve_kwargs: Any,
 ) -> Spectrum:
     """The ``k`` smallest nonzero LB eigenpairs of ``surface``. Collective.
 
     Args:
-        surface: A validated surface (:func:`fem_lb.mesh.read_surface`).
+        surface: A validated surface (:func:`fem_lb.geometry.read_surface`).
         k: Number of nonzero eigenpairs.
         comm: MPI communicator (default ``COMM_WORLD``).
         degree: Lagrange degree 1, 2 or 3.
         lumped: Lumped mass (Eq. 5) instead of the consistent one.
         **solve_kwargs: Passed to :meth:`LaplaceBeltrami.solve`.
     """
-    from mpi4py import MPI
-
     t0 = time.perf_counter()
-    lb = LaplaceBeltrami(surface, comm or MPI.COMM_WORLD, degree=degree, lumped=lumped)
+    lb = LaplaceBeltrami(surface, default_comm(comm), degree=degree, lumped=lumped)
     spec = lb.solve(k, **solve_kwargs)
     spec.seconds = time.perf_counter() - t0
     return spec

@@ -1,9 +1,21 @@
-"""Eigenpairs of the volume Laplacian on a tetrahedral mesh."""
+"""Eigenpairs of the Neumann Laplacian of a tetrahedral mesh (volumetric eigenfunctions).
+
+``volume_eigenpairs(points, tets, k)`` (or :class:`VolumeLaplacian`): the solve of
+:class:`~fem_lb.spectra.LaplaceBeltrami` on a solid, values at the input vertices on every
+rank. Collective. Design: ``docs/design/spectra.md``.
+"""
 
 from __future__ import annotations
 
-from fem_lb.geometry.dolfinx_mesh import VertexOrder, to_dolfinx_tetrahedra
-from fem_lb.geometry.tets import TetMesh, tet_components, validate_tetrahedra
+import time
+from typing import Any
+
+from mpi4py import MPI
+from numpy.typing import ArrayLike
+
+from fem_lb.geometry import TetMesh, tet_components, validate_tetrahedra
+from fem_lb.geometry.dolfinx_mesh import to_dolfinx_tetrahedra
+from fem_lb.parallel import default_comm
 from fem_lb.spectra.laplace_beltrami import LaplaceBeltrami
 from fem_lb.spectra.spectrum import Spectrum
 
@@ -18,7 +30,8 @@ class VolumeLaplacian(LaplaceBeltrami):
 
     ``solve(k, ...)`` is :meth:`LaplaceBeltrami.solve` (same options, guarantees and
     errors); its :class:`~fem_lb.spectra.Spectrum` has ``eigenvectors`` of shape
-    ``(N, k)`` at the input vertices in input order, on every rank.
+    ``(N, k)`` at the input vertices in input order, on every rank. ``surface`` is the
+    validated :class:`~fem_lb.geometry.TetMesh`.
 
     Args:
         points: ``(N, 3)`` vertex coordinates (identical on all ranks).
@@ -30,14 +43,14 @@ class VolumeLaplacian(LaplaceBeltrami):
         name: Used in error messages.
 
     Raises:
-        MeshError: The mesh fails :func:`validate_tetrahedra`.
+        MeshError: The mesh fails :func:`~fem_lb.geometry.validate_tetrahedra`.
     """
 
     def __init__(
         self,
-        points,
-        tets,
-        comm,
+        points: ArrayLike,
+        tets: ArrayLike,
+        comm: MPI.Intracomm,
         *,
         degree: int = 1,
         lumped: bool = False,
@@ -50,11 +63,11 @@ class VolumeLaplacian(LaplaceBeltrami):
                 f"lumped mass is only available for degree 1 on tetrahedra (degree {degree} "
                 "nodal weights are not all positive); use the consistent mass"
             )
-        self.surface = validate_tetrahedra(points, tets, name=name)  # what solve() reads
+        mesh = validate_tetrahedra(points, tets, name=name)
         # (the P1 branch of lb.lumped_mass, the vertex rule, is cell independent)
-        self._assemble(to_dolfinx_tetrahedra(self.surface, comm), degree, lumped)
-        self.components = tet_components(self.surface.n_vertices, self.surface.tets)
-        self.vertex_order = VertexOrder(self.V, 4, self.surface.n_vertices)
+        dolfinx_mesh = to_dolfinx_tetrahedra(mesh, comm)
+        components = tet_components(mesh.n_vertices, mesh.tets)
+        self._setup(mesh, dolfinx_mesh, degree, lumped, components, 4)
 
     @property
     def tet_mesh(self) -> TetMesh:
@@ -63,15 +76,15 @@ class VolumeLaplacian(LaplaceBeltrami):
 
 
 def volume_eigenpairs(
-    points,
-    tets,
+    points: ArrayLike,
+    tets: ArrayLike,
     k: int,
     *,
-    comm=None,
+    comm: MPI.Intracomm | None = None,
     degree: int = 1,
     lumped: bool = False,
     name: str = "<tetra>",
-    **solve_kwargs,
+    **solve_kwargs: Any,
 ) -> Spectrum:
     """The ``k`` smallest nonzero Neumann eigenpairs of a tetrahedral mesh. Collective.
 
@@ -85,14 +98,8 @@ def volume_eigenpairs(
         name: Used in error messages.
         **solve_kwargs: Passed to :meth:`LaplaceBeltrami.solve`.
     """
-    import time
-
-    from mpi4py import MPI
-
     t0 = time.perf_counter()
-    op = VolumeLaplacian(
-        points, tets, comm or MPI.COMM_WORLD, degree=degree, lumped=lumped, name=name
-    )
+    op = VolumeLaplacian(points, tets, default_comm(comm), degree=degree, lumped=lumped, name=name)
     spec = op.solve(k, **solve_kwargs)
     spec.seconds = time.perf_counter() - t0
     return spec
