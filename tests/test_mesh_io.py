@@ -19,7 +19,7 @@ from fem_lb.geometry import (
     unique_edges,
 )
 from fem_lb.meshes import bars, primitives
-from fem_lb.spectra import eigenpairs
+from fem_lb.spectra import clusters_of, eigenpairs
 
 COMM = MPI.COMM_WORLD
 K = 8  # l = 1 (3) and l = 2 (5) on the sphere: both groups complete
@@ -33,17 +33,6 @@ def rank_dir(base):
     return d
 
 
-def gap_groups(lam, rtol=0.05):
-    """Index groups of eigenvalues closer than ``rtol`` (the perturbed l-multiplets)."""
-    groups = [[0]]
-    for i in range(1, lam.size):
-        if lam[i] - lam[i - 1] <= rtol * lam[i]:
-            groups[-1].append(i)
-        else:
-            groups.append([i])
-    return groups
-
-
 def max_rel(a, b):
     return float(np.max(np.abs(a - b) / np.abs(b)))
 
@@ -51,7 +40,7 @@ def max_rel(a, b):
 def assert_same_eigenspaces(phi, phi_ref, lam_ref, tol=PROJ_TOL):
     """Invariant-subspace projectors P = Φ Φᵀ agree group by group (basis-independent)."""
     assert phi.shape == phi_ref.shape
-    groups = gap_groups(lam_ref)
+    groups = clusters_of(lam_ref, 0.05)
     assert groups[-1][-1] == lam_ref.size - 1
     for g in groups:
         P_ref = phi_ref[:, g] @ phi_ref[:, g].T
@@ -69,7 +58,7 @@ def sphere_ref(sphere_mesh):
     surface = from_meshio(sphere_mesh, name="sphere h=0.3")
     spec = eigenpairs(surface, K)
     # the l = 1 and l = 2 multiplets (split by the mesh) are the two gap groups
-    assert [len(g) for g in gap_groups(spec.eigenvalues)] == [3, 5]
+    assert [len(g) for g in clusters_of(spec.eigenvalues, 0.05)] == [3, 5]
     return surface, spec
 
 

@@ -21,7 +21,6 @@ from mpi4py import MPI
 from scipy.spatial import cKDTree
 
 import fem_lb.registration as registration
-import fem_lb.registration.driver as registration_driver
 from fem_lb.geometry import MeshError, SurfaceMesh, from_arrays, from_meshio, vertex_mass
 from fem_lb.meshes import bars, primitives
 from fem_lb.registration import register, transfer_correlation
@@ -213,7 +212,7 @@ def test_solvers_agree_and_scale_invariance(bars_pair):
 
 
 # ------------------------------------------------------------------ cache
-def test_cache_hit_and_miss(icosphere, cache_dir, monkeypatch):
+def test_cache_hit_and_miss(icosphere, cache_dir):
     surface, spec = icosphere
     rng = np.random.default_rng(5)
     ex = as_spectrum(spec.eigenvalues, mix(spec.eigenvectors, spec.clusters, rng))
@@ -224,12 +223,10 @@ def test_cache_hit_and_miss(icosphere, cache_dir, monkeypatch):
     def fail(*args, **kwargs):
         raise AssertionError("recomputed although cached")
 
-    monkeypatch.setattr(registration_driver, "_compute", fail)
-    second = register(surface, spec, surface, ex, corr, cache_dir=cache_dir)
+    second = register(surface, spec, surface, ex, corr, cache_dir=cache_dir, solve_fn=fail)
     assert second.from_cache and second.key == first.key
     assert np.array_equal(second.rotation, first.rotation)
     assert np.array_equal(second.eigenvectors, first.eigenvectors)
-    monkeypatch.undo()
     changed = register(surface, spec, surface, ex, corr, mu=2.0, cache_dir=cache_dir)
     assert not changed.from_cache and changed.key != first.key
     moved = [(r, r) for r in random_regions(surface, 30, 12, seed=9)]

@@ -12,7 +12,7 @@ from mpi4py import MPI
 from fem_lb.geometry import from_arrays, from_meshio
 from fem_lb.meshes import hard, primitives
 from fem_lb.meshes.exact import rectangle_eigenvalues, sphere_eigenvalues
-from fem_lb.spectra import LaplaceBeltrami, eigenpairs
+from fem_lb.spectra import LaplaceBeltrami, clusters_of, eigenpairs
 
 from _lb_reference import cotan_laplacian
 
@@ -83,18 +83,8 @@ def test_hemisphere_neumann_multiplicities():
     exact = sphere_eigenvalues(4, multiplicity=lambda deg: deg + 1)
     spec = eigenpairs(from_meshio(primitives.hemisphere(h=0.15, order=2)), exact.size, degree=2)
     assert max_rel_error(spec.eigenvalues, exact) < 2e-3
-    assert [len(c) for c in _clusters_by_gap(spec.eigenvalues, 0.05)] == [2, 3, 4, 5]
+    assert [len(c) for c in clusters_of(spec.eigenvalues, 0.05)] == [2, 3, 4, 5]
     assert spec.components == 1
-
-
-def _clusters_by_gap(lam, rtol):
-    groups = [[0]]
-    for i in range(1, lam.size):
-        if lam[i] - lam[i - 1] <= rtol * lam[i]:
-            groups[-1].append(i)
-        else:
-            groups.append([i])
-    return groups
 
 
 @pytest.fixture(scope="module")
@@ -219,7 +209,7 @@ def test_parallel_matches_serial(degree):
     def basis(X):
         return np.linalg.qr(L.T @ X)[0]
 
-    for g in _clusters_by_gap(self_.eigenvalues, 1e-6):
+    for g in clusters_of(self_.eigenvalues, 1e-6):
         A, B = basis(dist.eigenvectors[:, g]), basis(self_.eigenvectors[:, g])
         s = np.linalg.svd(A.T @ B, compute_uv=False)  # cosines of the principal angles
         assert np.min(s) > 1 - 1e-8

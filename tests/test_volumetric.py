@@ -1,9 +1,9 @@
-r"""Volumetric (tetrahedral) Neumann eigenfunctions: fem_lb.volumetric, and their registration.
+r"""Volumetric (tetrahedral) Neumann eigenfunctions: fem_lb.spectra.volume, and their registration.
 
 Serial and ``mpiexec -n 2 python -m pytest tests/test_volumetric.py -p no:cacheprovider``.
 
 Registration of volume eigenfunctions (:func:`fem_lb.registration.register` on
-:class:`~fem_lb.shape_space.VolumeMesh`: P1 volume mass, regions of volume vertices). For
+:class:`~fem_lb.geometry.TetMesh`: P1 volume mass, regions of volume vertices). For
 the cylinder -> cuboid test the functions are compared at every cuboid vertex (interior
 ones included): mapped radially onto the circle section (:math:`(y, z) \mapsto (y,
 z)\max(|y|,|z|)/|(y,z)|`), the registered cylinder function's value at the nearest cylinder
@@ -18,8 +18,8 @@ import pytest
 import scipy.sparse as sp
 from mpi4py import MPI
 
-from fem_lb.geometry import MeshError, VolumeMesh, tet_mass, validate_tetrahedra
-from fem_lb.registration import cluster_groups, register
+from fem_lb.geometry import MeshError, TetMesh, tet_mass, validate_tetrahedra
+from fem_lb.registration import register
 from fem_lb.shape_space import VolumeBasis
 from fem_lb.spectra import VolumeLaplacian, as_spectrum, clusters_of, volume_eigenpairs
 
@@ -70,21 +70,6 @@ def p1_matrices(x, t):
     return K, M
 
 
-def _gram(op: VolumeLaplacian) -> np.ndarray:
-    """Global M-Gram matrix of the last solve's (owned-dof) eigenvectors."""
-    x = op.M.createVecRight()
-    y = op.M.createVecLeft()
-    X = np.column_stack(op.vectors)
-    MX = np.empty_like(X)
-    for j in range(X.shape[1]):
-        x.array[:] = X[:, j]
-        op.M.mult(x, y)
-        MX[:, j] = y.array
-    x.destroy()
-    y.destroy()
-    return op.comm.allreduce(X.T @ MX, op=MPI.SUM)
-
-
 @pytest.mark.parametrize(("degree", "sizes", "rate"), [(1, (1, 2, 4), 1.8), (2, (1, 2, 3), 3.5)])
 def test_box_convergence_and_orthonormality(degree, sizes, rate):
     """Neumann box eigenvalues pi^2 (p^2/a^2 + q^2/b^2 + r^2/c^2) at the expected rate."""
@@ -98,7 +83,7 @@ def test_box_convergence_and_orthonormality(degree, sizes, rate):
         assert spec.verified and spec.components == 1
         assert spec.eigenvectors.shape == (x.shape[0], k)
         assert np.all(spec.eigenvalues > 0)
-        assert np.max(np.abs(_gram(op) - np.eye(k))) < 1e-10
+        assert np.max(np.abs(op.gram(op.vectors) - np.eye(k))) < 1e-10
         errors.append(np.abs(spec.eigenvalues - exact) / exact)
     logh = np.log(1.0 / np.array(sizes))
     loge = np.log(np.array(errors))
@@ -257,10 +242,10 @@ def test_registration_recovers_cluster_mixing_on_a_box(method, tmp_path):
     """Square-section box 2 x 1 x 1: near-degenerate clusters (3 at pi^2, 2 further up)
     mixed by random rotations, signs flipped, 10 extra example modes; all recovered."""
     x, t = box((8, 4, 4), dims=(2.0, 1.0, 1.0))
-    mesh = VolumeMesh(x, t, "box")
+    mesh = TetMesh(x, t, "box")
     spec = volume_eigenpairs(x, t, 24, comm=COMM, complete_clusters=True)
     lam, phi = spec.eigenvalues, spec.eigenvectors
-    clusters = cluster_groups(lam, 1e-2)
+    clusters = clusters_of(lam, 1e-2)
     assert max(len(c) for c in clusters) == 3
     m = 14
     assert any(m == c[0] for c in clusters)  # no cluster cut by the object's m modes
@@ -299,9 +284,9 @@ def test_registration_refuses_a_surface_against_a_tet_mesh():
     surf = eigenpairs(surface, 6)
     corr = [(np.arange(10), np.arange(10))]
     with pytest.raises(ValueError, match="tet meshes to tet meshes"):
-        register(VolumeMesh(x, t, "box"), vol, surface, surf, corr, cache=False)
+        register(TetMesh(x, t, "box"), vol, surface, surf, corr, cache=False)
     with pytest.raises(ValueError, match="correspondence 0: example 'box' region is empty"):
-        register(VolumeMesh(x, t, "box"), vol, VolumeMesh(x, t, "box"), vol,
+        register(TetMesh(x, t, "box"), vol, TetMesh(x, t, "box"), vol,
                  [(np.arange(10), np.zeros(0, dtype=np.int64))], cache=False)  # fmt: skip
 
 
@@ -327,7 +312,7 @@ def test_cylinder_volume_modes_registered_to_cuboid():
     r = np.linalg.norm(yz, axis=1)
     f = np.where(r > 0, np.abs(yz).max(axis=1) / np.where(r > 0, r, 1.0), 1.0)
     vmap = cKDTree(xy).query(np.column_stack([xc[:, 0], yz * f[:, None]]))[1]
-    cub, cyl = VolumeMesh(xc, tc, "cuboid"), VolumeMesh(xy, ty, "cylinder")
+    cub, cyl = TetMesh(xc, tc, "cuboid"), TetMesh(xy, ty, "cylinder")
     out = {}
     for groups in (3, VOLUME_BAR_GROUPS):
         corr = bar_correspondences(xc, src_c, xy, src_y, groups=groups)

@@ -1,20 +1,30 @@
-"""Registration of example eigenfunctions to the object's (Sec. 5.1)."""
+"""Registration of example eigenfunctions to the object's (Sec. 5.1; numpy layer)."""
 
-from fem_lb.registration.driver import (
+from fem_lb.registration.cache import (
     DEFAULT_CACHE_DIR,
-    METHODS,
-    SOLVERS,
+    cache_file,
+    load_cached,
+    registration_key,
+    save_cached,
+)
+from fem_lb.registration.correspondences import (
     Indicator,
-    Registration,
     check_indicator_values,
-    cluster_groups,
     correspondence_coefficients,
     indicator_functions,
+    transfer_correlation,
+)
+from fem_lb.registration.driver import (
+    Registration,
+    RotationSolver,
     register,
     register_region,
-    registration_key,
     restrict_correspondences,
-    transfer_correlation,
+)
+from fem_lb.registration.solvers import (
+    METHODS,
+    SOLVERS,
+    compute_rotation,
 )
 
 __all__ = [
@@ -22,14 +32,18 @@ __all__ = [
     "Indicator",
     "METHODS",
     "Registration",
+    "RotationSolver",
     "SOLVERS",
+    "cache_file",
     "check_indicator_values",
-    "cluster_groups",
+    "compute_rotation",
     "correspondence_coefficients",
     "indicator_functions",
+    "load_cached",
     "register",
     "register_region",
     "registration_key",
     "restrict_correspondences",
+    "save_cached",
     "transfer_correlation",
 ]
