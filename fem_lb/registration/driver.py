@@ -416,9 +416,9 @@ def _cosines(a: np.ndarray, ba: np.ndarray) -> np.ndarray:
 def _mass_and_cells(mesh: Any, lumped: bool) -> tuple[Any, np.ndarray, str]:
     """``(vertex mass, cells for the cache key, cell kind)`` of a surface or a tet mesh.
 
-    A mesh with ``tets`` (:class:`~fem_lb.shape_space.VolumeMesh`) gets the P1 volume mass
-    (:func:`~fem_lb.shape_space.tet_mass`); any other the surface mass of its
-    ``corner_triangles`` (:func:`~fem_lb.shape_space.vertex_mass`).
+    A mesh with ``tets`` (:class:`~fem_lb.geometry.TetMesh`) gets the P1 volume mass
+    (:func:`~fem_lb.geometry.tet_mass`); any other the surface mass of its
+    ``corner_triangles`` (:func:`~fem_lb.geometry.vertex_mass`).
     """
     tets = getattr(mesh, "tets", None)
     if tets is not None:
