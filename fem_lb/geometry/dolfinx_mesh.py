@@ -1,9 +1,8 @@
 """The bridge to DOLFINx: distributed meshes from arrays, and input vertex order.
 
-Meshes are created collectively from arrays that are identical on every rank (rank 0 passes
-the cells, DOLFINx partitions them). :class:`VertexOrder` maps the owned degrees of freedom
-at mesh vertices to the input vertex numbering and back: ``gather`` (collective) gives every
-rank the values of all vertices in input order, ``scatter`` (local) the reverse.
+Creators (``distributed_mesh``, ``to_dolfinx``, ``to_dolfinx_tetrahedra``) take ``comm`` and
+are collective; :class:`VertexOrder` reads ``mesh.comm`` (``gather`` collective, ``scatter``
+local). Design: ``docs/design/geometry.md``.
 """
 
 from __future__ import annotations

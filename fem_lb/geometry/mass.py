@@ -1,4 +1,4 @@
-"""P1 vertex masses of surfaces and tetrahedra, and checks of vertex arrays."""
+"""P1 vertex masses of surfaces and tetrahedra, and checks of vertex arrays (numpy, local)."""
 
 from __future__ import annotations
 

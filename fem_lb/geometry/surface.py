@@ -1,4 +1,9 @@
-"""Triangle surfaces as arrays: reading, merging, validation, components."""
+"""Triangle surfaces as arrays: reading, merging, validation, components.
+
+``read_surface(path)`` or ``from_arrays(points, triangles)`` give a validated
+:class:`SurfaceMesh`. Numpy only, local (every rank holds the same arrays). Vertex order
+and checks: ``docs/design/geometry.md``.
+"""
 
 from __future__ import annotations
 
@@ -243,7 +248,9 @@ def from_arrays(
     return validate(surface) if check else surface
 
 
-def from_meshio(mesh, *, name: str = "<meshio>", merge_tol: float = 1e-12) -> SurfaceMesh:
+def from_meshio(
+    mesh: meshio.Mesh, *, name: str = "<meshio>", merge_tol: float = 1e-12
+) -> SurfaceMesh:
     """Convert a ``meshio.Mesh`` (triangles of order 1-3, or tetrahedra) to a surface.
 
     Lines and points (gmsh annotations) are ignored; tetrahedra give their boundary with

@@ -1,4 +1,7 @@
-"""Tetrahedral meshes as arrays: validation, signed volumes, components, boundary."""
+"""Tetrahedral meshes as arrays: validation, signed volumes, components, boundary.
+
+``validate_tetrahedra(points, tets)`` gives a checked :class:`TetMesh`. Numpy only, local.
+"""
 
 from __future__ import annotations
 

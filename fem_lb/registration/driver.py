@@ -435,7 +435,9 @@ def _mass_and_cells(mesh: Any, lumped: bool) -> tuple[Any, np.ndarray, str]:
     return vertex_mass(mesh.vertices, mesh.corner_triangles, lumped=lumped), tri, "triangle"
 
 
-def _spectrum_arrays(surface: SurfaceMesh, spectrum: Spectrum, what: str):
+def _spectrum_arrays(
+    surface: SurfaceMesh | TetMesh, spectrum: Spectrum, what: str
+) -> tuple[np.ndarray, np.ndarray]:
     lam = np.asarray(spectrum.eigenvalues, dtype=np.float64).reshape(-1)
     phi = np.asarray(spectrum.eigenvectors, dtype=np.float64)
     n = surface.n_vertices

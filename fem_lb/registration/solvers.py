@@ -219,7 +219,7 @@ def _levenberg_marquardt(
     lam, b = problem.lam, problem.b
     sq = np.sqrt(problem.mu)
 
-    def stacked(A):
+    def stacked(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         r_off, r_data, d = problem.residuals(A)
         return np.concatenate([r_off.ravel(), sq * r_data.ravel()]), d
 
