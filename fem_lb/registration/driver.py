@@ -263,20 +263,10 @@ def register(
         "max_iter": int(max_iter),
         "gtol": float(gtol),
     }
-    arrays = [
-        object_surface.vertices,
-        cells_o,
-        lam_o,
-        phi_o,
-        example_surface.vertices,
-        cells_e,
-        lam_e,
-        phi_e,
-    ]
-    for ro, re in zip(obj_regions, ex_regions, strict=True):
-        arrays.append(_region_key(ro, object_surface.n_vertices))
-        arrays.append(_region_key(re, example_surface.n_vertices))
-    key = registration_key(arrays, params)
+    meshes = [object_surface.vertices, cells_o, lam_o, phi_o]
+    meshes += [example_surface.vertices, cells_e, lam_e, phi_e]
+    n_o, n_e = object_surface.n_vertices, example_surface.n_vertices
+    key = registration_key(meshes + _regions_key(obj_regions, ex_regions, n_o, n_e), params)
     path = cache_file(cache_dir, key) if cache else None
     result, path_s = _on_rank0(
         comm, path, key, (p, m), lambda: solve_fn(a, b, lam_o, lam_e, params)
@@ -365,11 +355,21 @@ def _check_vertex_map(vertex_map: ArrayLike | None, n_obj: int, n_ex: int) -> np
     return vmap
 
 
-def _region_key(region: Any, n_vertices: int) -> np.ndarray:
-    """What the cache key holds of a region: its sorted vertices or indicator values."""
-    if isinstance(region, Indicator):
-        return region.check(n_vertices)
-    return region_vertices(region, n_vertices)
+def _regions_key(
+    obj_regions: Sequence[Any], ex_regions: Sequence[Any], n_obj: int, n_ex: int
+) -> list[np.ndarray]:
+    """What the cache key holds of the region pairs: sorted vertices or indicator values."""
+
+    def one(region: Any, n_vertices: int) -> np.ndarray:
+        if isinstance(region, Indicator):
+            return region.check(n_vertices)
+        return region_vertices(region, n_vertices)
+
+    out = []
+    for ro, re in zip(obj_regions, ex_regions, strict=True):
+        out.append(one(ro, n_obj))
+        out.append(one(re, n_ex))
+    return out
 
 
 def _on_rank0(
