@@ -1,252 +1,92 @@
-"""Parsing and validating a scene file into the scene model."""
+"""Reading and validating a scene file into the scene model.
+
+Usage::
+
+    scene = load_scene("scenes/bar_twist.toml")
+    print(scene.describe())
+
+Errors are one-line :class:`~fem_lb.scene.SceneError` messages naming the file, the table
+and the key. The format: ``docs/design/scene.md``.
+"""
 
 from __future__ import annotations
 
-import inspect
 import math
 import re
-import tomllib
-import typing
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import fem_lb
 from fem_lb.body import SNES_PREFIX
-from fem_lb.scene.model import (
+from fem_lb.interpolation import DEFAULT_SET
+from fem_lb.scene._table import REQUIRED, Context, Table, read_toml, shown, toml_type
+from fem_lb.scene.constants import (
     ARRAY_SECTIONS,
-    AXES,
-    DEFAULT_KAPPA,
-    DEFAULT_SET,
-    DEFAULT_SLIP_VELOCITY,
+    CORRESPONDENCE_REGION_KINDS,
     DEFORM_AXES,
     DEFORMS,
+    EXAMPLE_KEYS,
     EXAMPLE_MESH_SUFFIXES,
-    EXAMPLE_MODES,
     GENERATORS,
-    MATERIAL_MODELS,
+    LOCAL_REGION_KEYS,
+    MESH_ORDERS,
+    OBJECT_KEYS,
     OBJECT_MESH_SUFFIXES,
     OFF,
-    REGISTRATIONS,
-    RESERVED_GENERATOR_PARAMS,
+    PATH_TYPES,
+    REGION_KINDS,
+    REST_KEYS,
     SECTIONS,
-    TRANSFERS,
-    TRIGGER_DIRECTIONS,
-    Correspondence,
-    Deform,
+    SOURCE_KEYS,
+    TRIGGER_THEN_KEYS,
+    TRIGGER_WHEN_KEYS,
+    SceneError,
+)
+from fem_lb.scene.environment import (
     Dirichlet,
-    Example,
     Force,
-    FrozenMap,
     Gravity,
     Ground,
     KeyframePath,
     LinearPath,
+    Sphere,
+    Trigger,
+    Wall,
+)
+from fem_lb.scene.fields import FrozenMap, is_number, keys_of
+from fem_lb.scene.model import Material, Output, Scene, ShapeSpace, Time
+from fem_lb.scene.sources import (
+    Correspondence,
+    Deform,
+    Example,
     LocalRegion,
-    Material,
     MeshSource,
     ObjectSpec,
-    Output,
     Region,
-    Scene,
-    SceneError,
-    ShapeSpace,
-    Sphere,
-    Time,
-    Trigger,
-    Vec3,
-    Wall,
-    _is_num,
-    _read_indices,
-    _read_values,
+    generator_params,
+    read_indices,
+    read_values,
 )
 
 __all__ = [
+    "PETSC_KEY",
+    "RESERVED_SOLVER_PREFIXES",
     "load_scene",
     "parse_scene",
 ]
 
-
-# ---------------------------------------------------------------------------------------
-# parsing
-# ---------------------------------------------------------------------------------------
-_REQUIRED = object()
-_TOML_TYPES: tuple[tuple[type, str], ...] = (
-    (bool, "a boolean"),
-    (int, "an integer"),
-    (float, "a float"),
-    (str, "a string"),
-    (list, "an array"),
-    (dict, "a table"),
-)
+#: A ``[solver]`` key: a PETSc option name without the leading ``-``.
+PETSC_KEY = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+#: ``[solver]`` keys must not start with these: options are written without the body's
+#: prefix (:data:`fem_lb.body.SNES_PREFIX`), and fem-lb's own prefixes are not the step's.
+RESERVED_SOLVER_PREFIXES = (SNES_PREFIX, *(p.lstrip("-") for p in fem_lb.PETSC_ARGV_PREFIXES))
 
 
-def _toml_type(value: Any) -> str:
-    for tp, name in _TOML_TYPES:
-        if isinstance(value, tp):
-            return name
-    return f"a {type(value).__name__}"  # dates and times
-
-
-def _shown(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    text = repr(value)
-    return text if len(text) <= 40 else text[:37] + "..."
-
-
-class _Ctx:
-    """The scene file being read: its name for messages and its directory for paths."""
-
-    def __init__(self, path: Path):
-        self.name = str(path)
-        self.base = path.resolve().parent
-
-    def error(self, where: str, msg: str) -> SceneError:
-        return SceneError(f"{self.name}: [{where}] {msg}" if where else f"{self.name}: {msg}")
-
-
-class _Table:
-    """Typed, checked access to one TOML table (unknown keys are refused at once)."""
-
-    def __init__(self, ctx: _Ctx, where: str, data: Any, valid: tuple[str, ...]):
-        self.ctx, self.where = ctx, where
-        if not isinstance(data, dict):
-            raise ctx.error(where, f"expected a table, got {_toml_type(data)}")
-        self.data = data
-        for key in data:
-            if key not in valid:
-                raise ctx.error(
-                    where, f"unknown key '{key}'; valid keys: {', '.join(sorted(valid))}"
-                )
-
-    def __contains__(self, key: str) -> bool:
-        return key in self.data
-
-    def error(self, msg: str) -> SceneError:
-        return self.ctx.error(self.where, msg)
-
-    def sub(self, key: str) -> str:
-        return f"{self.where}.{key}" if self.where else key
-
-    def _get(self, key: str, default: Any) -> Any:
-        if key in self.data:
-            return self.data[key]
-        if default is _REQUIRED:
-            raise self.error(f"missing required key '{key}'")
-        return default
-
-    def _type_error(self, key: str, expected: str, value: Any) -> SceneError:
-        return self.error(f"{key}: expected {expected}, got {_toml_type(value)} ({_shown(value)})")
-
-    def _check_float(
-        self,
-        key: str,
-        v: float,
-        gt: float | None,
-        ge: float | None,
-        lt: float | None,
-        finite: bool,
-    ) -> float:
-        if math.isnan(v) or (finite and math.isinf(v)):
-            raise self.error(f"{key} must be finite, got {v}")
-        if gt is not None and not v > gt:
-            raise self.error(f"{key} must be > {gt:g}, got {v:g}")
-        if ge is not None and not v >= ge:
-            raise self.error(f"{key} must be >= {ge:g}, got {v:g}")
-        if lt is not None and not v < lt:
-            raise self.error(f"{key} must be < {lt:g}, got {v:g}")
-        return v
-
-    def float_(
-        self,
-        key: str,
-        default: Any = _REQUIRED,
-        *,
-        gt: float | None = None,
-        ge: float | None = None,
-        lt: float | None = None,
-        finite: bool = True,
-    ) -> Any:
-        v = self._get(key, default)
-        if key not in self.data:
-            return v
-        if not _is_num(v):
-            raise self._type_error(key, "a float", v)
-        return self._check_float(key, float(v), gt, ge, lt, finite)
-
-    def int_(self, key: str, default: Any = _REQUIRED, *, ge: int | None = None) -> Any:
-        v = self._get(key, default)
-        if key not in self.data:
-            return v
-        if isinstance(v, bool) or not isinstance(v, int):
-            raise self._type_error(key, "an integer", v)
-        if ge is not None and v < ge:
-            raise self.error(f"{key} must be >= {ge}, got {v}")
-        return v
-
-    def bool_(self, key: str, default: Any = _REQUIRED) -> Any:
-        v = self._get(key, default)
-        if key in self.data and not isinstance(v, bool):
-            raise self._type_error(key, "a boolean", v)
-        return v
-
-    def str_(self, key: str, default: Any = _REQUIRED, choices: tuple[str, ...] = ()) -> Any:
-        v = self._get(key, default)
-        if key not in self.data:
-            return v
-        if not isinstance(v, str):
-            raise self._type_error(key, "a string", v)
-        if choices and v not in choices:
-            raise self.error(f"{key} = {v!r} is not one of {', '.join(repr(c) for c in choices)}")
-        return v
-
-    def vec3(self, key: str, default: Any = _REQUIRED, *, nonzero: bool = False) -> Any:
-        v = self._get(key, default)
-        if key not in self.data:
-            return v
-        return _vec3(self, key, v, nonzero=nonzero)
-
-    def table(self, key: str, valid: tuple[str, ...], default: Any = _REQUIRED) -> Any:
-        v = self._get(key, default)
-        if key not in self.data:
-            return v
-        return _Table(self.ctx, self.sub(key), v, valid)
-
-    def array(self, key: str, default: Any = _REQUIRED) -> Any:
-        v = self._get(key, default)
-        if key in self.data and not isinstance(v, list):
-            raise self._type_error(key, "an array", v)
-        return v
-
-
-def _vec3(t: _Table, key: str, v: Any, *, nonzero: bool = False) -> Vec3:
-    if not isinstance(v, list) or len(v) != 3 or not all(_is_num(x) for x in v):
-        raise t._type_error(key, "an array of 3 floats", v)
-    out = tuple(float(x) for x in v)
-    if not all(math.isfinite(x) for x in out):
-        raise t.error(f"{key} must be finite, got {list(out)}")
-    if nonzero and not any(out):
-        raise t.error(f"{key} must be nonzero")
-    return out  # type: ignore[return-value]
-
-
-def _resolve(t: _Table, key: str, raw: str, suffixes: tuple[str, ...] | None) -> Path:
-    path = Path(raw).expanduser()
-    path = (path if path.is_absolute() else t.ctx.base / path).resolve()
-    if suffixes is not None and path.suffix.lower() not in suffixes:
-        raise t.error(
-            f"{key}: unsupported mesh format '{path.suffix}' of {raw!r} "
-            f"(expected one of {', '.join(suffixes)})"
-        )
-    if not path.is_file():
-        raise t.error(f"{key}: file not found: {path}")
-    return path
-
-
-def _region(t: _Table, *, indicator: bool = False) -> Region:
+def _region(t: Table, *, indicator: bool = False) -> Region:
     """A region from a table that has exactly one of ``box`` / ``vertices`` (/ ``indicator``
     where allowed: in correspondences)."""
-    kinds = ("box", "vertices", "indicator") if indicator else ("box", "vertices")
+    kinds = CORRESPONDENCE_REGION_KINDS if indicator else REGION_KINDS
     has = [k for k in kinds if k in t]
     if len(has) != 1:
         names = " or ".join(repr(k) for k in kinds)
@@ -255,16 +95,16 @@ def _region(t: _Table, *, indicator: bool = False) -> Region:
             + (f" ({' and '.join(has)} given)" if len(has) >= 2 else "")
         )
     if has[0] == "indicator":
-        path = _resolve(t, "indicator", t.str_("indicator"), None)
+        path = t.resolve("indicator", t.str_("indicator"), None)
         try:
-            _read_values(path)
+            read_values(path)
         except SceneError as exc:
             raise t.error(f"indicator: {exc}") from None
         return Region(indicator=path)
     if has[0] == "vertices":
-        path = _resolve(t, "vertices", t.str_("vertices"), None)
+        path = t.resolve("vertices", t.str_("vertices"), None)
         try:
-            n = _read_indices(path).size
+            n = read_indices(path).size
         except SceneError as exc:
             raise t.error(f"vertices: {exc}") from None
         if n == 0:
@@ -272,64 +112,56 @@ def _region(t: _Table, *, indicator: bool = False) -> Region:
         return Region(vertices=path)
     box = t.data["box"]
     if not isinstance(box, list) or len(box) != 2:
-        raise t._type_error("box", "[[xmin, ymin, zmin], [xmax, ymax, zmax]]", box)
-    lo, hi = _vec3(t, "box", box[0]), _vec3(t, "box", box[1])
+        raise t.type_error("box", "[[xmin, ymin, zmin], [xmax, ymax, zmax]]", box)
+    lo, hi = t.vec3_value("box", box[0]), t.vec3_value("box", box[1])
     if any(a > b for a, b in zip(lo, hi, strict=True)):
         raise t.error(f"box min {list(lo)} exceeds max {list(hi)}")
     return Region(box=(lo, hi))
 
 
-def _region_table(parent: _Table, key: str, *, indicator: bool = False) -> Region:
-    keys = ("box", "vertices", "indicator") if indicator else ("box", "vertices")
-    return _region(parent.table(key, keys), indicator=indicator)
+def _region_table(parent: Table, key: str, *, indicator: bool = False) -> Region:
+    kinds = CORRESPONDENCE_REGION_KINDS if indicator else REGION_KINDS
+    return _region(parent.table(key, kinds), indicator=indicator)
 
 
-def _generator_params(t: _Table, name: str, *, volume: bool) -> FrozenMap:
-    fn = GENERATORS[name]
-    sig = inspect.signature(fn)
-    try:
-        hints = typing.get_type_hints(fn)
-    except Exception:  # pragma: no cover - unresolvable annotations
-        hints = {}
-    valid = tuple(p for p in sig.parameters if p not in RESERVED_GENERATOR_PARAMS and p != "return")
-    ptab = t.table("params", valid, default={})
+def _generator_params(t: Table, name: str, *, volume: bool) -> FrozenMap:
+    kinds = {key: kind for key, (kind, _) in generator_params(name).items()}
+    ptab = t.table("params", tuple(kinds), default={})
     if isinstance(ptab, dict):
         return FrozenMap()
     params: dict[str, Any] = {}
     for key in ptab.data:
-        default = sig.parameters[key].default
-        kind = hints.get(key, type(default))
-        if kind is bool:
+        if kinds[key] == "bool":
             params[key] = ptab.bool_(key)
-        elif kind is int:
+        elif kinds[key] == "int":
             params[key] = ptab.int_(key, ge=1)
         else:
             params[key] = ptab.float_(key, gt=0.0)
     if "order" in params:
-        if params["order"] not in (1, 2, 3):
+        if params["order"] not in MESH_ORDERS:
             raise ptab.error(f"order must be 1, 2 or 3, got {params['order']}")
         if volume and params["order"] != 1:
             raise ptab.error("order must be 1 for the object's tetrahedral mesh")
     return FrozenMap(params)
 
 
-def _deform(parent: _Table) -> Deform:
+def _deform(parent: Table) -> Deform:
     where, data = parent.sub("deform"), parent.data["deform"]
     if not isinstance(data, dict):
-        raise parent._type_error("deform", "a table", data)
+        raise parent.type_error("deform", "a table", data)
     if "type" not in data:
         raise parent.ctx.error(where, "missing required key 'type'")
     kind = data["type"]
     if not isinstance(kind, str) or kind not in DEFORMS:
         raise parent.ctx.error(
-            where, f"unknown deform type {_shown(kind)}; valid types: {', '.join(sorted(DEFORMS))}"
+            where, f"unknown deform type {shown(kind)}; valid types: {', '.join(sorted(DEFORMS))}"
         )
-    t = _Table(parent.ctx, where, data, ("type", *DEFORMS[kind]))
+    t = Table(parent.ctx, where, data, ("type", *DEFORMS[kind]))
     if kind == "scale":
-        f = t.data.get("factor", _REQUIRED)
-        if f is _REQUIRED:
+        f = t.data.get("factor", REQUIRED)
+        if f is REQUIRED:
             raise t.error("missing required key 'factor'")
-        fac = (float(f),) * 3 if _is_num(f) else _vec3(t, "factor", f)
+        fac = (float(f),) * 3 if is_number(f) else t.vec3_value("factor", f)
         if not all(math.isfinite(x) and x > 0 for x in fac):
             raise t.error(f"factor must be > 0, got {f}")
         return Deform("scale", factor=fac)
@@ -340,11 +172,8 @@ def _deform(parent: _Table) -> Deform:
     return Deform(kind, angle=t.float_("angle"), axis=t.str_("axis", axes[0], axes))
 
 
-_SOURCE_KEYS = ("mesh", "generator", "params")
-
-
-def _source(t: _Table, *, volume: bool, deformable: bool) -> MeshSource:
-    has = [k for k in ("mesh", "generator") if k in t]
+def _source(t: Table, *, volume: bool, deformable: bool) -> MeshSource:
+    has = [k for k in SOURCE_KEYS[:2] if k in t]
     if len(has) != 1:
         raise t.error(
             "needs exactly one of 'mesh' or 'generator'" + (" (both given)" if has else "")
@@ -354,7 +183,7 @@ def _source(t: _Table, *, volume: bool, deformable: bool) -> MeshSource:
             if key in t:
                 raise t.error(f"'{key}' needs a 'generator' (not a mesh file)")
         suffixes = OBJECT_MESH_SUFFIXES if volume else EXAMPLE_MESH_SUFFIXES
-        return MeshSource(path=_resolve(t, "mesh", t.str_("mesh"), suffixes))
+        return MeshSource(path=t.resolve("mesh", t.str_("mesh"), suffixes))
     name = t.str_("generator")
     if name not in GENERATORS:
         raise t.error(
@@ -367,99 +196,73 @@ def _source(t: _Table, *, volume: bool, deformable: bool) -> MeshSource:
     return MeshSource(generator=name, params=params, deform=deform)
 
 
-def _object(ctx: _Ctx, data: Any) -> ObjectSpec:
-    t = _Table(ctx, "object", data, (*_SOURCE_KEYS, "surface_h"))
+def _object(ctx: Context, data: Any) -> ObjectSpec:
+    t = Table(ctx, "object", data, OBJECT_KEYS)
     src = _source(t, volume=True, deformable=False)
-    surface_h = t.float_("surface_h", None, gt=0.0)
+    surface_h = t.field(ObjectSpec, "surface_h")
     if surface_h is not None and src.generator is None:
         raise t.error("surface_h needs a 'generator' (a mesh file cannot be remeshed)")
     return ObjectSpec(src, surface_h)
 
 
-def _material(ctx: _Ctx, data: Any) -> Material:
+def _material(ctx: Context, data: Any) -> Material:
     if isinstance(data, dict) and "damping" in data:
         raise ctx.error(
             "material",
             "damping: use mass_damping (a_m, 1/s) and/or stiffness_damping (a_k, s), the "
             "Rayleigh coefficients of the damping matrix a_m M + a_k K",
         )
-    valid = ("model", "E", "nu", "rho", "mass_damping", "stiffness_damping")
-    t = _Table(ctx, "material", data, valid)
-    d = Material()
-    return Material(
-        model=t.str_("model", d.model, MATERIAL_MODELS),
-        E=t.float_("E", d.E, gt=0.0),
-        nu=t.float_("nu", d.nu, ge=0.0, lt=0.5),
-        rho=t.float_("rho", d.rho, gt=0.0),
-        mass_damping=t.float_("mass_damping", d.mass_damping, ge=0.0),
-        stiffness_damping=t.float_("stiffness_damping", d.stiffness_damping, ge=0.0),
-    )
+    t = Table(ctx, "material", data, keys_of(Material))
+    return Material(**t.fields(Material))
 
 
-def _shape_space(ctx: _Ctx, data: Any) -> ShapeSpace:
-    d = ShapeSpace()
-    t = _Table(ctx, "shape_space", data, tuple(d.__dataclass_fields__))
-    ss = ShapeSpace(
-        m=t.int_("m", d.m, ge=1),
-        alpha=t.float_("alpha", d.alpha, ge=0.0),
-        lumped=t.bool_("lumped", d.lumped),
-        rotation_invariant=t.bool_("rotation_invariant", d.rotation_invariant),
-        transfer=t.str_("transfer", d.transfer, TRANSFERS),
-        kernel_radius=t.float_("kernel_radius", None, gt=0.0),
-        registration=t.str_("registration", d.registration, REGISTRATIONS),
-        mu=t.float_("mu", d.mu, gt=0.0),
-        initial_set=t.str_("initial_set", None),
-    )
+def _shape_space(ctx: Context, data: Any) -> ShapeSpace:
+    t = Table(ctx, "shape_space", data, keys_of(ShapeSpace))
+    ss = ShapeSpace(**t.fields(ShapeSpace))
     if ss.kernel_radius is not None and ss.transfer != "kernel":
         raise t.error("kernel_radius only applies to transfer = 'kernel'")
     return ss
 
 
-def _array_of_tables(ctx: _Ctx, name: str, data: Any) -> list[tuple[str, Any]]:
+def _array_of_tables(ctx: Context, name: str, data: Any) -> list[tuple[str, Any]]:
     if not isinstance(data, list):
-        raise ctx.error(name, f"expected an array of tables ([[{name}]]), got {_toml_type(data)}")
+        raise ctx.error(name, f"expected an array of tables ([[{name}]]), got {toml_type(data)}")
     return [(f"{name}[{i}]", item) for i, item in enumerate(data)]
 
 
-def _example(ctx: _Ctx, where: str, data: Any) -> Example:
-    valid = (*_SOURCE_KEYS, "deform", "mode", "rest", "correspondences", "set")
-    t = _Table(ctx, where, data, valid)
+def _example(ctx: Context, where: str, data: Any) -> Example:
+    t = Table(ctx, where, data, EXAMPLE_KEYS)
     src = _source(t, volume=False, deformable=True)
-    mode = t.str_("mode", "absolute", EXAMPLE_MODES)
+    mode = t.field(Example, "mode")
     rest = None
     if mode == "relative":
         if "rest" not in t:
             raise t.error("mode = 'relative' needs a 'rest' table (mesh or generator)")
-        rest = _source(t.table("rest", (*_SOURCE_KEYS, "deform")), volume=False, deformable=True)
+        rest = _source(t.table("rest", REST_KEYS), volume=False, deformable=True)
     elif "rest" in t:
         raise t.error("'rest' is only used with mode = 'relative'")
     corr = []
     for i, item in enumerate(t.array("correspondences", [])):
-        ct = _Table(ctx, f"{where}.correspondences[{i}]", item, ("object", "example"))
+        ct = Table(ctx, f"{where}.correspondences[{i}]", item, ("object", "example"))
         corr.append(
             Correspondence(
                 _region_table(ct, "object", indicator=True),
                 _region_table(ct, "example", indicator=True),
             )
         )
-    name = t.str_("set", DEFAULT_SET)
+    name = t.field(Example, "set")
     if not name:
         raise t.error("set must be a nonempty string")
     return Example(src, mode, rest, tuple(corr), name)
 
 
 def _local_region(
-    ctx: _Ctx, where: str, data: Any, n_examples: int, sets: dict[str, tuple[int, ...]]
+    ctx: Context, where: str, data: Any, n_examples: int, sets: dict[str, tuple[int, ...]]
 ) -> LocalRegion:
-    t = _Table(
-        ctx,
-        where,
-        data,
-        ("name", "box", "vertices", "examples", "local_eigenfunctions", "example_region"),
-    )
-    name = t.str_("name")
+    t = Table(ctx, where, data, LOCAL_REGION_KEYS)
+    name = t.field(LocalRegion, "name")
     region = _region(t)
-    raw = t._get("examples", DEFAULT_SET)
+    raw = t.get("examples", DEFAULT_SET)
     if n_examples == 0:
         raise t.error("local regions need [[examples]]")
     if isinstance(raw, str):
@@ -479,33 +282,23 @@ def _local_region(
             raise t.error("examples: repeated index")
         examples = indices = tuple(raw)
     else:
-        raise t._type_error("examples", "a set name or a nonempty array of integers", raw)
+        raise t.type_error("examples", "a set name or a nonempty array of integers", raw)
     example_region = _region_table(t, "example_region") if "example_region" in t else None
-    return LocalRegion(
-        name, region, examples, indices, t.bool_("local_eigenfunctions", False), example_region
-    )
+    local = t.field(LocalRegion, "local_eigenfunctions")
+    return LocalRegion(name, region, examples, indices, local, example_region)
 
 
-def _time(ctx: _Ctx, data: Any) -> Time:
-    t = _Table(ctx, "time", data, ("h", "duration", "steps", "max_halvings"))
-    d = Time()
+def _time(ctx: Context, data: Any) -> Time:
+    t = Table(ctx, "time", data, keys_of(Time))
     if "duration" in t and "steps" in t:
         raise t.error("give either 'duration' or 'steps', not both")
-    steps = t.int_("steps", None, ge=1)
-    duration = t.float_("duration", None if steps is not None else d.duration, gt=0.0)
-    return Time(
-        h=t.float_("h", d.h, gt=0.0),
-        duration=duration,
-        steps=steps,
-        max_halvings=t.int_("max_halvings", d.max_halvings, ge=0),
-    )
+    steps = t.field(Time, "steps")
+    duration = t.field(Time, "duration", None if steps is not None else Time().duration)
+    h, max_halvings = t.field(Time, "h"), t.field(Time, "max_halvings")
+    return Time(h=h, duration=duration, steps=steps, max_halvings=max_halvings)
 
 
-_PETSC_KEY = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
-#: the options prefix of the body's SNES (fem_lb.body.SNES_PREFIX), refused in keys
-
-
-def _float_or_none(ctx: _Ctx, key: str, value: Any, *, lo: float, open_hi: float | None):
+def _float_or_none(ctx: Context, key: str, value: Any, *, lo: float, open_hi: float | None):
     """``[solver] key``: the string ``"none"`` or a float in ``[lo, open_hi)`` (``lo``
     excluded when ``open_hi`` is set: the refresh ratio's open interval)."""
     want = f"a float in ({lo:g}, {open_hi:g})" if open_hi is not None else f"a float >= {lo:g}"
@@ -513,8 +306,8 @@ def _float_or_none(ctx: _Ctx, key: str, value: Any, *, lo: float, open_hi: float
         if value != OFF:
             raise ctx.error("solver", f"{key}: expected {want} or 'none', got {value!r}")
         return value
-    if not _is_num(value):
-        raise ctx.error("solver", f"{key}: expected {want} or 'none', got {_toml_type(value)}")
+    if not is_number(value):
+        raise ctx.error("solver", f"{key}: expected {want} or 'none', got {toml_type(value)}")
     v = float(value)
     ok = (lo < v < open_hi) if open_hi is not None else (math.isfinite(v) and v >= lo)
     if not ok:
@@ -522,9 +315,9 @@ def _float_or_none(ctx: _Ctx, key: str, value: Any, *, lo: float, open_hi: float
     return v
 
 
-def _solver(ctx: _Ctx, data: Any) -> tuple[FrozenMap, float | str | None, float | str | None]:
+def _solver(ctx: Context, data: Any) -> tuple[FrozenMap, float | str | None, float | str | None]:
     if not isinstance(data, dict):
-        raise ctx.error("solver", f"expected a table, got {_toml_type(data)}")
+        raise ctx.error("solver", f"expected a table, got {toml_type(data)}")
     data = dict(data)
     ratio = vtol = None
     if "refresh_ratio" in data:
@@ -533,36 +326,47 @@ def _solver(ctx: _Ctx, data: Any) -> tuple[FrozenMap, float | str | None, float 
     if "velocity_tol" in data:
         vtol = _float_or_none(ctx, "velocity_tol", data.pop("velocity_tol"), lo=0.0, open_hi=None)
     for key, value in data.items():
-        if not _PETSC_KEY.match(key):
+        if not PETSC_KEY.match(key):
             raise ctx.error(
                 "solver", f"{key!r} is not a PETSc option name (no leading '-', no prefix)"
             )
-        if key.startswith(SNES_PREFIX) or key.startswith("fem_lb_"):
+        if key.startswith(RESERVED_SOLVER_PREFIXES):
             raise ctx.error("solver", f"{key!r}: write options without the prefix {SNES_PREFIX!r}")
         if not isinstance(value, str | int | float):  # bool is an int
             raise ctx.error(
                 "solver",
-                f"{key}: expected a string, integer, float or boolean, got {_toml_type(value)}",
+                f"{key}: expected a string, integer, float or boolean, got {toml_type(value)}",
             )
     return FrozenMap(data), ratio, vtol
 
 
-def _sphere(ctx: _Ctx, where: str, data: Any) -> Sphere:
-    t = _Table(ctx, where, data, ("radius", "kappa", "path"))
-    radius = t.float_("radius", gt=0.0)
-    kappa = t.float_("kappa", DEFAULT_KAPPA, gt=0.0)
-    pdata = t._get("path", _REQUIRED)
+def _flat(ctx: Context, where: str, data: Any, cls: type) -> Any:
+    """A table whose keys are the fields of model class ``cls``."""
+    return cls(**Table(ctx, where, data, keys_of(cls)).fields(cls))
+
+
+def _ground(ctx: Context, data: Any) -> Ground:
+    t = Table(ctx, "ground", data, keys_of(Ground))
+    ground = Ground(**t.fields(Ground))
+    if "slip_velocity" in t and ground.friction == 0.0:
+        raise t.error("slip_velocity needs friction > 0")
+    return ground
+
+
+def _sphere(ctx: Context, where: str, data: Any) -> Sphere:
+    t = Table(ctx, where, data, keys_of(Sphere))
+    radius, kappa = t.field(Sphere, "radius"), t.field(Sphere, "kappa")
+    pdata = t.get("path", REQUIRED)
     kind = pdata.get("type") if isinstance(pdata, dict) else None
-    if kind == "linear":
-        p = t.table("path", ("type", "start", "velocity"))
-        path: LinearPath | KeyframePath = LinearPath(
-            p.vec3("start"), p.vec3("velocity", (0.0, 0.0, 0.0))
-        )
-    elif kind == "keyframes":
-        p = t.table("path", ("type", "times", "positions"))
+    linear, keyframes = PATH_TYPES
+    if kind == linear:
+        p = t.table("path", ("type", *keys_of(LinearPath)))
+        path: LinearPath | KeyframePath = LinearPath(**p.fields(LinearPath))
+    elif kind == keyframes:
+        p = t.table("path", ("type", *keys_of(KeyframePath)))
         times = p.array("times")
-        if not times or not all(_is_num(x) for x in times):
-            raise p._type_error("times", "a nonempty array of floats", times)
+        if not times or not all(is_number(x) for x in times):
+            raise p.type_error("times", "a nonempty array of floats", times)
         times_f = tuple(float(x) for x in times)
         if any(not b > a for a, b in zip(times_f, times_f[1:], strict=False)):
             raise p.error(f"times must be strictly increasing, got {list(times_f)}")
@@ -572,78 +376,51 @@ def _sphere(ctx: _Ctx, where: str, data: Any) -> Sphere:
                 f"positions: {len(positions)} entries for {len(times_f)} times (must match)"
             )
         path = KeyframePath(
-            times_f, tuple(_vec3(p, f"positions[{i}]", x) for i, x in enumerate(positions))
+            times_f, tuple(p.vec3_value(f"positions[{i}]", x) for i, x in enumerate(positions))
         )
     elif isinstance(pdata, dict) and "type" not in pdata:
         raise ctx.error(f"{where}.path", "missing required key 'type' ('linear' or 'keyframes')")
     elif isinstance(pdata, dict):
-        raise ctx.error(
-            f"{where}.path", f"type must be 'linear' or 'keyframes', got {_shown(kind)}"
-        )
+        raise ctx.error(f"{where}.path", f"type must be 'linear' or 'keyframes', got {shown(kind)}")
     else:
-        raise t._type_error("path", "a table", pdata)
+        raise t.type_error("path", "a table", pdata)
     return Sphere(radius, path, kappa)
 
 
-def _force(ctx: _Ctx, where: str, data: Any) -> Force:
-    t = _Table(ctx, where, data, ("region", "force", "t_start", "t_end"))
-    t_start = t.float_("t_start", 0.0, ge=0.0)
-    t_end = t.float_("t_end", math.inf, gt=t_start, finite=False)
-    return Force(_region_table(t, "region"), t.vec3("force"), t_start, t_end)
+def _force(ctx: Context, where: str, data: Any) -> Force:
+    t = Table(ctx, where, data, keys_of(Force))
+    t_start = t.field(Force, "t_start")
+    t_end = t.field(Force, "t_end", gt=t_start)
+    return Force(_region_table(t, "region"), t.field(Force, "force"), t_start, t_end)
 
 
-def _dirichlet(ctx: _Ctx, where: str, data: Any) -> Dirichlet:
-    t = _Table(ctx, where, data, ("region", "value", "velocity"))
-    zero = (0.0, 0.0, 0.0)
-    return Dirichlet(_region_table(t, "region"), t.vec3("value", zero), t.vec3("velocity", zero))
+def _dirichlet(ctx: Context, where: str, data: Any) -> Dirichlet:
+    t = Table(ctx, where, data, keys_of(Dirichlet))
+    region = _region_table(t, "region")
+    return Dirichlet(region, **t.fields(Dirichlet, ("value", "velocity")))
 
 
-def _trigger(ctx: _Ctx, where: str, data: Any, sets: dict[str, tuple[int, ...]]) -> Trigger:
-    t = _Table(ctx, where, data, ("when", "then"))
-    w = t.table("when", ("centroid_axis", "crosses", "direction"))
-    th = t.table("then", ("example_set",))
-    name = th.str_("example_set")
+def _trigger(ctx: Context, where: str, data: Any, sets: dict[str, tuple[int, ...]]) -> Trigger:
+    t = Table(ctx, where, data, ("when", "then"))
+    w = t.table("when", TRIGGER_WHEN_KEYS)
+    th = t.table("then", TRIGGER_THEN_KEYS)
+    name = th.field(Trigger, "example_set")
     if name not in sets:
         raise th.error(
             f"example_set {name!r} is not an example set; sets: "
             + (", ".join(sorted(sets)) or "none (no [[examples]])")
         )
-    return Trigger(
-        centroid_axis=w.str_("centroid_axis", choices=AXES),
-        crosses=w.float_("crosses"),
-        example_set=name,
-        direction=w.str_("direction", "either", TRIGGER_DIRECTIONS),
-    )
+    return Trigger(**w.fields(Trigger, ("centroid_axis", "crosses")), example_set=name,
+                   direction=w.field(Trigger, "direction"))  # fmt: skip
 
 
-def _output(ctx: _Ctx, data: Any, stem: str) -> Output:
-    t = _Table(ctx, "output", data, ("dir", "vtx", "png", "csv", "every"))
+def _output(ctx: Context, data: Any, stem: str) -> Output:
+    t = Table(ctx, "output", data, keys_of(Output))
     raw = t.str_("dir", None)
     if raw is not None and not raw.strip():
         raise t.error("dir must be a nonempty string")
-    return Output(
-        dir=Path(raw) if raw is not None else Path("out") / stem,
-        vtx=t.bool_("vtx", True),
-        png=t.bool_("png", True),
-        csv=t.bool_("csv", True),
-        every=t.int_("every", 1, ge=1),
-    )
-
-
-def _read_toml(path: Path) -> dict[str, Any]:
-    try:
-        text = path.read_bytes().decode("utf-8")
-    except FileNotFoundError:
-        raise SceneError(f"{path}: scene file not found ({path.resolve()})") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SceneError(f"{path}: cannot read scene file: {exc}") from None
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        msg = str(exc).splitlines()[0] if str(exc) else "invalid TOML"
-        m = re.search(r"line (\d+)", msg)
-        line = f":{m.group(1)}" if m else ""
-        raise SceneError(f"{path}{line}: TOML syntax error: {msg}") from None
+    out_dir = Path(raw) if raw is not None else Path("out") / stem
+    return Output(dir=out_dir, **t.fields(Output, ("vtx", "png", "csv", "every")))
 
 
 def parse_scene(data: Mapping[str, Any], path: str | Path) -> Scene:
@@ -661,7 +438,7 @@ def parse_scene(data: Mapping[str, Any], path: str | Path) -> Scene:
         SceneError: On any invalid content.
     """
     path = Path(path)
-    ctx = _Ctx(path)
+    ctx = Context(path)
     for key in data:
         if key not in SECTIONS:
             raise ctx.error(
@@ -669,7 +446,7 @@ def parse_scene(data: Mapping[str, Any], path: str | Path) -> Scene:
             )
     for key in SECTIONS:
         if key in data and key not in ARRAY_SECTIONS and not isinstance(data[key], dict):
-            raise ctx.error(key, f"expected a table, got {_toml_type(data[key])}")
+            raise ctx.error(key, f"expected a table, got {toml_type(data[key])}")
     if "object" not in data:
         raise ctx.error("", "missing required section [object]")
     obj = _object(ctx, data["object"])
@@ -696,32 +473,9 @@ def parse_scene(data: Mapping[str, Any], path: str | Path) -> Scene:
             raise ctx.error("regions", f"region name {n!r} is used twice")
     time = _time(ctx, data.get("time", {}))
     solver, refresh_ratio, velocity_tol = _solver(ctx, data.get("solver", {}))
-    gravity = None
-    if "gravity" in data:
-        g = _Table(ctx, "gravity", data["gravity"], ("g",))
-        gravity = Gravity(g.vec3("g", Gravity().g))
-    ground = None
-    if "ground" in data:
-        valid = ("height", "kappa", "friction", "slip_velocity")
-        t = _Table(ctx, "ground", data["ground"], valid)
-        ground = Ground(
-            height=t.float_("height", 0.0),
-            kappa=t.float_("kappa", DEFAULT_KAPPA, gt=0.0),
-            friction=t.float_("friction", 0.0, ge=0.0),
-            slip_velocity=t.float_("slip_velocity", DEFAULT_SLIP_VELOCITY, gt=0.0),
-        )
-        if "slip_velocity" in t and ground.friction == 0.0:
-            raise t.error("slip_velocity needs friction > 0")
-    walls = []
-    for w, d in items("walls"):
-        t = _Table(ctx, w, d, ("normal", "offset", "kappa"))
-        walls.append(
-            Wall(
-                normal=t.vec3("normal", nonzero=True),
-                offset=t.float_("offset", 0.0),
-                kappa=t.float_("kappa", DEFAULT_KAPPA, gt=0.0),
-            )
-        )
+    gravity = _flat(ctx, "gravity", data["gravity"], Gravity) if "gravity" in data else None
+    ground = _ground(ctx, data["ground"]) if "ground" in data else None
+    walls = tuple(_flat(ctx, w, d, Wall) for w, d in items("walls"))
     return Scene(
         path=path.resolve(),
         object=obj,
@@ -733,7 +487,7 @@ def parse_scene(data: Mapping[str, Any], path: str | Path) -> Scene:
         solver=solver,
         gravity=gravity,
         ground=ground,
-        walls=tuple(walls),
+        walls=walls,
         spheres=tuple(_sphere(ctx, w, d) for w, d in items("spheres")),
         forces=tuple(_force(ctx, w, d) for w, d in items("forces")),
         dirichlet=tuple(_dirichlet(ctx, w, d) for w, d in items("dirichlet")),
@@ -745,7 +499,7 @@ def parse_scene(data: Mapping[str, Any], path: str | Path) -> Scene:
 
 
 def load_scene(path: str | Path) -> Scene:
-    """Read and validate a TOML scene file (see the module docstring for the schema).
+    """Read and validate a TOML scene file (the format: ``docs/design/scene.md``).
 
     Args:
         path: The scene file; relative mesh and vertex paths in it are resolved against
@@ -758,4 +512,4 @@ def load_scene(path: str | Path) -> Scene:
         SceneError: Unreadable file, TOML syntax error (with the line) or invalid content.
     """
     path = Path(path)
-    return parse_scene(_read_toml(path), path)
+    return parse_scene(read_toml(path), path)

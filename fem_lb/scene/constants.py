@@ -1,0 +1,135 @@
+"""The scene format's vocabulary: sections, whitelists and enumerations, and its error.
+
+Names owned by a lower package are taken from it (materials and the SNES prefix from
+:mod:`fem_lb.body`, registration methods from :mod:`fem_lb.registration`); the rest are
+the scene's own. See ``docs/design/scene.md`` for the format.
+"""
+
+from collections.abc import Callable
+from typing import Any
+
+from fem_lb.body import MATERIALS
+from fem_lb.meshes import bars
+from fem_lb.registration import METHODS
+
+__all__ = [
+    "ARRAY_SECTIONS",
+    "AXES",
+    "CORRESPONDENCE_REGION_KINDS",
+    "DEFORMS",
+    "DEFORM_AXES",
+    "EXAMPLE_KEYS",
+    "EXAMPLE_MESH_SUFFIXES",
+    "EXAMPLE_MODES",
+    "FULL_NEWTON",
+    "GENERATORS",
+    "LOCAL_REGION_KEYS",
+    "MATERIAL_MODELS",
+    "MESH_ORDERS",
+    "NO_REGISTRATION",
+    "OBJECT_KEYS",
+    "OBJECT_MESH_SUFFIXES",
+    "OFF",
+    "PATH_TYPES",
+    "REGION_KINDS",
+    "REGISTRATIONS",
+    "RESERVED_GENERATOR_PARAMS",
+    "REST_KEYS",
+    "SECTIONS",
+    "SOURCE_KEYS",
+    "SceneError",
+    "TRANSFERS",
+    "TRIGGER_DIRECTIONS",
+    "TRIGGER_THEN_KEYS",
+    "TRIGGER_WHEN_KEYS",
+    "Vec3",
+]
+
+#: Whitelisted mesh generators (name in the scene file -> function). Never extended from
+#: a scene file.
+GENERATORS: dict[str, Callable[..., Any]] = {
+    "cuboid_bar": bars.cuboid_bar,
+    "cylinder_bar": bars.cylinder_bar,
+}
+#: Generator keywords chosen by the loader, not by the scene (object: tet volume,
+#: examples: surface).
+RESERVED_GENERATOR_PARAMS = ("volume",)
+#: Whitelisted analytic deformations: type -> allowed keys (besides ``type``).
+DEFORMS: dict[str, tuple[str, ...]] = {
+    "twist": ("angle", "axis"),
+    "bend": ("angle", "axis"),
+    "twist_bend": ("twist", "bend", "axis"),
+    "scale": ("factor",),
+}
+#: Allowed (and default first) axes of the deformations that take one.
+DEFORM_AXES: dict[str, tuple[str, ...]] = {
+    "twist": ("x",),
+    "bend": ("y", "z"),
+    "twist_bend": ("y", "z"),
+}
+#: ``[material] model`` values: the body's elastic models.
+MATERIAL_MODELS = MATERIALS
+#: ``[shape_space] transfer`` values: surface -> volume distribution of the control.
+TRANSFERS = ("kernel", "volumetric")
+#: ``[shape_space] registration`` value that uses the examples' eigenfunctions unregistered.
+NO_REGISTRATION = "none"
+#: ``[shape_space] registration`` values: none, or one of the registration methods.
+REGISTRATIONS = (NO_REGISTRATION, *METHODS)
+#: ``[[examples]] mode`` values.
+EXAMPLE_MODES = ("absolute", "relative")
+#: ``[[triggers]] when.direction`` values.
+TRIGGER_DIRECTIONS = ("up", "down", "either")
+#: Coordinate axes (``[[triggers]] when.centroid_axis``).
+AXES = ("x", "y", "z")
+#: Mesh file formats accepted for the object (tetrahedral) and for examples / rests.
+OBJECT_MESH_SUFFIXES = (".msh", ".vtu")
+EXAMPLE_MESH_SUFFIXES = (".msh", ".vtu", ".vtk", ".obj", ".off", ".stl", ".ply")
+#: ``[solver]`` value that switches a body feature off: ``refresh_ratio = "none"`` asks for
+#: full Newton, ``velocity_tol = "none"`` for PETSc's tests alone.
+OFF = "none"
+FULL_NEWTON = OFF
+#: The top-level tables, in the order they are read.
+SECTIONS = (
+    "object",
+    "material",
+    "shape_space",
+    "examples",
+    "regions",
+    "time",
+    "solver",
+    "gravity",
+    "ground",
+    "walls",
+    "spheres",
+    "forces",
+    "dirichlet",
+    "triggers",
+    "output",
+)
+#: Sections that are arrays of tables (``[[name]]``).
+ARRAY_SECTIONS = ("examples", "regions", "walls", "spheres", "forces", "dirichlet", "triggers")
+#: Keys of a mesh source (``[object]``, ``[[examples]]``, ``rest``): ``mesh`` or ``generator``
+#: (with ``params``).
+SOURCE_KEYS = ("mesh", "generator", "params")
+#: Keys of ``[object]``, of ``[[examples]]`` and of an example's ``rest``.
+OBJECT_KEYS = (*SOURCE_KEYS, "surface_h")
+EXAMPLE_KEYS = (*SOURCE_KEYS, "deform", "mode", "rest", "correspondences", "set")
+REST_KEYS = (*SOURCE_KEYS, "deform")
+#: The forms of a region (exactly one is given); correspondences also take an indicator.
+REGION_KINDS = ("box", "vertices")
+CORRESPONDENCE_REGION_KINDS = (*REGION_KINDS, "indicator")
+#: Keys of ``[[regions]]``.
+LOCAL_REGION_KEYS = ("name", *REGION_KINDS, "examples", "local_eigenfunctions", "example_region")
+#: Keys of ``[[triggers]]`` ``when`` and ``then``.
+TRIGGER_WHEN_KEYS = ("centroid_axis", "crosses", "direction")
+TRIGGER_THEN_KEYS = ("example_set",)
+#: ``[[spheres]] path`` types.
+PATH_TYPES = ("linear", "keyframes")
+#: Element orders a generator's ``order`` parameter takes (the object's: 1).
+MESH_ORDERS = (1, 2, 3)
+#: A 3-vector as the model stores it.
+Vec3 = tuple[float, float, float]
+
+
+class SceneError(ValueError):
+    """A scene that cannot be used; one line naming the file, the table and the key."""
