@@ -1,8 +1,10 @@
 """Scene files (fem_lb.scene): the example scenes, every validation rule, round trip."""
 
 import dataclasses
+import json
 import math
 import re
+import tomllib
 from pathlib import Path
 
 import fem_lb  # noqa: F401  (first: dolfinx_solver before mpi4py; conftest does it too)
@@ -15,7 +17,8 @@ from mpi4py import MPI
 from fem_lb import scene as sc
 from fem_lb.scene import SceneError, load_scene
 
-SCENES = Path(__file__).resolve().parents[1] / "scenes"
+ROOT = Path(__file__).resolve().parents[1]
+SCENES = ROOT / "scenes"
 
 BAR = """
 [object]
@@ -454,7 +457,7 @@ def test_keyframe_path():
     np.testing.assert_allclose(path.position(9.0), [1, 2, 0])
 
 
-def test_names_match_the_library():
+def test_names_match_the_library(tmp):
     from fem_lb.forms.elasticity import MODELS
     from fem_lb.registration import METHODS
 
@@ -463,7 +466,12 @@ def test_names_match_the_library():
     from fem_lb.body import DEFAULT_SLIP_VELOCITY, SNES_PREFIX
 
     assert sc.Ground().slip_velocity == DEFAULT_SLIP_VELOCITY
-    assert sc.parse.SNES_PREFIX == SNES_PREFIX
+    # the body's SNES prefix is the one refused (and named) in [solver] keys
+    bad(
+        tmp,
+        BAR + f"[solver]\n{SNES_PREFIX}ksp_type = 'cg'\n",
+        rf"\[solver\] '{SNES_PREFIX}ksp_type': write options without the prefix '{SNES_PREFIX}'",
+    )
 
 
 def test_masked_regions_and_example_region(tmp):
@@ -527,3 +535,202 @@ def test_indicator_correspondences(tmp):
     bad(tmp, both, r"exactly one of 'box' or 'vertices' or 'indicator' \(box and indicator given")
     # only correspondences take indicators
     bad(tmp, BAR + '[[dirichlet]]\nregion = {indicator = "obj.npy"}\n', r"valid keys")
+
+
+# ------------------------------------------------------------------------------------
+# the JSON Schema (checked by a small validator: jsonschema is not a dependency)
+# ------------------------------------------------------------------------------------
+_TYPES = {
+    "object": lambda v: isinstance(v, dict),
+    "array": lambda v: isinstance(v, list),
+    "string": lambda v: isinstance(v, str),
+    "boolean": lambda v: isinstance(v, bool),
+    "integer": lambda v: isinstance(v, int) and not isinstance(v, bool),
+    "number": lambda v: isinstance(v, int | float) and not isinstance(v, bool),
+}
+_ANNOTATIONS = {"$schema", "title", "description", "default", "definitions"}
+
+
+def schema_errors(value, schema, root=None, where="$"):
+    """The JSON Schema keywords that the scene schema uses, checked (a subset of draft
+    2020-12: enough to validate scenes without the jsonschema package); an unknown keyword
+    is an error of the check itself."""
+    root = schema if root is None else root
+    errors = []
+
+    def sub(v, s, w=where):
+        return schema_errors(v, s, root, w)
+
+    for kw, arg in schema.items():
+        if kw in _ANNOTATIONS or kw in ("then", "else"):
+            continue
+        if kw == "$ref":
+            target = root
+            for part in arg.removeprefix("#/").split("/"):
+                target = target[part]
+            errors += sub(value, target)
+        elif kw == "type":
+            kinds = arg if isinstance(arg, list) else [arg]
+            if not any(_TYPES[k](value) for k in kinds):
+                errors.append(f"{where}: not {arg}")
+        elif kw == "enum":
+            if not any(value == c and type(value) is type(c) for c in arg):
+                errors.append(f"{where}: {value!r} not in {arg}")
+        elif kw == "const":
+            if value != arg or isinstance(value, bool) != isinstance(arg, bool):
+                errors.append(f"{where}: {value!r} != {arg!r}")
+        elif kw in ("minimum", "exclusiveMinimum", "exclusiveMaximum"):
+            if _TYPES["number"](value):
+                ok = {
+                    "minimum": value >= arg,
+                    "exclusiveMinimum": value > arg,
+                    "exclusiveMaximum": value < arg,
+                }[kw]
+                if not ok or math.isnan(value):
+                    errors.append(f"{where}: {value} violates {kw} {arg}")
+        elif kw in ("minItems", "maxItems", "uniqueItems", "items"):
+            if isinstance(value, list):
+                if kw == "minItems" and len(value) < arg or kw == "maxItems" and len(value) > arg:
+                    errors.append(f"{where}: {len(value)} items ({kw} {arg})")
+                elif kw == "uniqueItems" and arg and len({repr(v) for v in value}) < len(value):
+                    errors.append(f"{where}: repeated items")
+                elif kw == "items":
+                    for i, v in enumerate(value):
+                        errors += sub(v, arg, f"{where}[{i}]")
+        elif kw in ("minLength", "pattern"):
+            if isinstance(value, str):
+                if kw == "minLength" and len(value) < arg:
+                    errors.append(f"{where}: shorter than {arg}")
+                if kw == "pattern" and not re.search(arg, value):
+                    errors.append(f"{where}: {value!r} does not match {arg}")
+        elif kw in (
+            "properties",
+            "additionalProperties",
+            "required",
+            "propertyNames",
+            "dependencies",
+        ):
+            if isinstance(value, dict):
+                if kw == "properties":
+                    for k, s in arg.items():
+                        if k in value:
+                            errors += sub(value[k], s, f"{where}.{k}")
+                elif kw == "additionalProperties":
+                    for k in value:
+                        if k not in schema.get("properties", {}):
+                            errors += (
+                                [f"{where}: unknown key {k!r}"]
+                                if arg is False
+                                else sub(value[k], arg, f"{where}.{k}")
+                            )
+                elif kw == "required":
+                    errors += [f"{where}: missing {k!r}" for k in arg if k not in value]
+                elif kw == "propertyNames":
+                    for k in value:
+                        errors += sub(k, arg, f"{where}.{k}")
+                else:
+                    for k, s in arg.items():
+                        if k in value:
+                            errors += sub(value, s)
+        elif kw in ("oneOf", "anyOf", "allOf"):
+            passed = [not sub(value, s) for s in arg]
+            n = sum(passed)
+            if {"oneOf": n != 1, "anyOf": n == 0, "allOf": n != len(arg)}[kw]:
+                errors.append(f"{where}: {kw} matched {n} of {len(arg)}")
+        elif kw == "not":
+            if not sub(value, arg):
+                errors.append(f"{where}: matches a 'not' schema")
+        elif kw == "if":
+            branch = schema.get("then" if not sub(value, arg) else "else")
+            if branch is not None:
+                errors += sub(value, branch)
+        else:
+            raise KeyError(f"schema keyword {kw!r} not known to this check")
+    return errors
+
+
+SCHEMA = sc.json_schema()
+
+
+def test_schema_checker_refuses_unknown_keywords():
+    with pytest.raises(KeyError, match="not known"):
+        schema_errors({}, {"patternProperties": {}})
+    assert schema_errors({"a": 1}, {"type": "object", "additionalProperties": False})
+    assert not schema_errors([1.0, 2, 3], {"$ref": "#/definitions/vec3"}, SCHEMA)
+
+
+@pytest.mark.parametrize("path", sorted(SCENES.glob("*.toml")), ids=lambda p: p.stem)
+def test_shipped_scenes_match_the_schema(path):
+    doc = tomllib.loads(path.read_text())
+    assert schema_errors(doc, SCHEMA) == []
+    load_scene(path)  # and the parser agrees
+
+
+def test_schema_file_is_current():
+    """``docs/scene.schema.json`` is what ``python -m fem_lb.scene`` writes."""
+    assert (ROOT / "docs" / "scene.schema.json").read_text() == json.dumps(SCHEMA, indent=2) + "\n"
+    assert SCHEMA["$schema"] == sc.JSON_SCHEMA_DIALECT and json.loads(json.dumps(SCHEMA)) == SCHEMA
+
+
+def test_schema_enumerations_are_the_library_s():
+    from fem_lb.body import MATERIALS
+    from fem_lb.registration import METHODS
+
+    props, defs = SCHEMA["properties"], SCHEMA["definitions"]
+    assert tuple(props) == sc.SECTIONS and SCHEMA["required"] == ["object"]
+    assert {k for k, v in props.items() if v.get("type") == "array"} == set(sc.ARRAY_SECTIONS)
+    assert props["material"]["properties"]["model"]["enum"] == list(MATERIALS)
+    registration = props["shape_space"]["properties"]["registration"]
+    assert registration["enum"] == ["none", *METHODS] == list(sc.REGISTRATIONS)
+    assert props["shape_space"]["properties"]["transfer"]["enum"] == list(sc.TRANSFERS)
+    assert props["object"]["properties"]["generator"]["enum"] == sorted(sc.GENERATORS)
+    example = props["examples"]["items"]
+    assert example["properties"]["generator"]["enum"] == sorted(sc.GENERATORS)
+    assert example["properties"]["mode"]["enum"] == list(sc.EXAMPLE_MODES)
+    assert defs["deform"]["properties"]["type"]["enum"] == list(sc.DEFORMS)
+    for variant in defs["deform"]["oneOf"]:
+        kind = variant["properties"]["type"]["const"]
+        assert set(variant["properties"]) == {"type", *sc.DEFORMS[kind]}
+        if "axis" in variant["properties"]:
+            assert variant["properties"]["axis"]["enum"] == list(sc.DEFORM_AXES[kind])
+    when = props["triggers"]["items"]["properties"]["when"]["properties"]
+    assert when["direction"]["enum"] == list(sc.TRIGGER_DIRECTIONS)
+    assert when["centroid_axis"]["enum"] == list(sc.AXES)
+    # defaults and ranges come from the model
+    nu = props["material"]["properties"]["nu"]
+    assert (nu["default"], nu["minimum"], nu["exclusiveMaximum"]) == (0.3, 0.0, 0.5)
+    assert props["time"]["properties"]["h"]["default"] == sc.Time().h
+    assert props["ground"]["properties"]["slip_velocity"]["default"] == sc.Ground().slip_velocity
+    assert props["walls"]["items"]["required"] == ["normal"]
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        "[ground]\nhieght = 0.0\n",
+        '[material]\nE = "soft"\nnu = 0.5\n',
+        "[time]\nsteps = true\n",
+        "[time]\nduration = 1.0\nsteps = 10\n",
+        "[shape_space]\nregistration = 'icp'\n",
+        "[shape_space]\ntransfer = 'volumetric'\nkernel_radius = 0.1\n",
+        '[[examples]]\ngenerator = "cuboid_bar"\nmode = "relative"\n',
+        '[[examples]]\ngenerator = "cuboid_bar"\ndeform = {type = "bend", angle = 1, axis = "x"}\n',
+        '[[examples]]\ngenerator = "cuboid_bar"\nparams = {radius = 0.5}\n',
+        "[[walls]]\nnormal = [0, 0, 0]\n",
+        "[[spheres]]\nradius = 1.0\npath = {type='linear', start=[0,0,0], speed=1}\n",
+        "[solver]\nfem_lb_snes_snes_rtol = 1\n",
+        "[ground]\nslip_velocity = 0.01\n",
+        "[grund]\n",
+    ],
+)
+def test_schema_refuses_what_the_parser_refuses(tmp, text):
+    with pytest.raises(SceneError):
+        load_scene(write(tmp, BAR + text))
+    assert schema_errors(tomllib.loads(BAR + text), SCHEMA)
+
+
+def test_schema_exactly_one_source():
+    both = BAR.replace("[object]", '[object]\nmesh = "bar.msh"')
+    for text in (both, "[object]\n", '[object]\nmesh = "bar.msh"\nsurface_h = 0.1\n'):
+        assert schema_errors(tomllib.loads(text), SCHEMA)
+    assert not schema_errors(tomllib.loads('[object]\nmesh = "bar.MSH"\n'), SCHEMA)

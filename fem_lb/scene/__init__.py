@@ -13,6 +13,7 @@ The format and the design: ``docs/design/scene.md``.
 from fem_lb.scene.constants import (
     ARRAY_SECTIONS,
     AXES,
+    BODY_SOLVER_KEYS,
     CORRESPONDENCE_REGION_KINDS,
     DEFORM_AXES,
     DEFORMS,
@@ -29,9 +30,11 @@ from fem_lb.scene.constants import (
     OBJECT_MESH_SUFFIXES,
     OFF,
     PATH_TYPES,
+    PETSC_KEY_PATTERN,
     REGION_KINDS,
     REGISTRATIONS,
     RESERVED_GENERATOR_PARAMS,
+    RESERVED_SOLVER_PREFIXES,
     REST_KEYS,
     SECTIONS,
     SOURCE_KEYS,
@@ -73,10 +76,13 @@ from fem_lb.scene.model import (
     Time,
 )
 from fem_lb.scene.parse import (
-    PETSC_KEY,
-    RESERVED_SOLVER_PREFIXES,
     load_scene,
     parse_scene,
+)
+from fem_lb.scene.schema import (
+    JSON_SCHEMA_DIALECT,
+    json_schema,
+    main,
 )
 from fem_lb.scene.sources import (
     Correspondence,
@@ -94,6 +100,7 @@ from fem_lb.scene.sources import (
 __all__ = [
     "ARRAY_SECTIONS",
     "AXES",
+    "BODY_SOLVER_KEYS",
     "CORRESPONDENCE_REGION_KINDS",
     "Correspondence",
     "DEFORMS",
@@ -110,6 +117,7 @@ __all__ = [
     "GENERATORS",
     "Gravity",
     "Ground",
+    "JSON_SCHEMA_DIALECT",
     "KINDS",
     "KeyframePath",
     "LOCAL_REGION_KEYS",
@@ -126,7 +134,7 @@ __all__ = [
     "ObjectSpec",
     "Output",
     "PATH_TYPES",
-    "PETSC_KEY",
+    "PETSC_KEY_PATTERN",
     "REGION_KINDS",
     "REGISTRATIONS",
     "RESERVED_GENERATOR_PARAMS",
@@ -152,10 +160,12 @@ __all__ = [
     "format_vec",
     "generator_params",
     "is_number",
+    "json_schema",
     "key_field",
     "keys_of",
     "kind_of",
     "load_scene",
+    "main",
     "parse_scene",
     "read_indices",
     "read_values",

@@ -8,13 +8,15 @@ the scene's own. See ``docs/design/scene.md`` for the format.
 from collections.abc import Callable
 from typing import Any
 
-from fem_lb.body import MATERIALS
+import fem_lb
+from fem_lb.body import MATERIALS, SNES_PREFIX
 from fem_lb.meshes import bars
 from fem_lb.registration import METHODS
 
 __all__ = [
     "ARRAY_SECTIONS",
     "AXES",
+    "BODY_SOLVER_KEYS",
     "CORRESPONDENCE_REGION_KINDS",
     "DEFORMS",
     "DEFORM_AXES",
@@ -30,10 +32,12 @@ __all__ = [
     "OBJECT_KEYS",
     "OBJECT_MESH_SUFFIXES",
     "OFF",
+    "PETSC_KEY_PATTERN",
     "PATH_TYPES",
     "REGION_KINDS",
     "REGISTRATIONS",
     "RESERVED_GENERATOR_PARAMS",
+    "RESERVED_SOLVER_PREFIXES",
     "REST_KEYS",
     "SECTIONS",
     "SOURCE_KEYS",
@@ -88,6 +92,17 @@ EXAMPLE_MESH_SUFFIXES = (".msh", ".vtu", ".vtk", ".obj", ".off", ".stl", ".ply")
 #: full Newton, ``velocity_tol = "none"`` for PETSc's tests alone.
 OFF = "none"
 FULL_NEWTON = OFF
+#: The body's ``[solver]`` keys: name -> (lower bound, exclusive upper bound or ``None``) of
+#: the float they take besides :data:`OFF`; the bounds are open when both are given.
+BODY_SOLVER_KEYS: dict[str, tuple[float, float | None]] = {
+    "refresh_ratio": (0.0, 1.0),
+    "velocity_tol": (0.0, None),
+}
+#: Any other ``[solver]`` key: a PETSc option name without the leading ``-``.
+PETSC_KEY_PATTERN = r"^[A-Za-z][A-Za-z0-9_]*$"
+#: ``[solver]`` keys must not start with these: options are written without the body's
+#: prefix (:data:`fem_lb.body.SNES_PREFIX`), and fem-lb's own prefixes are not the step's.
+RESERVED_SOLVER_PREFIXES = (SNES_PREFIX, *(p.lstrip("-") for p in fem_lb.PETSC_ARGV_PREFIXES))
 #: The top-level tables, in the order they are read.
 SECTIONS = (
     "object",

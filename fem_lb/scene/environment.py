@@ -150,7 +150,7 @@ class Force:
     region: Region
     force: Vec3
     t_start: float = key_field(0.0, ge=0.0)
-    t_end: float = key_field(math.inf, finite=False)  # and > t_start
+    t_end: float = key_field(math.inf, gt=0.0, finite=False)  # and > t_start
 
     def to_dict(self) -> dict[str, Any]:
         """The force table."""

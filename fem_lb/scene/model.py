@@ -70,12 +70,7 @@ class ShapeSpace:
         alpha: Control stiffness scale.
         lumped: Lumped LB mass.
         rotation_invariant: Rotation-invariant interpolation (default on, also for clamped
-            bodies: without the alignment a body starting far from a large-rotation example
-            can settle in the mirror pose, because the linear control energy of Sec. 5.3
-            sees only the symmetric part of the displacement difference; measured: the
-            clamped bar of ``tests/test_simulation.py`` with a +90 degree twisted example
-            ends at -87 degrees with it off, +84 with it on. Fig. 14's steady state, reached
-            from a dynamic start, is closer with it off: ``tests/test_fig14.py``).
+            bodies; why: ``docs/design/scene.md``).
         transfer: ``"kernel"`` or ``"volumetric"`` surface->volume distribution.
         kernel_radius: Kernel support (``None``: the consumer's default).
         registration: ``"none"``, ``"signs"``, ``"procrustes"`` or ``"coupled"``.

@@ -17,12 +17,12 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-import fem_lb
 from fem_lb.body import SNES_PREFIX
 from fem_lb.interpolation import DEFAULT_SET
 from fem_lb.scene._table import REQUIRED, Context, Table, read_toml, shown, toml_type
 from fem_lb.scene.constants import (
     ARRAY_SECTIONS,
+    BODY_SOLVER_KEYS,
     CORRESPONDENCE_REGION_KINDS,
     DEFORM_AXES,
     DEFORMS,
@@ -35,7 +35,9 @@ from fem_lb.scene.constants import (
     OBJECT_MESH_SUFFIXES,
     OFF,
     PATH_TYPES,
+    PETSC_KEY_PATTERN,
     REGION_KINDS,
+    RESERVED_SOLVER_PREFIXES,
     REST_KEYS,
     SECTIONS,
     SOURCE_KEYS,
@@ -70,17 +72,11 @@ from fem_lb.scene.sources import (
 )
 
 __all__ = [
-    "PETSC_KEY",
-    "RESERVED_SOLVER_PREFIXES",
     "load_scene",
     "parse_scene",
 ]
 
-#: A ``[solver]`` key: a PETSc option name without the leading ``-``.
-PETSC_KEY = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
-#: ``[solver]`` keys must not start with these: options are written without the body's
-#: prefix (:data:`fem_lb.body.SNES_PREFIX`), and fem-lb's own prefixes are not the step's.
-RESERVED_SOLVER_PREFIXES = (SNES_PREFIX, *(p.lstrip("-") for p in fem_lb.PETSC_ARGV_PREFIXES))
+_PETSC_KEY = re.compile(PETSC_KEY_PATTERN)
 
 
 def _region(t: Table, *, indicator: bool = False) -> Region:
@@ -319,14 +315,13 @@ def _solver(ctx: Context, data: Any) -> tuple[FrozenMap, float | str | None, flo
     if not isinstance(data, dict):
         raise ctx.error("solver", f"expected a table, got {toml_type(data)}")
     data = dict(data)
-    ratio = vtol = None
-    if "refresh_ratio" in data:
-        ratio = _float_or_none(ctx, "refresh_ratio", data.pop("refresh_ratio"), lo=0.0,
-                               open_hi=1.0)  # fmt: skip
-    if "velocity_tol" in data:
-        vtol = _float_or_none(ctx, "velocity_tol", data.pop("velocity_tol"), lo=0.0, open_hi=None)
+    body = {
+        key: _float_or_none(ctx, key, data.pop(key), lo=lo, open_hi=hi)
+        for key, (lo, hi) in BODY_SOLVER_KEYS.items()
+        if key in data
+    }
     for key, value in data.items():
-        if not PETSC_KEY.match(key):
+        if not _PETSC_KEY.match(key):
             raise ctx.error(
                 "solver", f"{key!r} is not a PETSc option name (no leading '-', no prefix)"
             )
@@ -337,7 +332,7 @@ def _solver(ctx: Context, data: Any) -> tuple[FrozenMap, float | str | None, flo
                 "solver",
                 f"{key}: expected a string, integer, float or boolean, got {toml_type(value)}",
             )
-    return FrozenMap(data), ratio, vtol
+    return FrozenMap(data), body.get("refresh_ratio"), body.get("velocity_tol")
 
 
 def _flat(ctx: Context, where: str, data: Any, cls: type) -> Any:
