@@ -163,8 +163,8 @@ def _deform(parent: Table) -> Deform:
         return Deform("scale", factor=fac)
     axes = DEFORM_AXES[kind]
     if kind == "twist_bend":
-        return Deform(kind, angle=t.float_("twist"), axis=t.str_("axis", axes[0], axes),
-                      bend=t.float_("bend"))  # fmt: skip
+        twist, axis = t.float_("twist"), t.str_("axis", axes[0], axes)
+        return Deform(kind, angle=twist, axis=axis, bend=t.float_("bend"))
     return Deform(kind, angle=t.float_("angle"), axis=t.str_("axis", axes[0], axes))
 
 
@@ -405,8 +405,8 @@ def _trigger(ctx: Context, where: str, data: Any, sets: dict[str, tuple[int, ...
             f"example_set {name!r} is not an example set; sets: "
             + (", ".join(sorted(sets)) or "none (no [[examples]])")
         )
-    return Trigger(**w.fields(Trigger, ("centroid_axis", "crosses")), example_set=name,
-                   direction=w.field(Trigger, "direction"))  # fmt: skip
+    axis, crosses = w.field(Trigger, "centroid_axis"), w.field(Trigger, "crosses")
+    return Trigger(axis, crosses, name, w.field(Trigger, "direction"))
 
 
 def _output(ctx: Context, data: Any, stem: str) -> Output:

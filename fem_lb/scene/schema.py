@@ -79,7 +79,7 @@ def _kind_schema(kind: str) -> dict[str, Any]:
     }[kind]
 
 
-def _key(cls: type, name: str, description: str | None = None) -> dict[str, Any]:
+def _key(cls: type, name: str) -> dict[str, Any]:
     """Schema of the scalar key ``name``: field ``name`` of model class ``cls``."""
     kind = kind_of(cls, name)
     if kind is None:
@@ -96,7 +96,7 @@ def _key(cls: type, name: str, description: str | None = None) -> dict[str, Any]
     if default is not dataclasses.MISSING and default is not None:
         if not (isinstance(default, float) and math.isinf(default)):
             out["default"] = list(default) if isinstance(default, tuple) else default
-    text = description if description is not None else field_docs(cls).get(name)
+    text = field_docs(cls).get(name)
     if text:
         out["description"] = _text(text)
     return out
@@ -119,7 +119,7 @@ def _flat(cls: type, names: tuple[str, ...] | None = None, **extra: Any) -> dict
     return _table({n: _key(cls, n) for n in names}, required, **extra)
 
 
-def _one_of_keys(keys: tuple[str, ...]) -> list[dict[str, Any]]:
+def _each_required(keys: tuple[str, ...]) -> list[dict[str, Any]]:
     return [{"required": [k]} for k in keys]
 
 
@@ -151,7 +151,11 @@ def _params(name: str, *, volume: bool) -> dict[str, Any]:
 
 
 def _source(
-    extra: dict[str, Any], suffixes: tuple[str, ...], *, volume: bool, generator_only: tuple
+    extra: dict[str, Any],
+    suffixes: tuple[str, ...],
+    *,
+    volume: bool,
+    generator_only: tuple[str, ...],
 ) -> dict[str, Any]:
     """A mesh source table: ``mesh`` or ``generator`` (+ ``params``), and ``extra`` keys;
     ``generator_only``: keys a mesh file refuses."""
@@ -166,7 +170,7 @@ def _source(
         params: {"type": "object", "description": "generator parameters"},
         **extra,
     }
-    refused = {"anyOf": _one_of_keys((generator, params, *generator_only))}
+    refused = {"anyOf": _each_required((generator, params, *generator_only))}
     by_generator = [
         {
             "if": {"properties": {generator: {"const": g}}, "required": [generator]},
@@ -237,7 +241,7 @@ def _region_keys(kinds: tuple[str, ...]) -> dict[str, Any]:
 
 
 def _region(kinds: tuple[str, ...]) -> dict[str, Any]:
-    return _table(_region_keys(kinds), oneOf=_one_of_keys(kinds))
+    return _table(_region_keys(kinds), oneOf=_each_required(kinds))
 
 
 def _example() -> dict[str, Any]:
@@ -288,7 +292,7 @@ def _local_region() -> dict[str, Any]:
         "local_eigenfunctions": _key(LocalRegion, "local_eigenfunctions"),
         "example_region": {"$ref": "#/definitions/region"},
     }
-    return _table(props, ("name",), oneOf=_one_of_keys(REGION_KINDS))
+    return _table(props, ("name",), oneOf=_each_required(REGION_KINDS))
 
 
 def _solver() -> dict[str, Any]:
