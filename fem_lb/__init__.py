@@ -45,7 +45,10 @@ try:  # The PyPI wheel must be imported before dolfinx, petsc4py and slepc4py.
 except ImportError:  # conda / Docker DOLFINx works without it
     pass
 
-__all__ = ["PETSC_ARGV_GLOBAL", "__version__", "petsc_argv"]
+__all__ = ["OPTIONS_PREFIX", "PETSC_ARGV_GLOBAL", "__version__", "petsc_argv"]
+
+#: the options prefix of every PETSc object fem-lb creates (``fem_lb_snes_``, ``fem_lb_eps_``...)
+OPTIONS_PREFIX = "fem_lb_"
 
 #: PETSc options without an underscore in their name (the others all have one)
 PETSC_ARGV_GLOBAL = (

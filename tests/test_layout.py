@@ -22,7 +22,7 @@ ROOT = Path(fem_lb.__file__).parent
 #: stage of every top-level module of fem_lb (lower stages may not import higher ones)
 STAGES = {
     "parallel": 0,
-    "io": 0,
+    "io": 3.5,  # writes spectra (eigenfunctions) and is used by the simulation
     "render": 0,
     "forms": 0,
     "geometry": 1,

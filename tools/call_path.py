@@ -34,7 +34,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 #: pipeline stage of a top-level module (old flat names too, for the comparison)
 STAGES = {
-    "parallel": 0, "io": 0, "render": 0, "forms": 0,
+    "parallel": 0, "render": 0, "forms": 0, "io": 3.5,
     "geometry": 1, "mesh": 1,
     "meshes": 2,
     "spectra": 3, "volumetric": 3,

@@ -102,7 +102,7 @@ BODY_SOLVER_KEYS: dict[str, tuple[float, float | None]] = {
 PETSC_KEY_PATTERN = r"^[A-Za-z][A-Za-z0-9_]*$"
 #: ``[solver]`` keys must not start with these: options are written without the body's
 #: prefix (:data:`fem_lb.body.SNES_PREFIX`), and fem-lb's own prefixes are not the step's.
-RESERVED_SOLVER_PREFIXES = (SNES_PREFIX, *(p.lstrip("-") for p in fem_lb.PETSC_ARGV_PREFIXES))
+RESERVED_SOLVER_PREFIXES = (SNES_PREFIX, fem_lb.OPTIONS_PREFIX)
 #: The top-level tables, in the order they are read.
 SECTIONS = (
     "object",
