@@ -15,6 +15,18 @@ import time
 from pathlib import Path
 
 import numpy as np
+from mpi4py import MPI
+from petsc4py import PETSc
+
+from fem_lb import io
+from fem_lb.bench.common import machine
+from fem_lb.bench.kernels import run_kernel
+from fem_lb.geometry import from_meshio, read_surface
+from fem_lb.meshes.bars import cuboid_bar
+from fem_lb.render import render_fields
+from fem_lb.scene import load_scene
+from fem_lb.simulation import Simulation, demo_scene
+from fem_lb.spectra import LaplaceBeltrami
 
 EXIT_BAD_INPUT = 2
 
@@ -69,7 +81,6 @@ def _insert_petsc_options(extra: list[str]) -> None:
     bad = [a for a in extra if not a.startswith("-") and not _is_value(a, extra)]
     if bad:
         raise ValueError(f"unexpected argument(s): {' '.join(bad)}")
-    from petsc4py import PETSc
 
     PETSc.Options().insertString(" ".join(extra))
 
@@ -81,11 +92,6 @@ def _is_value(arg: str, args: list[str]) -> bool:
 
 def cmd_eigs(args) -> int:
     """``fem-lb eigs``."""
-    from mpi4py import MPI
-
-    from fem_lb import io
-    from fem_lb.geometry import read_surface
-    from fem_lb.spectra import LaplaceBeltrami
 
     comm = MPI.COMM_WORLD
     t0 = time.perf_counter()
@@ -112,7 +118,6 @@ def cmd_eigs(args) -> int:
 
 
 def _render_spectrum(surface, spec, path, n: int = 6) -> None:
-    from fem_lb.render import render_fields
 
     n = min(n, spec.eigenvalues.size)
     render_fields(
@@ -126,10 +131,6 @@ def _render_spectrum(surface, spec, path, n: int = 6) -> None:
 
 def cmd_run(args) -> int:
     """``fem-lb run``: simulate a scene (VTX, PNG strip, CSV into the output directory)."""
-    from mpi4py import MPI
-
-    from fem_lb.scene import load_scene
-    from fem_lb.simulation import Simulation
 
     if args.steps is not None and args.steps < 1:
         raise ValueError(f"--steps must be >= 1, got {args.steps}")
@@ -142,13 +143,6 @@ def cmd_run(args) -> int:
 
 def cmd_demo(args) -> int:
     """``fem-lb demo``: the paper's Fig. 6 bar (twisted example) and the bar's eigenfunctions."""
-    from mpi4py import MPI
-
-    from fem_lb import io
-    from fem_lb.geometry import from_meshio
-    from fem_lb.meshes.bars import cuboid_bar
-    from fem_lb.simulation import Simulation, demo_scene
-    from fem_lb.spectra import LaplaceBeltrami
 
     comm = MPI.COMM_WORLD
     out = Path(args.out)
@@ -178,11 +172,6 @@ def cmd_demo(args) -> int:
 
 def cmd_bench(args) -> int:
     """``fem-lb bench spectra | interp | step | rates | fig14``: benchmark rows as JSON."""
-    from mpi4py import MPI
-
-    from fem_lb import io
-    from fem_lb.bench.common import machine
-    from fem_lb.bench.kernels import run_kernel
 
     result = run_kernel(args.which, quick=args.quick, repeat=args.repeat)
     if MPI.COMM_WORLD.rank == 0:
@@ -198,8 +187,6 @@ def main(argv: list[str] | None = None) -> int:
         level=logging.INFO if args.verbose else logging.WARNING, format="fem-lb: %(message)s"
     )
     try:
-        import fem_lb  # noqa: F401  (dolfinx_solver first)
-
         _insert_petsc_options(extra)
         handler = {"eigs": cmd_eigs, "run": cmd_run, "demo": cmd_demo, "bench": cmd_bench}[
             args.command
