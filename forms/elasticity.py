@@ -15,13 +15,20 @@ Three densities are provided:
 * :func:`psi_linear` -- small-strain linear elasticity,
   :math:`\\psi = \\mu\\,\\varepsilon:\\varepsilon
   + \\tfrac{\\lambda}{2}(\\operatorname{tr}\\varepsilon)^2`,
-  :math:`\\varepsilon = \\operatorname{sym}\\nabla\\mathbf u` (not rotation invariant);
+  :math:`\\varepsilon = \\operatorname{sym}(\\mathbf F - \\mathbf I)` (not rotation
+  invariant);
 * :func:`psi_stvk` -- St. Venant--Kirchhoff,
   :math:`\\psi = \\mu\\,\\mathbf E:\\mathbf E
   + \\tfrac{\\lambda}{2}(\\operatorname{tr}\\mathbf E)^2`,
   :math:`\\mathbf E = \\tfrac12(\\mathbf F^T\\mathbf F - \\mathbf I)`;
 * :func:`psi_stable_neo_hookean` -- Smith, de Goes, Kim (2018), "Stable Neo-Hookean
   Flesh Simulation", ACM TOG 37(2), with their Lame reparametrisation (see the function).
+
+The registry :data:`MODELS` maps a name to a density :math:`\\psi(\\mathbf F, \\mu, \\lambda)`
+(:data:`Density`); a new material is one more entry, and everything that takes a model name
+(:func:`elastic_energy`, :func:`first_piola_kirchhoff`, the soft body of
+:mod:`fem_lb.body`) accepts it. :func:`model_names` lists the canonical names (aliases
+excluded), :func:`is_quadratic` tells whether a model's Jacobian is constant.
 
 The energy :math:`\\Pi = \\int\\psi\\,dx` is a UFL functional; residual and Jacobian come
 from :func:`ufl.derivative` (:func:`residual`, :func:`jacobian`). All material parameters
@@ -45,10 +52,14 @@ This file imports only :mod:`ufl` and :mod:`basix.ufl`; it compiles stand-alone 
 ``ffcx forms/elasticity.py`` (see the section at the end).
 """
 
+import functools
 from collections.abc import Callable
 
 import basix.ufl
 import ufl
+from ufl.algorithms.apply_algebra_lowering import apply_algebra_lowering
+from ufl.algorithms.apply_derivatives import apply_derivatives
+from ufl.classes import Identity, Sum, Zero
 from ufl.core.expr import Expr
 
 #: A material parameter: a number or a UFL scalar expression (e.g. a Constant).
@@ -56,13 +67,18 @@ ScalarLike = Expr | float
 
 __all__ = [
     "MODELS",
+    "Density",
     "deformation_gradient",
+    "density",
+    "displacement_gradient",
     "elastic_energy",
     "elastic_jacobian",
     "elastic_residual",
     "first_piola_kirchhoff",
+    "is_quadratic",
     "jacobian",
     "lame_from_youngs",
+    "model_names",
     "psi_linear",
     "psi_stable_neo_hookean",
     "psi_stvk",
@@ -127,30 +143,51 @@ def deformation_gradient(u: Expr) -> Expr:
 # ---------------------------------------------------------------------------------------
 # Densities
 # ---------------------------------------------------------------------------------------
-def _psi_linear_from_grad(H: Expr, mu: ScalarLike, lmbda: ScalarLike) -> Expr:
-    eps = ufl.sym(H)
-    return mu * ufl.inner(eps, eps) + 0.5 * lmbda * ufl.tr(eps) ** 2
+def displacement_gradient(F: Expr) -> Expr:
+    """Displacement gradient :math:`\\mathbf H = \\mathbf F - \\mathbf I`.
 
-
-def psi_linear(u: Expr, mu: ScalarLike, lmbda: ScalarLike) -> Expr:
-    """Small-strain linear-elastic energy density.
-
-    .. math:: \\psi_{lin}(\\mathbf u) = \\mu\\,\\varepsilon:\\varepsilon
-        + \\frac{\\lambda}{2}(\\operatorname{tr}\\varepsilon)^2, \\qquad
-        \\varepsilon = \\tfrac12(\\nabla\\mathbf u + \\nabla\\mathbf u^T).
-
-    Not invariant under finite rotations: a rotation by :math:`\\theta` about an axis
-    gives :math:`\\psi = 2(\\mu+\\lambda)(1-\\cos\\theta)^2`.
+    For :math:`\\mathbf F = \\mathbf I + \\mathbf H` as built by
+    :func:`deformation_gradient` this is :math:`\\mathbf H` itself (no rounding of
+    :math:`(1 + h) - 1` at small strains); otherwise the UFL difference.
 
     Args:
-        u: Displacement.
+        F: Deformation gradient.
+
+    Returns:
+        The UFL tensor :math:`\\mathbf H`.
+    """
+    if isinstance(F, Sum):
+        a, b = F.ufl_operands
+        if isinstance(a, Identity):
+            return b
+        if isinstance(b, Identity):
+            return a
+    return F - ufl.Identity(F.ufl_shape[0])
+
+
+def psi_linear(F: Expr, mu: ScalarLike, lmbda: ScalarLike) -> Expr:
+    """Small-strain linear-elastic energy density.
+
+    .. math:: \\psi_{lin}(\\mathbf F) = \\mu\\,\\varepsilon:\\varepsilon
+        + \\frac{\\lambda}{2}(\\operatorname{tr}\\varepsilon)^2, \\qquad
+        \\varepsilon = \\operatorname{sym}(\\mathbf F - \\mathbf I)
+        = \\tfrac12(\\nabla\\mathbf u + \\nabla\\mathbf u^T).
+
+    Quadratic in :math:`\\mathbf F` (constant Hessian, see :func:`is_quadratic`). Not
+    invariant under finite rotations: a rotation by :math:`\\theta` about an axis gives
+    :math:`\\psi = 2(\\mu+\\lambda)(1-\\cos\\theta)^2`.
+
+    Args:
+        F: Deformation gradient (:math:`\\mathbf F - \\mathbf I` by
+            :func:`displacement_gradient`).
         mu: Shear modulus :math:`\\mu`.
         lmbda: First Lame parameter :math:`\\lambda`.
 
     Returns:
         The scalar density (UFL expression).
     """
-    return _psi_linear_from_grad(ufl.grad(u), mu, lmbda)
+    eps = ufl.sym(displacement_gradient(F))
+    return mu * ufl.inner(eps, eps) + 0.5 * lmbda * ufl.tr(eps) ** 2
 
 
 def psi_stvk(F: Expr, mu: ScalarLike, lmbda: ScalarLike) -> Expr:
@@ -236,23 +273,66 @@ def psi_stable_neo_hookean(
     )
 
 
-#: Registry of the models understood by :func:`elastic_energy`: name -> ``psi(u, mu, lmbda)``.
-MODELS: dict[str, Callable[[Expr, ScalarLike, ScalarLike], Expr]] = {
+#: An energy density :math:`\\psi(\\mathbf F, \\mu, \\lambda)` of the deformation gradient.
+Density = Callable[[Expr, ScalarLike, ScalarLike], Expr]
+
+#: The material registry: name -> density :math:`\\psi(\\mathbf F, \\mu, \\lambda)`. A name
+#: whose density is registered under an earlier name is an alias (``"snh"``).
+MODELS: dict[str, Density] = {
+    "stable_neo_hookean": psi_stable_neo_hookean,
     "linear": psi_linear,
-    "stvk": lambda u, mu, lmbda: psi_stvk(deformation_gradient(u), mu, lmbda),
-    "stable_neo_hookean": lambda u, mu, lmbda: psi_stable_neo_hookean(
-        deformation_gradient(u), mu, lmbda
-    ),
+    "stvk": psi_stvk,
 }
 MODELS["snh"] = MODELS["stable_neo_hookean"]
 
 
-def _density(u: Expr, mu: ScalarLike, lmbda: ScalarLike, model: str) -> Expr:
+def model_names() -> tuple[str, ...]:
+    """Canonical names of :data:`MODELS` in registration order (aliases excluded)."""
+    seen: set[int] = set()
+    names = []
+    for name, psi in MODELS.items():
+        if id(psi) not in seen:
+            seen.add(id(psi))
+            names.append(name)
+    return tuple(names)
+
+
+def density(model: str) -> Density:
+    """The registered density of a model.
+
+    Args:
+        model: A name (or alias) in :data:`MODELS`.
+
+    Raises:
+        ValueError: Unknown model.
+    """
     try:
-        return MODELS[model](u, mu, lmbda)
+        return MODELS[model]
     except KeyError:
         msg = f"unknown elastic model {model!r}; choose from {sorted(MODELS)}"
         raise ValueError(msg) from None
+
+
+def is_quadratic(model: str) -> bool:
+    """Whether a model's density is quadratic in :math:`\\mathbf F` (constant Jacobian).
+
+    Decided symbolically: :math:`\\partial^3\\psi/\\partial\\mathbf F^3` simplifies to zero
+    in UFL. A density for which UFL does not show it counts as not quadratic (correct, only
+    slower where the caller exploits a constant Jacobian).
+
+    Args:
+        model: A name (or alias) in :data:`MODELS`.
+    """
+    return _third_derivative_vanishes(density(model))
+
+
+@functools.cache
+def _third_derivative_vanishes(psi: Density) -> bool:
+    element = basix.ufl.element("Lagrange", "tetrahedron", 1, shape=(3,))
+    mesh = ufl.Mesh(element)
+    F = ufl.variable(deformation_gradient(ufl.Coefficient(ufl.FunctionSpace(mesh, element))))
+    d3 = ufl.diff(ufl.diff(ufl.diff(psi(F, ufl.Constant(mesh), ufl.Constant(mesh)), F), F), F)
+    return isinstance(apply_derivatives(apply_algebra_lowering(d3)), Zero)
 
 
 def _cell_measure(u: Expr, quadrature_degree: int | None, dx: ufl.Measure | None) -> ufl.Measure:
@@ -281,7 +361,8 @@ def elastic_energy(
         u: Displacement Function (the unknown).
         mu: Shear modulus (Constant or float).
         lmbda: First Lame parameter (Constant or float).
-        model: ``"linear"``, ``"stvk"`` or ``"stable_neo_hookean"`` (alias ``"snh"``).
+        model: A name of :data:`MODELS`: ``"linear"``, ``"stvk"``,
+            ``"stable_neo_hookean"`` (alias ``"snh"``) or any registered model.
         quadrature_degree: Quadrature degree; 0 is exact for P1 on affine tetrahedra
             (F is cell-wise constant). ``None``: let UFL estimate.
         dx: Cell measure to use (e.g. with ``subdomain_data`` for per-region materials);
@@ -290,7 +371,8 @@ def elastic_energy(
     Returns:
         A rank-0 UFL form.
     """
-    return _density(u, mu, lmbda, model) * _cell_measure(u, quadrature_degree, dx)
+    psi = density(model)(deformation_gradient(u), mu, lmbda)
+    return psi * _cell_measure(u, quadrature_degree, dx)
 
 
 def residual(energy: ufl.Form, u: ufl.Coefficient, v: ufl.Argument | None = None) -> ufl.Form:
@@ -397,15 +479,8 @@ def first_piola_kirchhoff(
     Returns:
         A rank-2 UFL tensor expression.
     """
-    if model == "linear":
-        H = ufl.variable(ufl.grad(u))
-        return ufl.diff(_psi_linear_from_grad(H, mu, lmbda), H)
-    F = ufl.variable(deformation_gradient(u))
-    if model == "stvk":
-        return ufl.diff(psi_stvk(F, mu, lmbda), F)
-    if model in ("stable_neo_hookean", "snh"):
-        return ufl.diff(psi_stable_neo_hookean(F, mu, lmbda), F)
-    raise ValueError(f"unknown elastic model {model!r}; choose from {sorted(MODELS)}")
+    H = ufl.variable(ufl.grad(u))  # dpsi/dF = dpsi/dH for F = I + H
+    return ufl.diff(density(model)(ufl.Identity(u.ufl_shape[0]) + H, mu, lmbda), H)
 
 
 # ---------------------------------------------------------------------------------------
