@@ -8,6 +8,7 @@ import functools
 
 import numpy as np
 import pytest
+import ufl
 from mpi4py import MPI
 
 import fem_lb  # noqa: F401  (imports dolfinx_solver before dolfinx)
@@ -15,7 +16,8 @@ import fem_lb  # noqa: F401  (imports dolfinx_solver before dolfinx)
 # isort: split
 from petsc4py import PETSc
 
-from fem_lb.body import SNES_PREFIX, SoftBody, StepError
+from fem_lb.body import MATERIALS, SNES_PREFIX, SoftBody, StepError
+from fem_lb.forms import elasticity
 from fem_lb.meshes.bars import cuboid_bar
 
 COMM = MPI.COMM_WORLD
@@ -552,13 +554,12 @@ def test_serial_csr_jacobian_equals_dolfinx_petsc_assembly(material):
     body.set_state(velocity=np.tile([0.3, 0.2, -1.0], (len(x), 1)))
     for _ in range(3):
         body.step(0.005)
-    A = body._problem.A
-    assert (body._csr is not None) == (COMM.size == 1)
-    body._assemble_jacobian(A)
+    operator = body.stepper.operator
+    A = operator.A
+    assert (operator.block_csr is not None) == (COMM.size == 1)
+    operator.assemble_jacobian(A)
     fast = A.copy()
-    csr, body._csr = body._csr, None
-    body._assemble_jacobian(A)  # DOLFINx's PETSc assembly
-    body._csr = csr
+    operator.assemble_jacobian(A, block_csr=False)  # DOLFINx's PETSc assembly
     fast.axpy(-1.0, A)
     assert fast.norm(PETSc.NormType.NORM_INFINITY) <= 1e-13 * A.norm(PETSc.NormType.NORM_INFINITY)
     fast.destroy()
@@ -603,14 +604,68 @@ def test_increment_test_bounds_the_step_error(vtol):
     bound = vtol * loose.size * h
     worst, its = 0.0, []
     for k in range(30):
-        u, v, a = tight.displacement(), tight.velocity(), tight._a_n
+        u, v, a = tight.displacement(), tight.velocity(), tight.state.acceleration
         tight.step(h)
         if k % 5 == 4:  # the same step from the same state (and acceleration history)
             loose.set_state(u, v)
-            loose._a_n = None if a is None else a.copy()
+            loose.state.acceleration = None if a is None else a.copy()
             loose.step(h)
             worst = max(worst, float(np.abs(loose.displacement() - tight.displacement()).max()))
             its.append((loose.last_stats.newton_iterations, tight.last_stats.newton_iterations))
     print(f"vtol {vtol}: worst step error {worst:.2e} <= bound {bound:.2e}; its {its}")
     assert worst <= bound, (worst, bound)
     assert all(1 <= a <= b for a, b in its) and sum(a for a, _ in its) < sum(b for _, b in its)
+
+
+# ---------------------------------------------------------------------------------------
+# 11. the material registry: one density psi(F, mu, lmbda) is a new material
+# ---------------------------------------------------------------------------------------
+def scaled_stvk(F, mu, lmbda):
+    return 2.0 * elasticity.psi_stvk(F, mu, lmbda)
+
+
+def prestressed_linear(F, mu, lmbda):
+    """Quadratic in F with a stress and an energy at rest (a constant Jacobian)."""
+    H = elasticity.displacement_gradient(F)
+    return elasticity.psi_linear(F, mu, lmbda) + 0.1 * mu * ufl.tr(H) + 1e-3 * mu
+
+
+@pytest.fixture
+def toy_materials():
+    added = {"toy_stvk": scaled_stvk, "toy_prestressed": prestressed_linear}
+    elasticity.MODELS.update(added)
+    yield
+    for name in added:
+        del elasticity.MODELS[name]
+
+
+def test_a_registered_density_is_a_body_material(toy_materials):
+    assert "toy_stvk" in elasticity.model_names() and "toy_stvk" not in MATERIALS
+    assert not elasticity.is_quadratic("toy_stvk") and elasticity.is_quadratic("toy_prestressed")
+    E, nu = 1e5, 0.3
+    mu, lam = E / (2 * (1 + nu)), E * nu / ((1 + nu) * (1 - 2 * nu))
+    F = np.array([[1.1, 0.05, 0.0], [0.0, 0.95, 0.02], [0.01, 0.0, 1.05]])
+    H = F - np.eye(3)
+    strain = 0.5 * (F.T @ F - np.eye(3))
+    eps = 0.5 * (H + H.T)
+    volume = 1.0 * 0.3 * 0.3
+    expected = {
+        "toy_stvk": 2 * (mu * np.sum(strain**2) + 0.5 * lam * np.trace(strain) ** 2),
+        "toy_prestressed": mu * np.sum(eps**2) + 0.5 * lam * np.trace(eps) ** 2
+        + 0.1 * mu * np.trace(H) + 1e-3 * mu,
+    }  # fmt: skip
+    for material, psi in expected.items():
+        body = small_bar(material=material, E=E, nu=nu)
+        body.set_state(displacement=body.points @ H.T)  # homogeneous: u = H X
+        assert body.energies().elastic == pytest.approx(psi * volume, rel=1e-12)
+    # the constant-Jacobian path keeps the rest stress: fast and UFL assembly agree
+    results = []
+    for assembly in ("fast", "ufl"):
+        body = small_bar(material="toy_prestressed", assembly=assembly, velocity_tol=None,
+                         options={"snes_rtol": 1e-11}).add_gravity()  # fmt: skip
+        for _ in range(3):
+            body.step(0.005)
+        results.append(body.displacement())
+    assert np.abs(results[0] - results[1]).max() < 1e-9 * np.abs(results[1]).max()
+    with pytest.raises(ValueError, match="unknown material"):
+        small_bar(material="snh_typo")
