@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import weakref
 from collections.abc import Callable
+from typing import Any
 
 import dolfinx.fem
 import dolfinx.fem.petsc
@@ -55,8 +56,6 @@ class Operator:
         reuses_jacobian: Whether a solve may keep a Jacobian (modified Newton).
     """
 
-    reuses_jacobian = False
-
     def __init__(self, potential: Potential, state: BodyState, A: PETSc.Mat, prefix: str):
         self.potential = potential
         self.state = state
@@ -75,6 +74,7 @@ class Operator:
         cen = potential.contact_energy()
         self.contact_energy = dolfinx.fem.form(cen) if cen is not None else None
         self.jacobian_assemblies = 0
+        self.reuses_jacobian = False
 
     def attach(self, snes: PETSc.SNES) -> None:
         """Set the residual and Jacobian callbacks of ``snes``."""
@@ -117,7 +117,9 @@ class ReferenceOperator(Operator):
         ctx = {"u": u, "jacobian": self.J, "preconditioner": None, "bcs": bcs}
         snes.setJacobian(weak(self._counted_jacobian), self.A, None, kargs=ctx)
 
-    def _counted_jacobian(self, snes, x, A, P, **kwargs) -> None:
+    def _counted_jacobian(
+        self, snes: PETSc.SNES, x: PETSc.Vec, A: PETSc.Mat, P: PETSc.Mat | None, **kwargs: Any
+    ) -> None:
         self.jacobian_assemblies += 1
         dolfinx.fem.petsc.assemble_jacobian(snes, x, A, P, **kwargs)
 
