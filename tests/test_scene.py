@@ -734,3 +734,18 @@ def test_schema_exactly_one_source():
     for text in (both, "[object]\n", '[object]\nmesh = "bar.msh"\nsurface_h = 0.1\n'):
         assert schema_errors(tomllib.loads(text), SCHEMA)
     assert not schema_errors(tomllib.loads('[object]\nmesh = "bar.MSH"\n'), SCHEMA)
+
+
+def test_a_material_registered_at_run_time_is_a_scene_material(tmp):
+    """One registry: a density added to ``fem_lb.forms.elasticity.MODELS`` after import is
+    accepted in ``[material] model`` (and refused again once removed)."""
+    from fem_lb.forms import elasticity
+
+    text = BAR + "[material]\nmodel = 'half_stvk'\n"
+    bad(tmp, text, r"model = 'half_stvk' is not one of 'stable_neo_hookean'")
+    elasticity.MODELS["half_stvk"] = lambda F, mu, lmbda: 0.5 * elasticity.psi_stvk(F, mu, lmbda)
+    try:
+        assert load_scene(write(tmp, text)).material.model == "half_stvk"
+    finally:
+        del elasticity.MODELS["half_stvk"]
+    bad(tmp, text, r"is not one of")

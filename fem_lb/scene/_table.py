@@ -227,7 +227,7 @@ class Table:
         if kind == "bool":
             return self.bool_(name, default)
         if kind == "str":
-            return self.str_(name, default, r.choices)
+            return self.str_(name, default, r.options)
         if kind == "vec3":
             return self.vec3(name, default, nonzero=r.nonzero)
         raise TypeError(f"{cls.__name__}.{name} is not a scalar scene key")  # pragma: no cover

@@ -20,7 +20,7 @@ import dataclasses
 import functools
 import types
 import typing
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -86,7 +86,8 @@ class Rules:
         gt: Exclusive lower bound (numbers).
         ge: Inclusive lower bound (numbers).
         lt: Exclusive upper bound (floats).
-        choices: Allowed strings (empty: any).
+        choices: Allowed strings (empty: any), or a function that returns them when the key
+            is read (a registry that may grow at run time, as the materials).
         nonzero: A 3-vector that must not be zero.
         finite: A float that must be finite (``inf`` refused; ``nan`` always is).
     """
@@ -94,9 +95,14 @@ class Rules:
     gt: float | None = None
     ge: float | None = None
     lt: float | None = None
-    choices: tuple[str, ...] = ()
+    choices: tuple[str, ...] | Callable[[], tuple[str, ...]] = ()
     nonzero: bool = False
     finite: bool = True
+
+    @property
+    def options(self) -> tuple[str, ...]:
+        """The allowed strings now (:attr:`choices`, called if it is a function)."""
+        return self.choices() if callable(self.choices) else self.choices
 
 
 def key_field(default: Any = dataclasses.MISSING, **rules: Any) -> Any:

@@ -13,7 +13,8 @@ from pathlib import Path
 from typing import Any
 
 from fem_lb.body import DEFAULT_DT, MAX_HALVINGS
-from fem_lb.scene.constants import MATERIAL_MODELS, REGISTRATIONS, TRANSFERS
+from fem_lb.forms.elasticity import model_names
+from fem_lb.scene.constants import REGISTRATIONS, TRANSFERS
 from fem_lb.scene.environment import (
     Dirichlet,
     Force,
@@ -48,7 +49,7 @@ class Material:
         stiffness_damping: Rayleigh stiffness coefficient :math:`a_k` (s; 0: none).
     """
 
-    model: str = key_field("stable_neo_hookean", choices=MATERIAL_MODELS)
+    model: str = key_field("stable_neo_hookean", choices=model_names)
     E: float = key_field(1e7, gt=0.0)
     nu: float = key_field(0.3, ge=0.0, lt=0.5)
     rho: float = key_field(1000.0, gt=0.0)

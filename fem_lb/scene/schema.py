@@ -88,8 +88,8 @@ def _key(cls: type, name: str) -> dict[str, Any]:
     r = rules_of(cls, name)
     bounds = {"exclusiveMinimum": r.gt, "minimum": r.ge, "exclusiveMaximum": r.lt}
     out.update({k: v for k, v in bounds.items() if v is not None})
-    if r.choices:
-        out["enum"] = list(r.choices)
+    if r.options:
+        out["enum"] = list(r.options)
     if r.nonzero:
         out["not"] = {"const": [0, 0, 0]}
     default = cls.__dataclass_fields__[name].default
