@@ -1,9 +1,16 @@
-"""Surface-volume coupling: the barycentric map of a surface onto tet boundary."""
+"""Surface-volume coupling: the eigen-surface sampled on, and spread into, the tet mesh.
+
+Local computations (no communication); docs/design/control.md describes the maps.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.spatial import cKDTree
+
+from fem_lb.control.transfer import KernelTransfer
+from fem_lb.geometry import SurfaceMesh
 
 __all__ = [
     "SurfaceCoupling",
@@ -56,8 +63,6 @@ def barycentric_map(
         triangles: ``(T, 3)`` triangles.
         candidates: Triangles (nearest centroids) tested per query point.
     """
-    from scipy.spatial import cKDTree
-
     q = np.asarray(query, dtype=np.float64)
     tri = np.asarray(triangles, dtype=np.int64)[:, :3]
     x = np.asarray(points, dtype=np.float64)
@@ -88,21 +93,25 @@ class SurfaceCoupling:
       separate surface mesh it is the barycentric map of each surface vertex on the tet
       boundary (exact at rest: the rest positions are the surface's own).
     * ``spread(d_s)``: volume displacement :math:`d = T d_s`: the kernel average of
-      Sec. 5.3 (:class:`~fem_lb.transfer.KernelTransfer` from the tet boundary to all volume
+      Sec. 5.3 (:class:`~fem_lb.control.KernelTransfer` from the tet boundary to all volume
       vertices), preceded for a separate surface by the barycentric interpolation of
       :math:`d_s` at the tet boundary vertices.
 
     Args:
         points: ``(N, 3)`` rest positions of the volume mesh.
-        boundary: The tet boundary (:class:`~fem_lb.mesh.SurfaceMesh` with
+        boundary: The tet boundary (:class:`~fem_lb.geometry.SurfaceMesh` with
             ``volume_vertices``).
         surface: The eigen-surface (``None`` or ``boundary`` itself: the tet boundary).
         radius: Kernel radius (default: :class:`KernelTransfer`'s).
     """
 
-    def __init__(self, points: np.ndarray, boundary, surface=None, radius: float | None = None):
-        from fem_lb.control.transfer import KernelTransfer
-
+    def __init__(
+        self,
+        points: np.ndarray,
+        boundary: SurfaceMesh,
+        surface: SurfaceMesh | None = None,
+        radius: float | None = None,
+    ):
         self.points = points
         self.boundary = boundary
         self.surface = boundary if surface is None else surface

@@ -1,9 +1,13 @@
-"""Kernel transfer of a surface displacement into the volume."""
+"""Kernel transfer of a surface displacement into the volume (paper Sec. 5.3).
+
+Local computation (no communication); docs/design/control.md gives the kernel.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.spatial import cKDTree
 
 __all__ = [
     "KernelTransfer",
@@ -16,7 +20,7 @@ class KernelTransfer:
     Args:
         volume_points: ``(N, 3)`` vertices of the tetrahedral mesh.
         surface_vertices: ``(n,)`` volume index of each surface vertex
-            (:attr:`fem_lb.mesh.SurfaceMesh.volume_vertices`).
+            (:attr:`fem_lb.geometry.SurfaceMesh.volume_vertices`).
         radius: Kernel radius; default ``coverage * (largest distance from a volume
             vertex to its nearest surface vertex)``.
         coverage: Safety factor for the default radius (> 1).
@@ -33,8 +37,6 @@ class KernelTransfer:
         radius: float | None = None,
         coverage: float = 1.5,
     ):
-        from scipy.spatial import cKDTree
-
         x = np.asarray(volume_points, dtype=np.float64)
         s = np.asarray(surface_vertices, dtype=np.int64)
         n_vol = x.shape[0]

@@ -1,8 +1,10 @@
-"""A scene simulated: build, correspondences, core loop, output and demo."""
+"""A scene simulated: build, examples, correspondences, core loop, output and demo."""
 
 from fem_lb.simulation.build import (
-    EXAMPLE_EXTRA_MODES,
-    object_mesh,
+    ShapeSpaceSetup,
+    build_body,
+    build_shape_space,
+    check_scene,
 )
 from fem_lb.simulation.core import (
     Simulation,
@@ -13,12 +15,20 @@ from fem_lb.simulation.correspondences import (
     VOLUME_BAR_GROUPS,
     bar_correspondences,
     bar_regions,
+    surface_correspondences,
+    volume_correspondences,
 )
 from fem_lb.simulation.demo import (
     DEMO_SCENE,
     STRIP_PANELS,
     demo_scene,
     render_strip,
+)
+from fem_lb.simulation.examples import (
+    EXAMPLE_EXTRA_MODES,
+    ExampleFactory,
+    ExampleGeometry,
+    object_mesh,
 )
 from fem_lb.simulation.output import (
     CSV_COLUMNS,
@@ -30,16 +40,24 @@ __all__ = [
     "CSV_COLUMNS",
     "DEMO_SCENE",
     "EXAMPLE_EXTRA_MODES",
+    "ExampleFactory",
+    "ExampleGeometry",
     "RunSummary",
     "STRIP_PANELS",
+    "ShapeSpaceSetup",
     "Simulation",
     "StepRecord",
     "VOLUME_BAR_GROUPS",
     "bar_correspondences",
     "bar_regions",
     "body_terms",
+    "build_body",
+    "build_shape_space",
+    "check_scene",
     "demo_scene",
     "object_mesh",
     "render_strip",
+    "surface_correspondences",
     "twist_angle",
+    "volume_correspondences",
 ]

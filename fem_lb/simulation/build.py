@@ -1,136 +1,296 @@
-"""Building a simulation's meshes and examples from scene sources."""
+"""Building a simulation: the scene checked, the body and the shape space.
+
+Usage (what :class:`~fem_lb.simulation.Simulation` does)::
+
+    check_scene(scene)
+    points, tets = object_mesh(scene.object.source)
+    body = build_body(scene, comm, points, tets)
+    space = build_shape_space(scene, comm, points, tets, body.surface)
+
+:func:`build_body` and :func:`build_shape_space` are collective: every rank builds the same
+(redundant) shape space, the body is distributed. docs/design/simulation.md describes the
+stages.
+"""
 
 from __future__ import annotations
 
-import dataclasses
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+from mpi4py import MPI
 
-from fem_lb.scene import MeshSource
-from fem_lb.simulation.correspondences import _section_scale
+from fem_lb.body import SoftBody
+from fem_lb.control import SurfaceCoupling
+from fem_lb.geometry import SurfaceMesh, VolumeMesh, from_meshio
+from fem_lb.interpolation import ExampleInterpolator, RegionalInterpolator
+from fem_lb.registration import Registration
+from fem_lb.scene import OFF, Scene
+from fem_lb.shape_space import Example, LocalRegion, MaskedRegion, ShapeBasis, VolumeBasis
+from fem_lb.simulation.correspondences import _region_on
+from fem_lb.simulation.examples import CacheDir, ExampleFactory
+from fem_lb.spectra import Spectrum, eigenpairs, volume_eigenpairs
 
 __all__ = [
-    "EXAMPLE_EXTRA_MODES",
-    "object_mesh",
+    "ShapeSpaceSetup",
+    "build_body",
+    "build_shape_space",
+    "check_scene",
 ]
 
 
-#: Extra eigenpairs computed for an example beyond the object's ``m`` (registration may
-#: match an object mode with an example mode further up the spectrum).
-EXAMPLE_EXTRA_MODES = 8
-
-
 # ---------------------------------------------------------------------------------------
-# meshes
+# the body
 # ---------------------------------------------------------------------------------------
-def object_mesh(source: MeshSource) -> tuple[np.ndarray, np.ndarray]:
-    """Rest points ``(N, 3)`` and tetrahedra ``(C, 4)`` of the object (unused points dropped).
-
-    Args:
-        source: A generator (built with ``volume=True``) or a ``.msh``/``.vtu`` tet mesh.
+def check_scene(scene: Scene) -> None:
+    """Refuse (one line) what a simulation does not support.
 
     Raises:
-        ValueError: A file without tetrahedra.
+        ValueError: ``[[regions]]`` with ``transfer = "volumetric"`` or with
+            ``[[triggers]]``; ``surface_h`` with ``transfer = "volumetric"``.
     """
-    points, tets, _, _ = _tet_mesh(source)
-    return points, tets
+    volumetric = bool(scene.examples) and scene.shape_space.transfer == "volumetric"
+    if scene.regions and volumetric:
+        raise ValueError(
+            f"{scene.path}: [[regions]] (local examples, Sec. 7) need transfer = 'kernel' "
+            "(the region bases live on the surface)"
+        )
+    if scene.regions and scene.triggers:
+        raise ValueError(
+            f"{scene.path}: [[triggers]] do not apply to [[regions]] (every region has its "
+            "own fixed examples); remove one of them"
+        )
+    if volumetric and scene.object.surface_h is not None:
+        raise ValueError(
+            f"{scene.path}: [object] surface_h does not apply to transfer = 'volumetric' "
+            "(the eigenfunctions are computed on the tet mesh); remove it"
+        )
 
 
-def _tet_mesh(source: MeshSource) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, int]:
-    """:func:`object_mesh`, with the file's vertex number of every point (``None`` when no
-    point was dropped) and the file's number of points."""
-    import meshio
+def build_body(
+    scene: Scene,
+    comm: MPI.Intracomm,
+    points: np.ndarray,
+    tets: np.ndarray,
+    options: Mapping[str, Any] | None = None,
+) -> SoftBody:
+    """The scene's :class:`~fem_lb.body.SoftBody` with only the terms the scene lists.
 
-    if source.generator is not None:
-        mesh = source.function(**source.kwargs(), volume=True)
-        name = source.describe()
-    else:
-        mesh = meshio.read(source.path)
-        name = str(source.path)
-    tets = [np.asarray(c.data, dtype=np.int64) for c in mesh.cells if c.type == "tetra"]
-    if not tets:
-        raise ValueError(f"{name}: the object needs a tetrahedral mesh (no 'tetra' cells)")
-    tets = np.concatenate(tets)
-    points = np.asarray(mesh.points, dtype=np.float64)[:, :3]
-    n_file = points.shape[0]
-    used = np.unique(tets)
-    if used.size != points.shape[0]:
-        new = np.full(points.shape[0], -1, dtype=np.int64)
-        new[used] = np.arange(used.size)
-        points, tets = points[used], new[tets]
-    else:
-        used = None
-    return np.ascontiguousarray(points), np.ascontiguousarray(tets), used, n_file
+    Args:
+        scene: The scene.
+        comm: The body's communicator.
+        points: ``(N, 3)`` rest positions (:func:`object_mesh`).
+        tets: ``(C, 4)`` tetrahedra.
+        options: Extra keyword arguments of :class:`~fem_lb.body.SoftBody`; the scene's
+            ``[solver]`` table is its ``options``, its body keys override their defaults.
+
+    Raises:
+        ValueError: A ``[[dirichlet]]`` region that holds no vertex.
+    """
+    sc, mat = scene, scene.material
+    extra = dict(options or {})
+    for key in ("refresh_ratio", "velocity_tol"):  # [solver] keys of the body: "none"
+        value = getattr(sc, key)  # switches the feature off, absent keeps its default
+        if value is not None:
+            extra.setdefault(key, None if value == OFF else value)
+    body = SoftBody(
+        comm,
+        points,
+        tets,
+        material=mat.model,
+        E=mat.E,
+        nu=mat.nu,
+        rho=mat.rho,
+        name=sc.name,
+        options=dict(sc.solver),
+        max_halvings=sc.time.max_halvings,
+        **extra,
+    )
+    if mat.damped:
+        body.add_damping(mat.mass_damping, mat.stiffness_damping)
+    if sc.gravity is not None:
+        body.add_gravity(sc.gravity.g)
+    if sc.ground is not None:
+        g = sc.ground
+        body.add_ground(g.height, g.kappa, friction=g.friction, slip_velocity=g.slip_velocity)
+    for w in sc.walls:
+        body.add_wall(w.normal, w.offset, w.kappa)
+    for s in sc.spheres:
+        body.add_sphere_obstacle(s.path.position, s.radius, s.kappa)
+    for f in sc.forces:
+        body.add_drag(f.region.selection(), f.force, f.t_start, f.t_end)
+    for d in sc.dirichlet:  # at t = 0: value + velocity t (later entries win)
+        mask = body.vertex_mask(d.region.selection())
+        if not mask.any():
+            raise ValueError(
+                f"{sc.path}: [[dirichlet]] region {d.region.describe()} holds no vertex"
+            )
+        body.add_dirichlet(mask, d.value, velocity=d.velocity)
+    if sc.examples:
+        body.add_control(sc.shape_space.alpha)
+    return body
 
 
-def _source_surface(source: MeshSource, name: str):
-    """The undeformed surface of an example source (generator surface or mesh file)."""
-    from fem_lb.geometry import from_meshio, read_surface
-
-    if source.generator is not None:
-        return from_meshio(source.function(**source.kwargs()), name=name)
-    return read_surface(source.path)
-
-
-def _posed(surface, deform, length: float | None, name: str):
-    """``surface`` with every node moved by ``deform`` (``None``: unchanged)."""
-    if deform is None:
-        return surface
-    return dataclasses.replace(surface, points=deform.apply(surface.points, length), name=name)
-
-
-def _is_scale(deform) -> bool:
-    return deform is not None and deform.type == "scale"
-
-
-def _length(source: MeshSource) -> float | None:
-    """The bar length of a generator source (``None`` for a file)."""
-    return None if source.generator is None else _section_scale(source)[0]
-
-
-def _mesh_key(source: MeshSource) -> tuple:
-    """What identifies a source's undeformed mesh."""
-    return (source.generator, tuple(sorted(source.kwargs().items())), source.path)
-
-
+# ---------------------------------------------------------------------------------------
+# the shape space
+# ---------------------------------------------------------------------------------------
 @dataclass(frozen=True)
-class _Side:
-    """One mesh of the scene's correspondences: where its regions select vertices.
+class ShapeSpaceSetup:
+    """What :func:`build_shape_space` built (the defaults: a scene without examples).
 
     Attributes:
-        x: ``(n, 3)`` rest vertices (boxes select among them; bar slabs and sectors too).
-        index_of: File vertex number -> row (``-1``: not a vertex); ``None``: the identity.
-        rows: File vertex number of every row (indicator files are restricted to them).
-        n_file: Number of values an indicator file must hold.
-        mesh: What the files number, in messages (``"the object's tet mesh"``).
-        files: Whether vertex/indicator files can be used on this mesh.
+        surface: The eigen-surface (the tet boundary when volumetric).
+        coupling: :class:`~fem_lb.control.SurfaceCoupling` (``None`` when volumetric).
+        spectrum: The object's eigenpairs.
+        basis: The object's :class:`~fem_lb.shape_space.ShapeBasis` (or
+            :class:`~fem_lb.shape_space.VolumeBasis`).
+        examples: The :class:`~fem_lb.shape_space.Example` of every scene example (empty
+            with ``[[regions]]``).
+        registrations: The :class:`~fem_lb.registration.Registration` of every example
+            (``None`` where none was run).
+        regions: ``name -> LocalRegion | MaskedRegion`` of the scene's ``[[regions]]``.
+        region_registrations: See :attr:`ExampleFactory.region_registrations`.
+        interpolator: The :class:`~fem_lb.interpolation.ExampleInterpolator` (a
+            :class:`~fem_lb.interpolation.RegionalInterpolator` with ``[[regions]]``).
     """
 
-    x: np.ndarray
-    index_of: np.ndarray | None
-    rows: np.ndarray | None
-    n_file: int
-    mesh: str
-    files: bool = True
+    surface: SurfaceMesh | None = None
+    coupling: SurfaceCoupling | None = None
+    spectrum: Spectrum | None = None
+    basis: ShapeBasis | VolumeBasis | None = None
+    examples: list[Example] = field(default_factory=list)
+    registrations: list[Registration | None] = field(default_factory=list)
+    regions: dict[str, LocalRegion | MaskedRegion] = field(default_factory=dict)
+    region_registrations: list[tuple[str, int, Registration | None]] = field(default_factory=list)
+    interpolator: ExampleInterpolator | RegionalInterpolator | None = None
 
 
-def _example_poses(ex, base, rest_src, name: str, where: str):
-    """``(pose, rest pose or None)`` vertices of a scene example on its rest mesh ``base``.
+def build_shape_space(
+    scene: Scene,
+    comm: MPI.Intracomm,
+    points: np.ndarray,
+    tets: np.ndarray,
+    boundary: SurfaceMesh,
+    *,
+    cache_dir: CacheDir = None,
+) -> ShapeSpaceSetup:
+    """The object's eigenpairs, basis, examples and interpolator. Collective.
 
-    A relative example's pose may come from another description of the same mesh; both must
-    have the same vertices.
+    Args:
+        scene: The scene (checked by :func:`check_scene`).
+        comm: Communicator of the eigenproblems (every rank gets the same result).
+        points: ``(N, 3)`` rest positions of the object's tet mesh.
+        tets: ``(C, 4)`` its tetrahedra.
+        boundary: The tet boundary (:attr:`~fem_lb.body.SoftBody.surface`).
+        cache_dir: Registration cache (:data:`CacheDir`).
+
+    Raises:
+        ValueError: Meshes too coarse for ``m``, bad regions or correspondences.
     """
-    src_base = base
-    if ex.mode == "relative" and _mesh_key(ex.source) != _mesh_key(rest_src):
-        src_base = _source_surface(ex.source, name)
-        if src_base.n_vertices != base.n_vertices:
+    sc, ss = scene, scene.shape_space
+    if not sc.examples:
+        return ShapeSpaceSetup()
+    if ss.transfer == "volumetric":  # the eigenfunctions of the tet mesh (Sec. 5.3)
+        if ss.m >= len(points) - 1:
+            raise ValueError(f"{sc.path}: m = {ss.m} needs a tet mesh with more vertices")
+        spectrum = volume_eigenpairs(
+            points,
+            tets,
+            ss.m,
+            comm=comm,
+            lumped=ss.lumped,
+            name=f"{sc.name} tet mesh",
+            complete_clusters=True,
+        )
+        mesh = VolumeMesh(
+            points,
+            tets,
+            f"{sc.name} tet mesh",
+            boundary_rows=np.asarray(boundary.volume_vertices, dtype=np.int64),
+            boundary_triangles=np.asarray(boundary.corner_triangles, dtype=np.int64),
+        )
+        basis = VolumeBasis(None, None, spectrum, ss.m, mesh=mesh)
+        factory = ExampleFactory(sc, comm, points, tets, boundary, spectrum, basis, None, cache_dir)
+        examples, regs, interp = _global_examples(sc, basis, factory, shell=basis.shell)
+        return ShapeSpaceSetup(boundary, None, spectrum, basis, examples, regs, interpolator=interp)
+    src = sc.object.source
+    surface = boundary
+    if sc.object.surface_h is not None:
+        kw = dict(src.kwargs(), h=sc.object.surface_h)
+        surface = from_meshio(src.function(**kw), name=f"{sc.name} eigen-surface")
+    coupling = SurfaceCoupling(points, boundary, surface, radius=ss.kernel_radius)
+    if ss.m >= surface.n_vertices:
+        raise ValueError(f"{sc.path}: m = {ss.m} needs a surface with more vertices")
+    spectrum = eigenpairs(surface, ss.m, comm=comm, lumped=ss.lumped, complete_clusters=True)
+    basis = ShapeBasis(surface, spectrum, ss.m)
+    index_of = None  # tet-mesh vertex -> eigen-surface vertex (-1: interior)
+    if coupling.identity:
+        index_of = np.full(len(points), -1, dtype=np.int64)
+        index_of[surface.volume_vertices] = np.arange(surface.n_vertices)
+    factory = ExampleFactory(sc, comm, points, tets, surface, spectrum, basis, index_of, cache_dir)
+    if sc.regions:
+        regions, interp = _regional(sc, comm, surface, basis, coupling, index_of, factory)
+        return ShapeSpaceSetup(
+            surface,
+            coupling,
+            spectrum,
+            basis,
+            regions=regions,
+            region_registrations=factory.region_registrations,
+            interpolator=interp,
+        )
+    examples, regs, interp = _global_examples(sc, basis, factory)
+    return ShapeSpaceSetup(surface, coupling, spectrum, basis, examples, regs, interpolator=interp)
+
+
+def _global_examples(scene: Scene, basis, factory: ExampleFactory, shell=None):
+    """Every scene example and the interpolator over the scene's example sets (initial set
+    first)."""
+    examples, registrations = [], []
+    for i in range(len(scene.examples)):
+        example, reg = factory.example(i)
+        examples.append(example)
+        registrations.append(reg)
+    sets = scene.example_sets
+    order = [scene.initial_set] + [k for k in sets if k != scene.initial_set]
+    interp = ExampleInterpolator(
+        basis,
+        {k: [examples[i] for i in sets[k]] for k in order},
+        rotation_invariant=scene.shape_space.rotation_invariant,
+        shell=shell,
+    )
+    return examples, registrations, interp
+
+
+def _regional(scene, comm, surface, basis, coupling, index_of, factory: ExampleFactory):
+    """Local examples (Sec. 7): every ``[[regions]]`` entry a
+    :class:`~fem_lb.shape_space.LocalRegion` of the eigen-surface (``local_eigenfunctions =
+    true``) or a :class:`~fem_lb.shape_space.MaskedRegion` (``false``) with its own
+    examples (:meth:`ExampleFactory.region_example`), interpolated separately."""
+    sc, ss = scene, scene.shape_space
+    regions, examples = {}, {}
+    for r in sc.regions:
+        where = f"{sc.path}: region {r.name!r}"
+        if r.region.vertices is not None and not coupling.identity:
             raise ValueError(
-                f"{where}: a relative example needs the same mesh for the pose and its rest "
-                f"({src_base.n_vertices} and {base.n_vertices} vertices)"
+                f"{where}: vertex files need the tet boundary as eigen-surface "
+                "(no surface_h); use a box"
             )
-    pose = _posed(src_base, ex.source.deform, _length(ex.source), name).vertices
-    rest = None
-    if ex.mode == "relative":
-        rest = _posed(base, rest_src.deform, _length(rest_src), name).vertices
-    return pose, rest
+        idx = _region_on(r.region, surface.vertices, index_of, where)
+        label = f"{sc.name} region {r.name}"
+        if r.local_eigenfunctions:
+            region = LocalRegion(surface, idx, ss.m, comm=comm, lumped=ss.lumped, name=label)
+            if region.basis.n_vertices <= ss.m:
+                raise ValueError(
+                    f"{where}: m = {ss.m} needs a region with more than "
+                    f"{region.basis.n_vertices} vertices"
+                )
+        else:
+            region = MaskedRegion(basis, idx, name=label)
+            if region.triangles.size == 0:
+                raise ValueError(f"{where}: no triangle of the eigen-surface lies in the region")
+        regions[r.name] = region
+        examples[r.name] = [factory.region_example(i, r, region, where) for i in r.indices]
+    interp = RegionalInterpolator(regions, examples, rotation_invariant=ss.rotation_invariant)
+    return regions, interp

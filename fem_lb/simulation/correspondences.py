@@ -1,24 +1,37 @@
-"""Correspondence regions of a scene on the object's and an example's mesh."""
+"""Correspondence regions of a scene on the object's and an example's mesh.
+
+:func:`bar_correspondences` pairs regions of two bar generators by rest position;
+:func:`surface_correspondences` and :func:`volume_correspondences` turn a scene example's
+``correspondences`` (or, for bars, :func:`bar_correspondences`) into the region pairs of
+:func:`fem_lb.registration.register`. Local computations (no communication).
+"""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from fem_lb.scene import MeshSource, Region
+from fem_lb.geometry import SurfaceMesh
+from fem_lb.registration import Indicator
+from fem_lb.scene import Example as SceneExample
+from fem_lb.scene import MeshSource, Region, Scene
 
 __all__ = [
     "VOLUME_BAR_GROUPS",
     "bar_correspondences",
     "bar_regions",
+    "surface_correspondences",
+    "volume_correspondences",
 ]
 
+#: One correspondence: a region (vertex indices or an indicator) on the object, one on the
+#: example.
+RegionPair = tuple[np.ndarray | Indicator, np.ndarray | Indicator]
 
 #: Parts of the length with angular sectors in the volumetric registration's
-#: :func:`bar_correspondences` (the surface registration uses 3). Thirds integrate
-#: :math:`\cos(3\pi x/L)` to zero, so they cannot orient the volume modes of axial wave
-#: number 3 times a cross-section wave (modes 11, 12 of a 4 x 1 x 1 cuboid); with fifths the
-#: worst transferred correlation of 14 cylinder -> cuboid volume modes is 0.94 (h = 0.25),
-#: against -0.90 with thirds (tests/test_volumetric.py).
+#: :func:`bar_correspondences` (the surface registration uses 3; docs/design/simulation.md
+#: says why thirds cannot orient some volume modes).
 VOLUME_BAR_GROUPS = 5
 
 
@@ -133,14 +146,12 @@ def _region_on(region: Region, x: np.ndarray, index_of: np.ndarray | None, what:
     return np.unique(idx)
 
 
-def _indicator_on(region: Region, rows: np.ndarray, n_file: int, what: str, mesh: str):
+def _indicator_on(region: Region, rows: np.ndarray, n_file: int, what: str, mesh: str) -> Indicator:
     """The :class:`~fem_lb.registration.Indicator` of an indicator-file region on a surface.
 
     ``rows``: the file's vertex number of each surface vertex; the file must hold ``n_file``
     values (one per vertex of ``mesh``) and be positive somewhere on the surface.
     """
-    from fem_lb.registration import Indicator
-
     vals = region.values()
     name = region.indicator.name
     if vals.size != n_file:
@@ -154,7 +165,7 @@ def _indicator_on(region: Region, rows: np.ndarray, n_file: int, what: str, mesh
     return Indicator(on_surface, name=name)
 
 
-def _file_index(surface) -> np.ndarray | None:
+def _file_index(surface: SurfaceMesh) -> np.ndarray | None:
     """File vertex number -> surface vertex (inverse of ``input_index``), ``-1`` if none."""
     if surface.input_index is None:
         return None
@@ -162,3 +173,154 @@ def _file_index(surface) -> np.ndarray | None:
     out = np.full(int(idx.max()) + 1, -1, dtype=np.int64)
     out[idx] = np.arange(idx.size)
     return out
+
+
+# ---------------------------------------------------------------------------------------
+# a scene example's region pairs
+# ---------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class _Side:
+    """One mesh of the scene's correspondences: where its regions select vertices.
+
+    Attributes:
+        x: ``(n, 3)`` rest vertices (boxes select among them; bar slabs and sectors too).
+        index_of: File vertex number -> row (``-1``: not a vertex); ``None``: the identity.
+        rows: File vertex number of every row (indicator files are restricted to them).
+        n_file: Number of values an indicator file must hold.
+        mesh: What the files number, in messages (``"the object's tet mesh"``).
+        files: Whether vertex/indicator files can be used on this mesh.
+    """
+
+    x: np.ndarray
+    index_of: np.ndarray | None
+    rows: np.ndarray | None
+    n_file: int
+    mesh: str
+    files: bool = True
+
+
+def surface_correspondences(
+    scene: Scene,
+    ex: SceneExample,
+    surface: SurfaceMesh,
+    index_of: np.ndarray | None,
+    n_points: int,
+    base: SurfaceMesh,
+    rest_src: MeshSource,
+    where: str,
+) -> list[RegionPair]:
+    """Region pairs of a scene example on the eigen-surfaces (surface registration).
+
+    Object regions on the eigen-surface's rest vertices; vertex (and indicator) files number
+    the tet mesh's vertices (as ``[[dirichlet]]``) when the eigen-surface is its boundary.
+    Example regions on the example's undeformed mesh ``base``.
+
+    Args:
+        scene: The scene.
+        ex: The scene example.
+        surface: The object's eigen-surface.
+        index_of: Tet-mesh vertex -> eigen-surface vertex (``-1``: interior), ``None`` when
+            the eigen-surface is a separate mesh (no vertex or indicator files then).
+        n_points: Vertices of the object's tet mesh.
+        base: The example's undeformed surface.
+        rest_src: The source of ``base``.
+        where: Where the example is, in messages.
+
+    Raises:
+        ValueError: A region that selects nothing, a file that does not fit its mesh, an
+            example that needs correspondences and has none.
+    """
+    obj_side = _Side(
+        surface.vertices,
+        index_of,
+        surface.volume_vertices if index_of is not None else None,
+        n_points,
+        "the object's tet mesh",
+        files=index_of is not None,
+    )
+    if base.input_index is None:
+        rows, n_file = np.arange(base.n_vertices), base.n_vertices
+    else:
+        rows = np.asarray(base.input_index, dtype=np.int64)
+        n_file = int(np.max(base.input_index)) + 1
+    ex_side = _Side(base.vertices, _file_index(base), rows, n_file, "the example's mesh")
+    return _region_pairs(scene, ex, obj_side, ex_side, rest_src, where)
+
+
+def volume_correspondences(
+    scene: Scene,
+    ex: SceneExample,
+    points: np.ndarray,
+    base_pts: np.ndarray,
+    used: np.ndarray | None,
+    n_file: int,
+    rest_src: MeshSource,
+    where: str,
+) -> list[RegionPair]:
+    """Region pairs of a scene example on the tet meshes (volumetric registration).
+
+    Regions select volume vertices (interior ones included): the object's on its rest tet
+    mesh ``points`` (files number its vertices, as ``[[dirichlet]]``), the example's on its
+    undeformed tet mesh ``base_pts`` (files number the mesh file's ``n_file`` points;
+    ``used``: the file number of every point kept, ``None`` if all were). Bar generators
+    without ``correspondences``: :func:`bar_correspondences` of the volume vertices, sectors
+    in :data:`VOLUME_BAR_GROUPS` parts of the length.
+
+    Raises:
+        ValueError: As :func:`surface_correspondences`.
+    """
+    n = len(points)
+    obj_side = _Side(points, None, np.arange(n), n, "the object's tet mesh")
+    index_of = None
+    rows = np.arange(len(base_pts))
+    if used is not None:
+        index_of = np.full(n_file, -1, dtype=np.int64)
+        index_of[used] = rows
+        rows = np.asarray(used, dtype=np.int64)
+    ex_side = _Side(base_pts, index_of, rows, n_file, "the example's tet mesh")
+    return _region_pairs(scene, ex, obj_side, ex_side, rest_src, where, groups=VOLUME_BAR_GROUPS)
+
+
+def _region_pairs(
+    scene: Scene,
+    ex: SceneExample,
+    obj_side: _Side,
+    ex_side: _Side,
+    rest_src: MeshSource,
+    where: str,
+    groups: int = 3,
+) -> list[RegionPair]:
+    """The scene's ``correspondences`` of ``ex`` on two meshes, or (both bar generators)
+    :func:`bar_correspondences` of their rest vertices (sectors in ``groups`` parts)."""
+    obj_src = scene.object.source
+    if ex.correspondences:
+        out = []
+        for j, c in enumerate(ex.correspondences):
+            w = f"{where}.correspondences[{j}]"
+            if (c.object.vertices or c.object.indicator) is not None and not obj_side.files:
+                raise ValueError(
+                    f"{w}: object vertex/indicator files need the tet boundary as "
+                    "eigen-surface (no surface_h); use a box"
+                )
+            pair = []
+            for region, side, what in (
+                (c.object, obj_side, "object"),
+                (c.example, ex_side, "example"),
+            ):
+                if region.indicator is not None:
+                    pair.append(
+                        _indicator_on(region, side.rows, side.n_file, f"{w}: {what}", side.mesh)
+                    )
+                else:
+                    pair.append(
+                        _region_on(region, side.x, side.index_of, f"{where} {what} region {j}")
+                    )
+            out.append(tuple(pair))
+        return out
+    if obj_src.generator is not None and rest_src.generator is not None:
+        return bar_correspondences(obj_side.x, obj_src, ex_side.x, rest_src, groups=groups)
+    raise ValueError(
+        f"{where}: registration = {scene.shape_space.registration!r} needs "
+        "correspondences (object and example are not both bar generators); add "
+        "'correspondences' or set [shape_space] registration = 'none'"
+    )

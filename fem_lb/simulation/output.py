@@ -1,4 +1,10 @@
-"""Run output: the per-step record, the summary, CSV, VTX and progress."""
+"""Run output: the per-step record, the summary, the files of a run and its progress bar.
+
+:class:`StepRecord` and :class:`RunSummary` are what :meth:`Simulation.step` and
+:meth:`Simulation.run` return. The run's files (``displacement.bp`` VTX, collective;
+``steps.csv``, ``frames.png``, ``summary.json`` on rank 0) are written by an internal writer
+that :meth:`Simulation.run` drives; docs/design/simulation.md describes them.
+"""
 
 from __future__ import annotations
 
@@ -8,15 +14,18 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import IO, TYPE_CHECKING
 
+import dolfinx.io
 import numpy as np
+from mpi4py import MPI
 
+from fem_lb import io
 from fem_lb.parallel import log
+from fem_lb.simulation.demo import STRIP_PANELS, render_strip
 
 if TYPE_CHECKING:
     from fem_lb.simulation.core import Simulation
-from fem_lb.simulation.demo import STRIP_PANELS, render_strip
 
 __all__ = [
     "CSV_COLUMNS",
@@ -139,13 +148,13 @@ class RunSummary:
 # output
 # ---------------------------------------------------------------------------------------
 class _Output:
-    """The files of one run (module docstring); rank 0 writes all but the VTX."""
+    """The files of one run (docs/design/simulation.md); rank 0 writes all but the VTX."""
 
     def __init__(self, sim: Simulation, out: Path):
         self.sim, self.out, self.opt = sim, out, sim.scene.output
-        self.comm = sim.comm
-        self.vtx = None
-        self.csv_file = None
+        self.comm: MPI.Intracomm = sim.comm
+        self.vtx: dolfinx.io.VTXWriter | None = None
+        self.csv_file: IO[str] | None = None
         self.csv = None
         self.files: list[str] = []
         self.frames: list[tuple[float, np.ndarray]] = []
@@ -158,8 +167,6 @@ class _Output:
             self.out.mkdir(parents=True, exist_ok=True)
         self.comm.barrier()
         if opt.vtx:
-            import dolfinx.io
-
             path = self.out / "displacement.bp"
             self.vtx = dolfinx.io.VTXWriter(self.comm, str(path), [sim.body.u], engine="BP4")
             self.vtx.write(sim.body.t)
@@ -209,8 +216,6 @@ class _Output:
                 except Exception as exc:  # noqa: BLE001 - a picture never fails a run
                     log.warning("frames.png not written: %s", exc)
             path = self.out / "summary.json"
-            from fem_lb import io
-
             data = dataclasses.asdict(summary)
             data["files"] = self.files + [str(path)]
             data.update(
