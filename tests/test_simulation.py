@@ -189,6 +189,38 @@ def test_twist_approaches_the_example_as_alpha_grows(twist_angles):
         assert spread < 1.0, (alpha, twist_angles)
 
 
+def test_example_control_is_the_step_pipeline(tmp_path):
+    """:meth:`ExampleControl.update` is what :meth:`Simulation.step` hands the body: the
+    interpolation of the sampled surface, spread into the volume, added to ``u`` (kernel
+    transfer), or the volume displacement at every vertex (volumetric)."""
+    from fem_lb.control import ExampleControl
+
+    cache = rank_dir(tmp_path)
+    for text in (twist_scene(1.0), volumetric_scene(2)):
+        sim = Simulation(scene_from(text), COMM, cache_dir=cache)
+        control = sim.control
+        assert isinstance(control, ExampleControl) and control.result is None
+        assert control.interpolator is sim.interpolator and control.coupling is sim.coupling
+        assert control.volumetric == sim.volumetric
+        rec = sim.step()
+        assert rec.weights == tuple(float(w) for w in control.result.weights)
+        assert rec.t_interp_ms == 1e3 * control.seconds > 0.0
+        u = sim.displacement()
+        sim.interpolator.warm_start = False
+        target = control.update(u)
+        res = control.result
+        if sim.volumetric:
+            direct = sim.interpolator.step(sim.points + u)
+            expected = u + direct.displacement
+        else:
+            direct = sim.interpolator.step(sim.coupling.sample(u))
+            expected = u + sim.coupling.spread(direct.displacement)
+        np.testing.assert_array_equal(res.displacement, direct.displacement)
+        np.testing.assert_array_equal(target, expected)
+        assert target.shape == sim.points.shape
+    assert Simulation(scene_from(bar(0.5)), COMM).control is None  # no examples
+
+
 def test_example_kinds_scale_relative_identity(tmp_path):
     """A scaled example is the unscaled one (Sec. 5.2); a relative example without
     deformation is the object's rest; the object's own mesh needs no registration."""

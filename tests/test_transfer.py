@@ -52,3 +52,23 @@ def test_too_small_radius_refused(bar):
         KernelTransfer(points, surface.volume_vertices, radius=1e-6)
     with pytest.raises(ValueError, match="index"):
         KernelTransfer(points, np.array([points.shape[0]]))
+
+
+def test_control_sits_below_the_body():
+    """``fem_lb.control`` imports neither the body nor the simulation (nor DOLFINx)."""
+    import os
+    import subprocess
+    import sys
+
+    launcher = ("PMI_", "PMIX_", "MPI_", "MPICH_", "HYDRA_", "OMPI_")  # a fresh, serial process
+    env = {k: v for k, v in os.environ.items() if not k.startswith(launcher)}
+
+    code = (
+        "import sys, fem_lb, fem_lb.control; "
+        "print(sorted(m for m in sys.modules if m.split('.')[:2] in "
+        "(['fem_lb', 'body'], ['fem_lb', 'simulation']) or m == 'dolfinx'))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env
+    )
+    assert out.stdout.strip() == "[]", out.stdout

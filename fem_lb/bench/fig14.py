@@ -1,13 +1,25 @@
-"""Fig. 14 kernel: steady-state error of the simulated bar against the eigenfunction count."""
+"""Fig. 14 kernel: steady-state error of the simulated bar against the eigenfunction count.
+
+Usage: ``run_case(m, comm)`` builds the scene's :class:`~fem_lb.simulation.Simulation`,
+settles it and measures its errors (collective). The experiment, the steady-state
+iteration and the error definitions: docs/design/simulation.md, section "Fig. 14".
+"""
 
 from __future__ import annotations
 
+import os
 import time
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from mpi4py import MPI
+
+from fem_lb.body import StepError
+from fem_lb.scene import Scene, parse_scene
+from fem_lb.simulation import Simulation
 
 __all__ = [
     "LENGTH",
@@ -39,11 +51,9 @@ def fig14_scene(
     rotation_invariant: bool = False,
     model: str = "stable_neo_hookean",
     E: float = 1.0e6,
-):
-    """The Fig. 14 scene (module docstring); ``example_h``: example on another mesh size
-    (registered, ``"coupled"``), default the object's own mesh (identity)."""
-    from fem_lb.scene import parse_scene
-
+) -> Scene:
+    """The Fig. 14 scene (docs/design/simulation.md); ``example_h``: example on another mesh
+    size (registered, ``"coupled"``), default the object's own mesh (identity)."""
     ex_h = h if example_h is None else example_h
     text = f"""
 [object]
@@ -69,13 +79,13 @@ region = {{ box = [[-0.01, -1.0, -1.0], [0.01, 1.0, 1.0]] }}
     return parse_scene(tomllib.loads(text), Path(f"fig14_m{m}.toml"))
 
 
-def pipeline_step(sim, u: np.ndarray, h: float | None) -> np.ndarray:
-    """:meth:`Simulation.step` items 1-4 from displacement ``u``: interpolation, target
-    ``u + T d_s``, then one backward-Euler step of ``h`` (velocity kept) or, for ``h = None``,
-    :meth:`SoftBody.solve_static`. Returns the new displacement. Collective."""
-    body, cp = sim.body, sim.coupling
-    res = sim.interpolator.step(cp.sample(u))
-    body.set_target_displacement(u + cp.spread(res.displacement))
+def pipeline_step(sim: Simulation, u: np.ndarray, h: float | None) -> np.ndarray:
+    """:meth:`Simulation.step` items 1-4 from displacement ``u``: the simulation's
+    :meth:`ExampleControl.update <fem_lb.control.ExampleControl.update>` (interpolation,
+    target ``u + T d_s``), then one backward-Euler step of ``h`` (velocity kept) or, for
+    ``h = None``, :meth:`SoftBody.solve_static`. Returns the new displacement. Collective."""
+    body = sim.body
+    body.set_target_displacement(sim.control.update(u))
     if h is None:
         body.set_state(displacement=u)
         body.solve_static()
@@ -108,7 +118,7 @@ class Settled:
 
 
 def settle(
-    sim,
+    sim: Simulation,
     scale: float,
     *,
     h_dynamic: float = 0.05,
@@ -117,14 +127,17 @@ def settle(
     max_iter: int = 400,
     tol: float = 1e-8,
 ) -> Settled:
-    """Steady state of ``sim`` from rest (module docstring). Collective.
+    """Steady state of ``sim`` from rest (docs/design/simulation.md). Collective.
 
     Args:
         sim: The :class:`~fem_lb.simulation.Simulation` (at rest).
         scale: Displacement scale of the residual (the example's maximal displacement).
+        h_dynamic: Step size of the dynamic start.
+        dynamic_steps: Backward-Euler steps from rest before the quasi-static iteration.
+        depth: Anderson acceleration depth.
+        max_iter: Most quasi-static iterations.
+        tol: Residual to reach (relative to ``scale``).
     """
-    from fem_lb.body import StepError
-
     t0 = time.perf_counter()
     body = sim.body
     steps = 0
@@ -170,7 +183,7 @@ def settle(
     return Settled(last, steps, len(hist), res, res <= tol, time.perf_counter() - t0, hist)
 
 
-def example_pose(sim) -> tuple[np.ndarray, np.ndarray]:
+def example_pose(sim: Simulation) -> tuple[np.ndarray, np.ndarray]:
     """``(rest, example)`` positions of the body's eigen-surface vertices: the analytic
     example pose on the object's own surface (the reference of every error)."""
     x_rest = sim.coupling.x_rest
@@ -178,8 +191,8 @@ def example_pose(sim) -> tuple[np.ndarray, np.ndarray]:
     return x_rest, deform.apply(x_rest, LENGTH)
 
 
-def errors(sim, x: np.ndarray) -> dict[str, float]:
-    """Errors of surface positions ``x`` against the example (module docstring)."""
+def errors(sim: Simulation, x: np.ndarray) -> dict[str, float]:
+    """Errors of surface positions ``x`` against the example (docs/design/simulation.md)."""
     x_rest, x_ex = example_pose(sim)
     mass = sim.basis.mass
     w = np.asarray(mass.sum(axis=0)).ravel()
@@ -200,17 +213,29 @@ def errors(sim, x: np.ndarray) -> dict[str, float]:
     }
 
 
-def truncation(sim) -> np.ndarray:
+def truncation(sim: Simulation) -> np.ndarray:
     """Eq. 9 of the pipeline's example coefficients on the object (surface positions)."""
     return sim.basis.reconstruct_example(sim.interpolator.examples[0])
 
 
-def run_case(m: int, comm=None, cache_dir=None, **scene_kw) -> dict:
-    """One row: build, settle, measure. Collective. Returns the row and the surface."""
-    from mpi4py import MPI
+def run_case(
+    m: int,
+    comm: MPI.Intracomm | None = None,
+    cache_dir: str | os.PathLike | bool | None = None,
+    **scene_kw: Any,
+) -> dict[str, Any]:
+    """One row: build, settle, measure. Collective.
 
-    from fem_lb.simulation import Simulation
+    Args:
+        m: Eigenfunctions.
+        comm: Communicator (default ``COMM_WORLD``).
+        cache_dir: Registration cache (as :class:`~fem_lb.simulation.Simulation`'s).
+        **scene_kw: Keyword arguments of :func:`fig14_scene`.
 
+    Returns:
+        ``row`` (the errors and counts), ``surface`` (the settled surface positions) and
+        ``sim``.
+    """
     comm = comm or MPI.COMM_WORLD
     t0 = time.perf_counter()
     sim = Simulation(fig14_scene(m, **scene_kw), comm, cache_dir=cache_dir)
