@@ -188,32 +188,55 @@ def build_shape_space(
     Raises:
         ValueError: Meshes too coarse for ``m``, bad regions or correspondences.
     """
-    sc, ss = scene, scene.shape_space
-    if not sc.examples:
+    if not scene.examples:
         return ShapeSpaceSetup()
-    if ss.transfer == "volumetric":  # the eigenfunctions of the tet mesh (Sec. 5.3)
-        if ss.m >= len(points) - 1:
-            raise ValueError(f"{sc.path}: m = {ss.m} needs a tet mesh with more vertices")
-        spectrum = volume_eigenpairs(
-            points,
-            tets,
-            ss.m,
-            comm=comm,
-            lumped=ss.lumped,
-            name=f"{sc.name} tet mesh",
-            complete_clusters=True,
-        )
-        mesh = VolumeMesh(
-            points,
-            tets,
-            f"{sc.name} tet mesh",
-            boundary_rows=np.asarray(boundary.volume_vertices, dtype=np.int64),
-            boundary_triangles=np.asarray(boundary.corner_triangles, dtype=np.int64),
-        )
-        basis = VolumeBasis(None, None, spectrum, ss.m, mesh=mesh)
-        factory = ExampleFactory(sc, comm, points, tets, boundary, spectrum, basis, None, cache_dir)
-        examples, regs, interp = _global_examples(sc, basis, factory, shell=basis.shell)
-        return ShapeSpaceSetup(boundary, None, spectrum, basis, examples, regs, interpolator=interp)
+    if scene.shape_space.transfer == "volumetric":
+        return _volume_space(scene, comm, points, tets, boundary, cache_dir)
+    return _surface_space(scene, comm, points, tets, boundary, cache_dir)
+
+
+def _volume_space(
+    scene: Scene,
+    comm: MPI.Intracomm,
+    points: np.ndarray,
+    tets: np.ndarray,
+    boundary: SurfaceMesh,
+    cache_dir: CacheDir,
+) -> ShapeSpaceSetup:
+    """:func:`build_shape_space` on the eigenfunctions of the tet mesh (Sec. 5.3, last
+    paragraph): coefficients with the volume mass, the target energy on the tet boundary,
+    the displacement at every volume vertex (no coupling)."""
+    sc, ss = scene, scene.shape_space
+    if ss.m >= len(points) - 1:
+        raise ValueError(f"{sc.path}: m = {ss.m} needs a tet mesh with more vertices")
+    name = f"{sc.name} tet mesh"
+    spectrum = volume_eigenpairs(
+        points, tets, ss.m, comm=comm, lumped=ss.lumped, name=name, complete_clusters=True
+    )
+    mesh = VolumeMesh(
+        points,
+        tets,
+        name,
+        boundary_rows=np.asarray(boundary.volume_vertices, dtype=np.int64),
+        boundary_triangles=np.asarray(boundary.corner_triangles, dtype=np.int64),
+    )
+    basis = VolumeBasis(None, None, spectrum, ss.m, mesh=mesh)
+    factory = ExampleFactory(sc, comm, points, tets, boundary, spectrum, basis, None, cache_dir)
+    examples, regs, interp = _global_examples(sc, basis, factory, shell=basis.shell)
+    return ShapeSpaceSetup(boundary, None, spectrum, basis, examples, regs, interpolator=interp)
+
+
+def _surface_space(
+    scene: Scene,
+    comm: MPI.Intracomm,
+    points: np.ndarray,
+    tets: np.ndarray,
+    boundary: SurfaceMesh,
+    cache_dir: CacheDir,
+) -> ShapeSpaceSetup:
+    """:func:`build_shape_space` on the eigen-surface (the tet boundary, or the ``surface_h``
+    mesh of the object's generator), global or local (``[[regions]]``) examples."""
+    sc, ss = scene, scene.shape_space
     src = sc.object.source
     surface = boundary
     if sc.object.surface_h is not None:
@@ -229,24 +252,31 @@ def build_shape_space(
         index_of = np.full(len(points), -1, dtype=np.int64)
         index_of[surface.volume_vertices] = np.arange(surface.n_vertices)
     factory = ExampleFactory(sc, comm, points, tets, surface, spectrum, basis, index_of, cache_dir)
-    if sc.regions:
-        regions, interp = _regional(sc, comm, surface, basis, coupling, index_of, factory)
+    if not sc.regions:
+        examples, regs, interp = _global_examples(sc, basis, factory)
         return ShapeSpaceSetup(
-            surface,
-            coupling,
-            spectrum,
-            basis,
-            regions=regions,
-            region_registrations=factory.region_registrations,
-            interpolator=interp,
+            surface, coupling, spectrum, basis, examples, regs, interpolator=interp
         )
-    examples, regs, interp = _global_examples(sc, basis, factory)
-    return ShapeSpaceSetup(surface, coupling, spectrum, basis, examples, regs, interpolator=interp)
+    regions, interp = _regional(sc, comm, surface, basis, coupling, index_of, factory)
+    return ShapeSpaceSetup(
+        surface,
+        coupling,
+        spectrum,
+        basis,
+        regions=regions,
+        region_registrations=factory.region_registrations,
+        interpolator=interp,
+    )
 
 
-def _global_examples(scene: Scene, basis, factory: ExampleFactory, shell=None):
+def _global_examples(
+    scene: Scene,
+    basis: ShapeBasis | VolumeBasis,
+    factory: ExampleFactory,
+    shell: tuple[np.ndarray, np.ndarray] | None = None,
+) -> tuple[list[Example], list[Registration | None], ExampleInterpolator]:
     """Every scene example and the interpolator over the scene's example sets (initial set
-    first)."""
+    first; ``shell``: the target energy's surface, as the interpolator's)."""
     examples, registrations = [], []
     for i in range(len(scene.examples)):
         example, reg = factory.example(i)
@@ -263,7 +293,15 @@ def _global_examples(scene: Scene, basis, factory: ExampleFactory, shell=None):
     return examples, registrations, interp
 
 
-def _regional(scene, comm, surface, basis, coupling, index_of, factory: ExampleFactory):
+def _regional(
+    scene: Scene,
+    comm: MPI.Intracomm,
+    surface: SurfaceMesh,
+    basis: ShapeBasis,
+    coupling: SurfaceCoupling,
+    index_of: np.ndarray | None,
+    factory: ExampleFactory,
+) -> tuple[dict[str, LocalRegion | MaskedRegion], RegionalInterpolator]:
     """Local examples (Sec. 7): every ``[[regions]]`` entry a
     :class:`~fem_lb.shape_space.LocalRegion` of the eigen-surface (``local_eigenfunctions =
     true``) or a :class:`~fem_lb.shape_space.MaskedRegion` (``false``) with its own

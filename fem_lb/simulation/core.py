@@ -121,7 +121,7 @@ class Simulation:
         self.space = build_shape_space(
             scene, self.comm, self.points, self.tets, self.body.surface, cache_dir=cache_dir
         )
-        self.control = None
+        self.control: ExampleControl | None = None
         if self.space.interpolator is not None:
             self.control = ExampleControl(self.space.interpolator, self.points, self.space.coupling)
         self.records: list[StepRecord] = []

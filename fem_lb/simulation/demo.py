@@ -1,4 +1,8 @@
-"""The demo scene and its frame strip."""
+"""The demo scene of ``fem-lb demo`` and the PNG frame strip of a run.
+
+Usage: ``Simulation(demo_scene(steps), comm).run()``; :func:`render_strip` draws frames
+(rank 0 only, headless; no communication).
+"""
 
 from __future__ import annotations
 
