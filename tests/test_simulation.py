@@ -20,6 +20,7 @@ from petsc4py import PETSc
 
 from fem_lb.body import StepError
 from fem_lb.cli import main
+from fem_lb.control import ExampleControl
 from fem_lb.scene import parse_scene
 from fem_lb.simulation import CSV_COLUMNS, Simulation, twist_angle
 
@@ -193,8 +194,6 @@ def test_example_control_is_the_step_pipeline(tmp_path):
     """:meth:`ExampleControl.update` is what :meth:`Simulation.step` hands the body: the
     interpolation of the sampled surface, spread into the volume, added to ``u`` (kernel
     transfer), or the volume displacement at every vertex (volumetric)."""
-    from fem_lb.control import ExampleControl
-
     cache = rank_dir(tmp_path)
     for text in (twist_scene(1.0), volumetric_scene(2)):
         sim = Simulation(scene_from(text), COMM, cache_dir=cache)

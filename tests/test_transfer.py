@@ -1,5 +1,9 @@
 """Surface -> volume displacement transfer by the compact linear kernel (paper 5.3)."""
 
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -56,10 +60,6 @@ def test_too_small_radius_refused(bar):
 
 def test_control_sits_below_the_body():
     """``fem_lb.control`` imports neither the body nor the simulation (nor DOLFINx)."""
-    import os
-    import subprocess
-    import sys
-
     launcher = ("PMI_", "PMIX_", "MPI_", "MPICH_", "HYDRA_", "OMPI_")  # a fresh, serial process
     env = {k: v for k, v in os.environ.items() if not k.startswith(launcher)}
 
