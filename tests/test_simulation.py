@@ -108,7 +108,7 @@ def test_only_listed_terms_are_assembled(tmp_path):
         )
     )
     assert sim.terms == ["gravity", "ground", "walls", "spheres", "forces", "dirichlet", "control"]
-    assert len(sim.body._planes) == 2  # ground + one wall
+    assert len(sim.body.potential.planes) == 2  # ground + one wall
     rec = sim.step()
     assert rec.t_interp_ms > 0.0 and rec.example_set == "default"
     assert sim.body.damping is None  # no [material] damping: no damping term
@@ -132,7 +132,7 @@ def test_damping_friction_moving_clamp_and_refresh_ratio_reach_the_body():
     assert sim.terms == ["damping", "gravity", "ground", "friction", "dirichlet"]
     assert body.damping == (0.5, 1e-3) and body.refresh_ratio == 0.3
     assert body.velocity_tol == 1e-4
-    (ground,) = body._planes
+    (ground,) = body.potential.planes
     assert (ground.friction, ground.slip_velocity) == (0.4, 0.01)
     assert body.snes.getTolerances()[3] == 20
     end = sim.points[:, 0] > 4.0 - 1e-9

@@ -24,7 +24,6 @@ from fem_lb.body.potential import (
     DEFAULT_DT,
     DEFAULT_KAPPA,
     DEFAULT_SLIP_VELOCITY,
-    Plane,
     Potential,
 )
 from fem_lb.body.state import BodyState
@@ -224,11 +223,6 @@ class SoftBody:
     def n_dofs(self) -> int:
         """Global number of degrees of freedom (3 per vertex)."""
         return 3 * self.V.dofmap.index_map.size_global
-
-    @property
-    def _planes(self) -> list[Plane]:
-        """Deprecated alias of ``potential.planes`` (tests/test_simulation.py uses it)."""
-        return self.potential.planes
 
     def displacement(self) -> np.ndarray:
         """Displacement ``(N, 3)`` at the input vertices, in input order. Collective."""
