@@ -673,7 +673,7 @@ def test_two_regions_scene_file_runs(name):
 def test_indicator_file_correspondences_equal_boxes(tmp_path):
     """Correspondences given as indicator files (.npy: 1 inside a box, 0 outside, one
     value per vertex of the object's tet mesh / of the example mesh) register exactly like
-    the same boxes (rotation to 1e-10 serially, 1e-8 in parallel); a file of the wrong
+    the same boxes (rotation to 1e-10 serially, 5e-8 in parallel); a file of the wrong
     length is refused by name."""
     from fem_lb.geometry import from_meshio
     from fem_lb.meshes import bars
@@ -716,8 +716,9 @@ def test_indicator_file_correspondences_equal_boxes(tmp_path):
     b = b.registrations[0]
     # each Simulation solves its own eigenproblems: serially bit-identical, in parallel
     # MUMPS's distributed reductions differ between the two solves at ~1e-10..1e-9, which the
-    # registration passes on (measured up to 2.3e-9 on 2 ranks)
-    assert np.abs(a.rotation - b.rotation).max() <= (1e-10 if COMM.size == 1 else 1e-8)
+    # registration passes on (measured up to 1.2e-8 on 2 ranks over repeated runs, on the
+    # tree before the layout change too)
+    assert np.abs(a.rotation - b.rotation).max() <= (1e-10 if COMM.size == 1 else 5e-8)
     assert a.key != b.key  # (the cache tells the two forms apart)
     short = parse_scene(tomllib.loads(text.replace("obj3.npy", "short.npy")), d / "s.toml")
     with pytest.raises(ValueError, match=r"correspondences\[3\]: object indicator short.npy: "
