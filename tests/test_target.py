@@ -262,9 +262,7 @@ def test_reduced_jacobian_fd(bar, jacobian_dtype):
     const = solver.combined_reference(w)[-1]
     np.testing.assert_allclose(r @ r + const, solver.energy(t, w), rtol=1e-10)
     # The double-precision gradient used by the solver is J^T r.
-    solver._setup(w)
-    _, geo = solver._residual(t)
-    grad = solver._jacobian(geo, r).reshape(3, -1).T
+    grad = solver.gradient(t, w)
     tol = 1e-12 if jacobian_dtype == np.float64 else 1e-6
     np.testing.assert_allclose(
         grad, np.einsum("nid,n->id", jac, r), rtol=0, atol=tol * abs(grad).max()
@@ -385,11 +383,13 @@ def test_cost_independent_of_k(bar):
     w12 = np.repeat(w2, 6) / 6
     # Everything example-dependent sits in one (k, 3E + 3H + 3) table ...
     sh = one.shells
-    assert rep._table.shape == (12, 3 * sh.n_edges + 3 * sh.n_hinges + 3)
+    assert rep.references.table.shape == (12, 3 * sh.n_edges + 3 * sh.n_hinges + 3)
     # ... combined by one product; the per-iteration buffers do not depend on k.
     for a, b in zip(one.combined_reference(w2)[:-1], rep.combined_reference(w12)[:-1], strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-13)
-    assert one._je_blk.shape == rep._je_blk.shape and one._jh_blk.shape == rep._jh_blk.shape
+    jo, jr = one.jacobian, rep.jacobian
+    assert jo.edge_block.shape == jr.edge_block.shape
+    assert jo.hinge_block.shape == jr.hinge_block.shape
     start = one.linear_interpolation(w2)
     np.testing.assert_allclose(rep.linear_interpolation(w12), start, rtol=1e-14)
     r1, r12 = one.solve(w2, start), rep.solve(w12, start)

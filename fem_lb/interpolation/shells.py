@@ -6,6 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fem_lb.interpolation._soa import cross, dot
+
 __all__ = [
     "DiscreteShells",
     "ShellReference",
@@ -16,34 +18,17 @@ __all__ = [
 _TWO_PI = 2.0 * np.pi
 
 
-def wrap_angle(a: np.ndarray) -> np.ndarray:
+def wrap_angle(a: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     r"""Wrap angles into :math:`(-\pi, \pi]`.
 
     Args:
         a: Angles in radians (any shape).
+        out: Where to write the result (e.g. ``a`` itself; default a new array).
 
     Returns:
         :math:`a - 2\pi \lceil (a - \pi) / 2\pi \rceil`, same shape as ``a``.
     """
-    return a - _TWO_PI * np.ceil((a - np.pi) / _TWO_PI)
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    out = np.empty_like(a)
-    np.multiply(a[1], b[2], out=out[0])
-    out[0] -= a[2] * b[1]
-    np.multiply(a[2], b[0], out=out[1])
-    out[1] -= a[0] * b[2]
-    np.multiply(a[0], b[1], out=out[2])
-    out[2] -= a[1] * b[0]
-    return out
-
-
-def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    out = a[0] * b[0]
-    out += a[1] * b[1]
-    out += a[2] * b[2]
-    return out
+    return np.subtract(a, _TWO_PI * np.ceil((a - np.pi) / _TWO_PI), out=out)
 
 
 @dataclass(frozen=True)
@@ -179,7 +164,7 @@ class DiscreteShells:
         """
         xs = self._soa(x)
         d = xs[:, self.edges[:, 1]] - xs[:, self.edges[:, 0]]
-        return np.sqrt(_dot(d, d))
+        return np.sqrt(dot(d, d))
 
     def _hinge_vectors(self, xs: np.ndarray) -> tuple[np.ndarray, ...]:
         h = self.hinges
@@ -187,7 +172,7 @@ class DiscreteShells:
         e = xs[:, h[:, 1]] - x0
         a = xs[:, h[:, 2]] - x0
         b = xs[:, h[:, 3]] - x0
-        return e, a, b, _cross(e, a), _cross(b, e)
+        return e, a, b, cross(e, a), cross(b, e)
 
     def dihedral(self, x: np.ndarray) -> np.ndarray:
         r"""Signed dihedral angles of the hinges (``atan2``, in :math:`(-\pi, \pi]`).
@@ -200,7 +185,7 @@ class DiscreteShells:
         """
         e, a, _, n1, n2 = self._hinge_vectors(self._soa(x))
         # e_hat . (n1 x n2) = -|e| (a . n2), because n1 x n2 = -(a . n2) e.
-        return np.arctan2(-np.sqrt(_dot(e, e)) * _dot(a, n2), _dot(n1, n2))
+        return np.arctan2(-np.sqrt(dot(e, e)) * dot(a, n2), dot(n1, n2))
 
     def areas(self, x: np.ndarray) -> np.ndarray:
         """Triangle areas.
@@ -213,8 +198,8 @@ class DiscreteShells:
         """
         xs = self._soa(x)
         p0 = xs[:, self.triangles[:, 0]]
-        nrm = _cross(xs[:, self.triangles[:, 1]] - p0, xs[:, self.triangles[:, 2]] - p0)
-        return 0.5 * np.sqrt(_dot(nrm, nrm))
+        nrm = cross(xs[:, self.triangles[:, 1]] - p0, xs[:, self.triangles[:, 2]] - p0)
+        return 0.5 * np.sqrt(dot(nrm, nrm))
 
     def volume(self, x: np.ndarray) -> float:
         r"""Signed enclosed volume :math:`V = \tfrac16 \sum_T x_0 \cdot (x_1 \times x_2)`.
@@ -229,8 +214,8 @@ class DiscreteShells:
         """
         xs = self._soa(x)
         t = self.triangles
-        c = _cross(xs[:, t[:, 1]], xs[:, t[:, 2]])
-        return float(np.sum(_dot(xs[:, t[:, 0]], c)) / 6.0)
+        c = cross(xs[:, t[:, 1]], xs[:, t[:, 2]])
+        return float(np.sum(dot(xs[:, t[:, 0]], c)) / 6.0)
 
     # ---- vertex-space gradients ------------------------------------------------------------
 
@@ -254,11 +239,11 @@ class DiscreteShells:
         e: np.ndarray, a: np.ndarray, b: np.ndarray, n1: np.ndarray, n2: np.ndarray
     ) -> tuple[np.ndarray, ...]:
         """Closed-form hinge gradient pieces (SoA): g2, g3 and the projections t1, t2."""
-        ee = _dot(e, e)
+        ee = dot(e, e)
         le = np.sqrt(ee)
-        g2 = n1 * (-le / _dot(n1, n1))
-        g3 = n2 * (-le / _dot(n2, n2))
-        return g2, g3, _dot(a, e) / ee, _dot(b, e) / ee
+        g2 = n1 * (-le / dot(n1, n1))
+        g3 = n2 * (-le / dot(n2, n2))
+        return g2, g3, dot(a, e) / ee, dot(b, e) / ee
 
     def dihedral_gradient(self, x: np.ndarray) -> np.ndarray:
         r"""Closed-form gradient of the signed dihedral angles w.r.t. the 4 hinge vertices.
