@@ -3,14 +3,39 @@
 from fem_lb.interpolation.align import (
     RigidAlignment,
     align_to_examples,
+    best_single_fit,
+    face_newton,
     kabsch,
     rigid_weights,
     rotate_back,
+)
+from fem_lb.interpolation.example_set import (
+    ExampleSet,
+    WarmState,
 )
 from fem_lb.interpolation.interpolator import (
     DEFAULT_SET,
     ExampleInterpolator,
     InterpResult,
+)
+from fem_lb.interpolation.jacobian import (
+    ReducedJacobian,
+)
+from fem_lb.interpolation.newton import (
+    LeastSquaresProblem,
+    LeastSquaresResult,
+    levenberg_marquardt,
+)
+from fem_lb.interpolation.reduced import (
+    ReducedGeometry,
+    ResidualWeights,
+    ShellGeometry,
+)
+from fem_lb.interpolation.references import (
+    CombinedReference,
+    ExampleReferences,
+)
+from fem_lb.interpolation.regional import (
     RegionalInterpolator,
     RegionalResult,
 )
@@ -30,20 +55,33 @@ from fem_lb.interpolation.weights import (
 )
 
 __all__ = [
+    "CombinedReference",
     "DEFAULT_SET",
     "DiscreteShells",
     "ExampleInterpolator",
+    "ExampleReferences",
+    "ExampleSet",
     "ExampleWeights",
     "InterpResult",
+    "LeastSquaresProblem",
+    "LeastSquaresResult",
+    "ReducedGeometry",
+    "ReducedJacobian",
     "RegionalInterpolator",
     "RegionalResult",
+    "ResidualWeights",
     "RigidAlignment",
+    "ShellGeometry",
     "ShellReference",
     "TargetResult",
     "TargetSolver",
+    "WarmState",
     "WeightsInfo",
     "align_to_examples",
+    "best_single_fit",
+    "face_newton",
     "kabsch",
+    "levenberg_marquardt",
     "rigid_weights",
     "rotate_back",
     "simplex_weights",

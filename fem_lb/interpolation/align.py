@@ -1,4 +1,4 @@
-"""Rigid alignment of coefficient matrices to examples (Kabsch)."""
+"""Rigid alignment of coefficient matrices to examples (Kabsch, Newton on a simplex face)."""
 
 from __future__ import annotations
 
@@ -8,13 +8,26 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from fem_lb.interpolation.weights import ExampleWeights
+
 __all__ = [
     "RigidAlignment",
     "align_to_examples",
+    "best_single_fit",
+    "face_newton",
     "kabsch",
     "rigid_weights",
     "rotate_back",
 ]
+
+# Skew generators [e_j]_x, j = 0, 1, 2: [w]_x = sum_j w_j _GEN[j].
+_GEN = np.array(
+    [
+        [[0.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]],
+        [[0.0, 0.0, 1.0], [0.0, 0.0, 0.0], [-1.0, 0.0, 0.0]],
+        [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]],
+    ]
+)
 
 
 # --------------------------------------------------------------------------- rigid
@@ -60,6 +73,19 @@ def align_to_examples(
     aligned = np.einsum("mj,kjl->kml", cc, rots)
     res = np.linalg.norm((aligned - ex).reshape(ex.shape[0], -1), axis=1)
     return rots, aligned, res
+
+
+def best_single_fit(c: ArrayLike, examples: ArrayLike) -> np.ndarray:
+    """The rotation of the best single-example Kabsch fit of ``c`` (the first on ties).
+
+    Equivariant: ``c Q`` gives ``Q^T R``. The cold start of the alignments.
+
+    Args:
+        c: ``(m, 3)`` current configuration.
+        examples: ``(k, m, 3)`` examples.
+    """
+    rots, _, res = align_to_examples(c, examples)
+    return rots[int(np.argmin(res))]
 
 
 def _stack(examples: ArrayLike, shape: tuple[int, ...]) -> np.ndarray:
@@ -128,8 +154,6 @@ def rigid_weights(
     Raises:
         ValueError: No examples, or shapes that do not match.
     """
-    from fem_lb.interpolation.weights import ExampleWeights
-
     cc = np.asarray(c, dtype=np.float64)
     if cc.ndim != 2 or cc.shape[1] != 3 or not np.all(np.isfinite(cc)):
         raise ValueError(f"c must be a finite (m, 3) matrix, got shape {cc.shape}")
@@ -140,8 +164,7 @@ def rigid_weights(
         def solver(x: np.ndarray) -> np.ndarray:
             return qp.solve(x, warm_start=True)
 
-    rots, _, res = align_to_examples(cc, ex)
-    rot = rots[int(np.argmin(res))]
+    rot = best_single_fit(cc, ex)
     scale = max(float(np.sum(cc * cc)), 1e-300)
     prev = np.inf
     it = 0
@@ -157,3 +180,107 @@ def rigid_weights(
     aligned = cc @ rot
     resid = float(np.linalg.norm(np.tensordot(w, ex, axes=1) - aligned))
     return RigidAlignment(rot, w, aligned, resid, it)
+
+
+def _rodrigues(omega: np.ndarray) -> np.ndarray:
+    """:math:`\\exp([\\omega]_\\times)`."""
+    theta = float(np.sqrt(omega @ omega))
+    k = np.tensordot(omega, _GEN, axes=1)
+    if theta < 1e-8:
+        return np.eye(3) + k + 0.5 * (k @ k)
+    return np.eye(3) + (np.sin(theta) / theta) * k + ((1.0 - np.cos(theta)) / theta**2) * (k @ k)
+
+
+def _face_residual(y: np.ndarray, e0: np.ndarray, q: np.ndarray | None) -> np.ndarray:
+    """:math:`P(y - e_{i_0})`, :math:`P = I - QQ^T` (the identity without ``q``)."""
+    r = y - e0
+    if q is not None:
+        r = r - (q @ (q.T @ r.ravel())).reshape(r.shape)
+    return r
+
+
+def _face_hessian(y: np.ndarray, r: np.ndarray, q: np.ndarray | None) -> tuple[np.ndarray, ...]:
+    """Gradient, Hessian and Gauss--Newton part of :math:`\\|P(y\\exp([\\omega]_\\times)
+    - e_{i_0})\\|^2/2` at :math:`\\omega = 0` (``(grad, hess, gn, A = y^Ty)``)."""
+    eye = np.eye(3)
+    kk = y.T @ r
+    aa = y.T @ y
+    grad = np.array([kk[2, 1] - kk[1, 2], kk[0, 2] - kk[2, 0], kk[1, 0] - kk[0, 1]])
+    gn = np.trace(aa) * eye - aa
+    if q is not None:
+        # B_j = y G_j: columns (0, y2, -y1), (-y2, 0, y0), (y1, -y0, 0)
+        y0, y1, y2 = y[:, 0], y[:, 1], y[:, 2]
+        z = np.zeros_like(y0)
+        bmat = np.stack(
+            [
+                np.stack([z, y2, -y1], 1),
+                np.stack([-y2, z, y0], 1),
+                np.stack([y1, -y0, z], 1),
+            ]
+        ).reshape(3, -1)
+        qb = bmat @ q
+        gn -= qb @ qb.T
+    hess = gn + 0.5 * (kk + kk.T) - np.trace(kk) * eye
+    return grad, hess, gn, aa
+
+
+def face_newton(
+    c: np.ndarray,
+    rot: np.ndarray,
+    e0: np.ndarray,
+    q: np.ndarray | None,
+    *,
+    tol: float,
+    max_iter: int,
+) -> tuple[np.ndarray, int]:
+    r"""Minimise :math:`\|P(cR - e_{i_0})\|_F^2` over :math:`R` on a fixed face.
+
+    :math:`P` projects onto the complement of :math:`\mathrm{span}\{e_i - e_{i_0}\}_{i \in
+    F}` (``q``: an orthonormal basis of that span, ``None`` for a vertex). With :math:`y = cR`,
+    :math:`r = P(y - e_{i_0})`, :math:`K = y^Tr` and :math:`A = y^Ty` (3x3): gradient
+    :math:`g = (K_{21} - K_{12}, K_{02} - K_{20}, K_{10} - K_{01})`, :math:`B^TB =
+    \mathrm{tr}(A) I - A`, the projected part :math:`(Q^TB)^T(Q^TB)` is subtracted, and the
+    second-order term is :math:`\mathrm{sym}(K) - \mathrm{tr}(K) I`. A step that increases
+    the objective is replaced by the Kabsch step to the current projection (never increases
+    it).
+
+    Args:
+        c: ``(m, 3)`` configuration.
+        rot: ``(3, 3)`` start.
+        e0: ``(m, 3)`` the face's first example.
+        q: ``(3m, |F| - 1)`` orthonormal basis of the face's directions, or ``None``.
+        tol: Stop when the Newton step is below this angle (radians).
+        max_iter: Iteration bound.
+
+    Returns:
+        ``(R, iterations)``.
+    """
+    f_prev = np.inf
+    rot_prev, r_prev = rot, np.zeros_like(c)
+    eye = np.eye(3)
+    for it in range(1, max_iter + 1):
+        y = c @ rot
+        r = _face_residual(y, e0, q)
+        f = float(np.sum(r * r))
+        if f > f_prev * (1.0 + 1e-12) + 1e-300:  # safeguard: alternation step instead
+            rot = kabsch(c, c @ rot_prev - r_prev)
+            y = c @ rot
+            r = _face_residual(y, e0, q)
+            f = float(np.sum(r * r))
+            if not f < f_prev:
+                return rot_prev, it
+        grad, hess, gn, aa = _face_hessian(y, r, q)
+        scale = float(np.trace(aa)) * 1e-14 + 1e-300
+        try:
+            np.linalg.cholesky(hess)
+        except np.linalg.LinAlgError:
+            hess = gn
+        try:
+            omega = -np.linalg.solve(hess + scale * eye, grad)
+        except np.linalg.LinAlgError:
+            return rot, it
+        f_prev, rot_prev, r_prev = f, rot, r
+        rot = rot @ _rodrigues(omega)
+        if float(np.sqrt(omega @ omega)) <= tol:
+            return rot, it
+    return rot, max_iter
