@@ -154,7 +154,7 @@ def test_translation_and_rotation(small_bar):
         ) * (1 + np.linalg.norm(t))
     assert np.max(np.abs(basis.coefficients(x @ ROTATION) - c @ ROTATION)) < 1e-12 * np.abs(c).max()
     # without the centring the leak is lambda_i <1, f_i>_s t: round-off for SLEPc's vectors
-    leak = np.abs(basis._ones_mass @ basis.eigenvectors).max()
+    leak = np.abs(basis.ones_mass @ basis.eigenvectors).max()
     assert leak < 1e-12
 
 
@@ -227,7 +227,7 @@ def test_fig14_twist_bend_reconstruction(bar):
     basis = ShapeBasis(surface, spec)
     x = surface.vertices
     y = twist_bend(x, np.pi / 2, np.pi / 2)
-    w = basis._ones_mass / basis.area
+    w = basis.ones_mass / basis.area
     u = (y - x) - w @ (y - x)
     umax = float(np.linalg.norm(u, axis=1).max())
     rows = []

@@ -314,20 +314,30 @@ class ExampleWeights:
         c_t = (cflat - self.reference) / self.scale
         b = self._A @ c_t
         gscale = 1.0 + float(np.linalg.norm(c_t))
-        g_mat = self._G
-        k = self.k
-
         w0 = None if warm_start is None else self._warm_point(warm_start)
         warm = w0 is not None
         if w0 is None:  # cold start at the nearest example (exactly 0 if c is one)
             dist = np.einsum("ij,ij->i", self._A - c_t, self._A - c_t)
-            w = np.zeros(k)
+            w = np.zeros(self.k)
             w[int(np.argmin(dist))] = 1.0
         else:
             w = w0
         free = w > 0.0
+        it = self._active_set(w, free, b, _GRAD_RTOL * gscale)
+        w = self._finish(w, free, b, c_t, gscale, it, warm)
+        self._last_w = w.copy()
+        return w
 
-        tol_g = _GRAD_RTOL * gscale
+    def _active_set(self, w: np.ndarray, free: np.ndarray, b: np.ndarray, tol_g: float) -> int:
+        """The primal active-set iteration from ``(w, free)``, both updated in place.
+
+        Returns:
+            The number of iterations.
+
+        Raises:
+            RuntimeError: The iteration bound was hit.
+        """
+        g_mat = self._G
         face_done = False  # the current face's minimum has been reached
         h_newton: float | None = None  # |h| of the last unblocked Newton step
         tabu: set[int] = set()  # released bounds that gave no progress (round-off)
@@ -337,7 +347,7 @@ class ExampleWeights:
             if it >= self.max_iter:
                 raise RuntimeError(
                     f"example weights: active-set iteration bound ({self.max_iter}) hit "
-                    f"with k = {k}; this indicates cycling and should never happen"
+                    f"with k = {self.k}; this indicates cycling and should never happen"
                 )
             it += 1
             f_idx = np.flatnonzero(free)
@@ -362,14 +372,30 @@ class ExampleWeights:
             lam = g - np.mean(g[f_idx])
             cand = [i for i in np.flatnonzero(~free) if i not in tabu]
             if not cand:
-                break
+                return it
             j = int(cand[int(np.argmin(lam[cand]))])
             if lam[j] >= -tol_g:
-                break
+                return it
             free[j] = True
             dropped = j
             face_done = False
 
+    def _finish(
+        self,
+        w: np.ndarray,
+        free: np.ndarray,
+        b: np.ndarray,
+        c_t: np.ndarray,
+        gscale: float,
+        it: int,
+        warm: bool,
+    ) -> np.ndarray:
+        """Clean ``w`` of round-off, verify the KKT conditions and set :attr:`last_info`.
+
+        Raises:
+            RuntimeError: The KKT check failed.
+        """
+        k = self.k
         # Clean up round-off: exact zeros off the support, exact sum one.
         w[~free] = 0.0
         w = np.where(w > 0.0, w, 0.0)
@@ -381,7 +407,7 @@ class ExampleWeights:
         f_idx = np.flatnonzero(free)
 
         # KKT verification (scaled units): g_F = -nu 1, lambda = g + nu >= 0 off F.
-        g = g_mat @ w - b
+        g = self._G @ w - b
         nu = -float(np.mean(g[f_idx]))
         lam = g + nu
         stat = float(np.max(np.abs(lam[f_idx])))
@@ -390,7 +416,7 @@ class ExampleWeights:
         lam[f_idx] = 0.0
         resid = self._A.T @ w - c_t
         s2 = self.scale**2
-        info = WeightsInfo(
+        self.last_info = WeightsInfo(
             iterations=it,
             free=tuple(int(i) for i in f_idx),
             active=tuple(int(i) for i in np.flatnonzero(~free)),
@@ -400,13 +426,11 @@ class ExampleWeights:
             nu=s2 * nu,
             warm_started=warm,
         )
-        self.last_info = info
         if not kkt <= self.kkt_tol:
             raise RuntimeError(
                 f"example weights: KKT check failed (relative residual {kkt:.3e} > "
                 f"{self.kkt_tol:.1e}, k = {k}); this should never happen"
             )
-        self._last_w = w.copy()
         return w
 
 

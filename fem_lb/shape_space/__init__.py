@@ -3,6 +3,7 @@
 from fem_lb.shape_space.basis import (
     ShapeBasis,
     VolumeBasis,
+    check_coefficients,
 )
 from fem_lb.shape_space.examples import (
     Example,
@@ -28,6 +29,7 @@ __all__ = [
     "RegionExample",
     "ShapeBasis",
     "VolumeBasis",
+    "check_coefficients",
     "example_matrix",
     "project",
     "reconstruct",

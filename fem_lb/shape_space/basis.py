@@ -2,24 +2,43 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike
 
-from fem_lb.geometry import MeshError, SurfaceMesh
-from fem_lb.geometry.mass import MASS_KINDS, check_positions, tet_mass, vertex_mass
-from fem_lb.geometry.tets import VolumeMesh
-from fem_lb.spectra import Spectrum
+from fem_lb.geometry import (
+    MASS_KINDS,
+    MeshError,
+    SurfaceMesh,
+    VolumeMesh,
+    check_positions,
+    tet_mass,
+    vertex_mass,
+)
+
+if TYPE_CHECKING:
+    from fem_lb.spectra import Spectrum
 
 __all__ = [
     "ShapeBasis",
     "VolumeBasis",
+    "check_coefficients",
 ]
 
 
-def _check_matrix(d: ArrayLike, m: int, name: str) -> np.ndarray:
+def check_coefficients(d: ArrayLike, m: int, name: str) -> np.ndarray:
+    """A validated ``(m, 3)`` coefficient matrix (float64).
+
+    Args:
+        d: The matrix.
+        m: Number of modes.
+        name: What ``d`` is, for error messages.
+
+    Raises:
+        ValueError: Another shape, or NaN/inf entries.
+    """
     arr = np.asarray(d, dtype=np.float64)
     if arr.shape != (m, 3):
         raise ValueError(f"{name} must have shape ({m}, 3), got {arr.shape}")
@@ -55,6 +74,7 @@ class ShapeBasis:
         mass: ``(n, n)`` CSR vertex mass.
         mass_kind: ``"consistent"``, ``"lumped"`` or ``"given"``.
         x_rest: ``(n, 3)`` rest positions (a copy of the corner vertices).
+        ones_mass: :math:`1^T M`, ``(n,)`` (each vertex's share of the total mass).
     """
 
     def __init__(
@@ -99,8 +119,8 @@ class ShapeBasis:
         self.spectrum = spectrum
         self.x_rest = check_positions(surface.vertices, n, name=f"{name}: rest vertices")
         self.mass_kind, self.mass = self._mass(mass, bool(getattr(spectrum, "lumped", False)))
-        self._ones_mass = np.asarray(self.mass.sum(axis=0)).ravel()  # 1^T M
-        self._total = float(self._ones_mass.sum())
+        self.ones_mass = np.asarray(self.mass.sum(axis=0)).ravel()  # 1^T M
+        self._total = float(self.ones_mass.sum())
         self._rest: np.ndarray | None = None
 
     def _mass(self, mass: Any, lumped: bool) -> tuple[str, sp.csr_matrix]:
@@ -161,7 +181,7 @@ class ShapeBasis:
 
     def centroid(self, x: ArrayLike | None = None) -> np.ndarray:
         r"""The :math:`M`-weighted centroid :math:`\bar x = 1^T M x / 1^T M 1`, ``(3,)``."""
-        return (self._ones_mass @ self.positions(x)) / self._total
+        return (self.ones_mass @ self.positions(x)) / self._total
 
     def coefficients(self, x: ArrayLike | None = None, *, name: str | None = None) -> np.ndarray:
         r"""Coefficients :math:`c_{id} = \lambda_i \langle x_d - \bar x_d, f_i\rangle_s`.
@@ -188,7 +208,7 @@ class ShapeBasis:
         (``(n,)``, the centroid's weights).
         """
         proj = self.eigenvalues[:, None] * (self.mass.T @ self.eigenvectors).T
-        return np.ascontiguousarray(proj), self._ones_mass / self._total
+        return np.ascontiguousarray(proj), self.ones_mass / self._total
 
     def displacement(self, d: ArrayLike) -> np.ndarray:
         r"""Displacement :math:`\sum_i d^i f_i/\lambda_i` at the vertices (Section 5.3).
@@ -199,7 +219,7 @@ class ShapeBasis:
         Returns:
             ``(n, 3)``.
         """
-        dd = _check_matrix(d, self.m, "displacement coefficients")
+        dd = check_coefficients(d, self.m, "displacement coefficients")
         return (self.eigenvectors / self.eigenvalues) @ dd
 
     def reconstruct(self, c: ArrayLike, centroid: ArrayLike = (0.0, 0.0, 0.0)) -> np.ndarray:
@@ -221,7 +241,7 @@ class ShapeBasis:
         Returns:
             ``(n, 3)`` positions on this mesh.
         """
-        ee = _check_matrix(e, self.m, "example coefficients")
+        ee = check_coefficients(e, self.m, "example coefficients")
         return self.x_rest + self.displacement(ee - self.rest_coefficients)
 
     def projection_error(self, x: ArrayLike) -> np.ndarray:
@@ -237,7 +257,7 @@ class ShapeBasis:
 class VolumeBasis(ShapeBasis):
     r"""A :class:`ShapeBasis` of volumetric eigenfunctions (Sec. 5.3, last paragraph).
 
-    The eigenfunctions (:func:`fem_lb.volumetric.volume_eigenpairs`) live at all the tet
+    The eigenfunctions (:func:`fem_lb.spectra.volume_eigenpairs`) live at all the tet
     mesh's vertices and the s-inner product is over the volume (:func:`tet_mass`), so
     :math:`c = \langle x, \lambda_i f_i\rangle` and the displacement
     :math:`\sum_i d^i f_i/\lambda_i` is at every volume vertex -- no surface-to-volume

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from fem_lb.shape_space.basis import ShapeBasis, _check_matrix
+from fem_lb.shape_space.basis import ShapeBasis, check_coefficients
 from fem_lb.shape_space.regions import RegionExample
 
 __all__ = [
@@ -66,7 +66,7 @@ class Example:
 
 
 def example_matrix(obj: ShapeBasis, examples: Sequence[Example | ArrayLike]) -> np.ndarray:
-    """Stack the examples' coefficients, ``(k, m, 3)``, for :mod:`fem_lb.weights`.
+    """Stack the examples' coefficients, ``(k, m, 3)`` (the weights QP's input).
 
     Args:
         obj: The object's basis.
@@ -82,5 +82,5 @@ def example_matrix(obj: ShapeBasis, examples: Sequence[Example | ArrayLike]) -> 
         if isinstance(ex, Example | RegionExample):
             out.append(ex.coefficients(obj))
         else:
-            out.append(_check_matrix(ex, obj.m, f"example {i}"))
+            out.append(check_coefficients(ex, obj.m, f"example {i}"))
     return np.stack(out)

@@ -3,15 +3,16 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from fem_lb.geometry import MeshError, SurfaceMesh, from_arrays
-from fem_lb.geometry.mass import check_positions, region_vertices
-from fem_lb.shape_space.basis import ShapeBasis, _check_matrix
-from fem_lb.spectra import Spectrum
+from fem_lb.geometry import MeshError, SurfaceMesh, check_positions, from_arrays, region_vertices
+from fem_lb.shape_space.basis import ShapeBasis, check_coefficients
+
+if TYPE_CHECKING:
+    from fem_lb.spectra import Spectrum
 
 __all__ = [
     "LocalRegion",
@@ -154,7 +155,7 @@ class MaskedRegion:
 
     def reconstruct_example(self, e: ArrayLike) -> np.ndarray:
         """Eq. (9) for the region: rest positions plus the region's displacement."""
-        ee = _check_matrix(e, self.m, "example coefficients")
+        ee = check_coefficients(e, self.m, "example coefficients")
         return self.basis.x_rest + self.displacement(ee - self.rest_coefficients)
 
 
@@ -205,7 +206,7 @@ class MaskedBasis:
 
     def displacement(self, d: ArrayLike) -> np.ndarray:
         r"""``(n_R, 3)`` displacement :math:`\sum_i d^i f_i/\lambda_i` at the region."""
-        dd = _check_matrix(d, self.m, "displacement coefficients")
+        dd = check_coefficients(d, self.m, "displacement coefficients")
         return (self.eigenvectors / self.eigenvalues) @ dd
 
 
@@ -347,7 +348,7 @@ class LocalRegion:
 
     def reconstruct_example(self, e: ArrayLike) -> np.ndarray:
         """Eq. (9) for the region: rest positions plus the region's displacement."""
-        ee = _check_matrix(e, self.m, "example coefficients")
+        ee = check_coefficients(e, self.m, "example coefficients")
         return self.surface.vertices + self.displacement(ee - self.rest_coefficients)
 
 
