@@ -164,64 +164,10 @@ def test_fig14_twist_bend_reconstruction(bar):
 
     Error: the reconstructed displacement minus the exact one, translation removed (the
     constant mode is excluded, so both are compared with their M-mean subtracted),
-    relative to the maximal displacement (max over vertices) and in the M-norm.
-
-    This is the truncated reconstruction only, not the paper's Fig. 14 quantity: Fig. 14
-    shows the *simulated* bar guided by the example, whose control prescribes only the first
-    m shape-space coordinates and leaves the other modes to elasticity. That quantity is
-    measured by ``tests/test_fig14.py`` (clamped bar, twist 90 then bend 90 from the clamped
-    end, alpha = 10: 4.6 % max / 2.8 % M-norm at m = 14, where the truncation of the same
-    example gives 10 %; ``bench/fig14.py``, BENCHMARKS.md section fig14).
-
-    Finding: the paper's "14 eigenfunctions are sufficient" (Fig. 14) is visual. Measured
-    with twist = bend = 90 degrees (max displacement 1.40), the error decreases with m,
-    m = 2 misses the twist (max 78 %), but m = 14 leaves 24 % max / 14 % M-norm, m = 30
-    18 % / 10 %, m = 40 14 % / 5.7 %. 5 % is not reached at m = 14 (not even of the
-    M-norm at m = 60: 5.1 %). Investigation (see the report): the same happens for a twist
-    or a bend alone (28 % / 24 % max at m = 14) and on a finer mesh (h = 0.12: identical
-    numbers, so it is not discretisation); the error sits at the caps and the edges. The
-    displacement contains products of the coordinate functions with smooth functions of
-    x (e.g. :math:`\theta(x)\,(-z, y)`), and the coordinate functions of a surface with
-    sharp edges (here :math:`\Delta_S x` concentrates on the edges) have slowly decaying
-    LB coefficients: even the rest shape itself is reproduced only to 23 % (max) by 14
-    modes. On a smooth-section bar (cylinder) m = 14 gives 20 % / 10 %, on the middle
-    of the cuboid's sides 12 %. The modes come as: longitudinal L1, L2, bending pairs
-    B0, B1 (y and z), L3, B2 pair, L4, B3 pair, two cross-section (cos 2θ, sin 2θ) modes
-    (indices 12, 13, which add nothing to twist or bend: m = 12, 14 give the same error).
-
-    Study of the geometry and the deformation (Eq. 9 on the object's own basis, 40 SLEPc
-    modes, translation removed as here, rotation left in). Max-vertex / M-norm relative
-    error at m = 2, 4, 8, 14, 20, 30; twist 90 + bend 90 (first line), 45 + 45 (second)::
-
-        cuboid 4x1x1   h=.18  .78/.88 .63/.55 .40/.26 .24/.14 .19/.11 .18/.10
-                              .81/.90 .67/.57 .41/.25 .25/.14 .21/.12 .18/.10
-        cuboid 6x.5x.5 h=.10  .59/.61 .48/.56 .40/.36 .31/.17 .22/.11 .15/.08
-                              .61/.62 .52/.59 .45/.38 .35/.19 .24/.11 .17/.08
-        cylinder L4 r.5 h=.15 .71/.85 .70/.71 .40/.25 .19/.10 .14/.07 .10/.04
-                              .73/.87 .71/.72 .41/.26 .20/.10 .15/.08 .11/.05
-        cylinder L6 r.25 h=.08 .54/.56 .42/.51 .36/.50 .26/.16 .20/.10 .12/.05
-                              .55/.57 .44/.54 .39/.53 .28/.18 .22/.11 .13/.05
-
-    Diagnostics (not in the repository's meshes or poses): a capsule (hemispherical caps,
-    no rim edge) L4 r.5 gives .12/.08 at m = 14 (.02 at m = 30), L6 r.25 .24/.16; with
-    "free-end" profiles (twist angle Θ(1 - cos πs/L)/2 and curvature ∝ sin²(πs/L): zero
-    end torque and moment) m = 14 gives cuboid 4x1x1 .20/.11, cylinder L4 r.5 .15/.07,
-    L6 r.25 .20/.10, capsule L4 r.5 .086/.058. So no bar/pose tried reaches 5 % (max) at
-    m = 14. The relative error hardly depends on the amplitude (the projection is linear
-    and the displacement nearly so). The maximum is always at the caps, then at the
-    cuboid's long edges (4x1x1 at m = 14: caps .24, edges .15, mid-side faces .12).
-    Removing the best rigid rotation as well (M-weighted Kabsch) changes the m = 14 error by
-    < 0.01. Reason: with a uniform twist rate or curvature (linear rotation angle along the
-    bar) the displacement holds s cos φ-type terms, whose Neumann cosine series along the
-    axis decays as 1/k²; even on an ideal tube the B0..B3 pairs (k = 0..3) leave 1 -
-    (8/π²)(1 + 1/9) ≈ 10 % of a linear twist at the ends (a lower bound), and < 5 % needs
-    the n = 1 pairs up to k = 7 (16 modes for the twist alone). The slender tube puts the
-    longitudinal L-modes first (7 of them before the first bending pair at L6 r.25), which
-    delays the twist/bend modes. "Own basis" (the paper's pipeline: the deformed mesh's own
-    48 eigenpairs, registered with method "procrustes" on 40 identical regions, projected,
-    then Eq. 9) is worse, 4x1x1: .51/.76 at m = 14 and flat in m; L6 r.25: .30/.27 (the
-    deformed surface is not isometric to the rest one, its eigenfunctions differ and the
-    registration correlation drops to .55 / .86).
+    relative to the maximal displacement (max over vertices) and in the M-norm. This is
+    the truncated reconstruction only, not the paper's Fig. 14 quantity (the simulated bar,
+    ``tests/test_fig14.py``). The study behind the bounds (other bars, poses, meshes and
+    the measured errors) is in ``docs/design/shape_space.md``, "Fig. 14".
     """
     surface, spec = bar
     basis = ShapeBasis(surface, spec)

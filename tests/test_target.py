@@ -1,4 +1,4 @@
-"""Tests of :mod:`fem_lb.target`: discrete-shells energy and the target configuration (Eq. 6).
+"""Tests of the discrete-shells energy and the target configuration (Eq. 6), fem_lb.interpolation.
 
 Meshes are structured, outward-oriented triangulations of the surface of a centred
 ``4 x 1 x 1`` box (:func:`box_surface`; ``25 x 6 x 6`` cells give 674 vertices, the size of the
@@ -7,8 +7,8 @@ paper's bar).  The reduced basis comes from the independent SciPy cotangent solv
 same problems and the file also passes under ``mpiexec -n 2``.
 
 The Fig. 4 test uses a slender capped round tube (:func:`cylinder_surface`) instead, on which
-the bends and twists are nearly isometric and representable in the reduced basis; see its
-docstring for the construction, the metric and the measured numbers.
+the bends and twists are nearly isometric and representable in the reduced basis (the
+construction and the measured numbers: ``docs/design/interpolation.md``).
 """
 
 from __future__ import annotations
@@ -468,48 +468,11 @@ def tube():
 def test_fig4_interpolation_preserves_lengths(tube):
     r"""Fig. 4: interpolate two severely deformed poses at w1 = 0.25, 0.5, 0.75.
 
-    Construction.  A slender capped round tube, length 6, radius 0.25 (aspect ratio 12; 818
-    vertices, 48 x 16 segments, 2 rings per cap -- the size of the paper's bar), basis of the
-    ``m = 30`` leading LB modes.  Examples: the analytic bends by +-90 deg and twists by +-180
-    deg, projected into the basis (Section 5.2).  The examples are nearly isometric: mean
-    relative edge strain vs rest 0.021 (bend) / 0.022 (twist), against 0.065 / 0.086 for the
-    thick 4 x 1 x 1 box bar of the other tests.  Why round and slender: a +-180 deg twist
-    (and, about y, the bend) rotates every cross-section rigidly.  On a round tube the
-    rotated coordinates are the circumferential mode-1 eigenfunctions ``cos th, sin th``
-    times smooth axial functions, i.e. low LB modes; mode 1 starts after about
-    ``L / (pi r) ~ 8`` axial modes, so m = 14 already contains the twist.  On a square
-    cross-section y and z are not LB eigenfunctions of the perimeter (trapezoidal in arc
-    length), and no moderate m rotates the section rigidly: on a 6 x 0.5 x 0.5 box the projected
-    twist keeps a 0.12 mean length error vs the analytic one even at m = 40 (round tube: 0.032).
-    Reduced examples vs analytic (bend / twist), m = 14, 20, 30, 40: 0.046 / 0.076,
-    0.038 / 0.059, 0.029 / 0.045, 0.023 / 0.032.
-
-    Metric.  Mean relative edge-length error against the interpolated lengths of the
-    (reduced) examples, ``l_w = sum_i w_i l(x(e_i))`` -- the reference the stretching term of
-    Eq. (6) targets, and equal to the rest lengths for isometric examples.  It does not charge
-    the interpolation for what the basis cannot represent in the examples themselves.  The
-    error against the rest lengths is printed and checked too.
-
-    Measured ratios ours / linear (serial, this mesh; symmetric in w1 <-> 1 - w1):
-
-    ======  ==========  =================  =================
-    metric  m           bend  w=.25 / .5   twist w=.25 / .5
-    ======  ==========  =================  =================
-    l_w     14          0.22 / 0.22        0.23 / 0.31
-    l_w     30          0.15 / 0.14        0.16 / 0.16
-    l_w     80          0.13 / 0.12        0.12 / 0.12
-    rest    14          0.52 / 0.22        0.53 / 0.36
-    rest    30          0.40 / 0.11        0.36 / 0.16
-    rest    80          0.32 / 0.08        0.28 / 0.07
-    ======  ==========  =================  =================
-
-    Against the rest lengths the ratio at w1 = 0.25 is bounded by the basis: the projected
-    ideal intermediate (bend by -45 deg, twist by -90 deg) already has 0.018 / 0.024 error
-    at m = 30 (0.30 / 0.18 of linear).  For comparison, the 4 x 1 x 1 box bar at m = 14 gives,
-    vs ``l_w``, 0.49 / 0.49 (bend) and 0.49 / 0.31 (twist).  Ratios are stable under mesh
-    refinement (72 x 24 x 3 segments: l_w, m = 30: 0.14 / 0.14, 0.15 / 0.16), with the start
-    (rest or linear blend) and with tol in [1e-10, 1e-4]; they depend on the stretch/bend
-    ratio only (k_v irrelevant; k_b = 10: up to 0.41), the FB11 default k_s = k_b = 1 is kept.
+    A slender capped round tube (length 6, radius 0.25, ``m = 30``) with the analytic bends
+    by +-90 deg and twists by +-180 deg as examples. Metric: the mean relative edge-length
+    error against the interpolated lengths of the (reduced) examples, ``l_w = sum_i w_i
+    l(x(e_i))``, and against the rest lengths. The construction, the reasons for it and the
+    measured ratios are in ``docs/design/interpolation.md``, "Fig. 4".
 
     Asserted: vs ``l_w`` ours <= 1/3 x linear at every w1 for both pairs; vs rest ours < 1/2 x
     linear at every w1 and <= 1/3 x linear at w1 = 0.5 (where the ideal shape, the rest tube,

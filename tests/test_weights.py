@@ -1,4 +1,4 @@
-"""Tests of :mod:`fem_lb.weights`, the example-weights QP (paper Eq. 7).
+"""Tests of :class:`fem_lb.interpolation.ExampleWeights`, the example-weights QP (Eq. 7).
 
 The reference is cvxpy with CLARABEL at tight tolerances. CLARABEL is handed the exact
 reformulation :math:`\\min \\tfrac12\\|\\sum_i w_i (e_i - e_1)/s - (c - e_1)/s\\|^2`

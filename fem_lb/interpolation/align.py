@@ -133,10 +133,10 @@ def rigid_weights(
     rtol: float = 1e-13,
 ) -> RigidAlignment:
     r"""Rotation-invariant example weights: :math:`\min_{R \in SO(3),\,w \in \Delta}
-    \|\sum_i w_i e_i - cR\|_F` by alternation (item 5).
+    \|\sum_i w_i e_i - cR\|_F` by alternation.
 
-    Start from the rotation of the best single-example Kabsch fit; then alternate
-    :math:`w \leftarrow` Eq. (7) for :math:`cR` (:class:`fem_lb.weights.ExampleWeights`,
+    Start from :func:`best_single_fit`; then alternate
+    :math:`w \leftarrow` Eq. (7) for :math:`cR` (:class:`ExampleWeights`,
     warm-started) and :math:`R \leftarrow` :func:`kabsch` (:math:`c`,
     :math:`\sum_i w_i e_i`). The objective never increases; the loop stops when it
     decreases by less than ``rtol`` times :math:`\|c\|_F^2`. Every step is equivariant,
@@ -147,7 +147,7 @@ def rigid_weights(
     Args:
         c: ``(m, 3)`` current configuration.
         examples: ``(k, m, 3)`` example coefficient matrices.
-        solver: ``w = solver(c_aligned)`` (default :class:`~fem_lb.weights.ExampleWeights`).
+        solver: ``w = solver(c_aligned)`` (default :class:`ExampleWeights`).
         max_iter: Bound on the alternations.
         rtol: Relative decrease below which the alternation stops.
 

@@ -70,7 +70,12 @@ class InterpResult:
 
 
 class ExampleInterpolator:
-    r"""Example interpolation of one object, once per time step (module docstring).
+    r"""Example interpolation of one object, once per time step.
+
+    Per step: the coefficients :math:`c` of the current positions, the rotation
+    :math:`R` and weights :math:`w` (Eq. 7) of the aligned :math:`cR`, the target
+    (Eq. 6) in the aligned frame, rotated back, and the displacement (Section 5.3);
+    ``docs/design/interpolation.md`` has the details.
 
     Args:
         basis: The object's :class:`~fem_lb.shape_space.ShapeBasis` (its ``m`` modes), or a
@@ -79,22 +84,22 @@ class ExampleInterpolator:
             matrix, a list of :class:`~fem_lb.shape_space.Example` (registered to the object)
             or ``(m, 3)`` matrices, or a mapping ``name -> such examples`` for several sets
             (switched with :meth:`use_set`; the first is active).
-        rotation_invariant: Align the current configuration to the examples (item 2).
+        rotation_invariant: Align the current configuration to the examples.
         linear: Use the linear blend :math:`\sum_i w_i e_i` as the target (no energy).
         warm_start: Warm-start the weights, the rotation and the target from the previous
-            step (module docstring); ``False`` makes every step cold.
+            step; ``False`` makes every step cold.
         quasi_newton: Solve the target with the structured quasi-Newton correction of
-            :meth:`fem_lb.target.TargetSolver.solve` (its curvature estimate is carried from
+            :meth:`TargetSolver.solve` (its curvature estimate is carried from
             step to step when warm); ``False``: plain Gauss--Newton / Levenberg--Marquardt.
         gauss_newton_every: With ``quasi_newton``: evaluate :math:`J^TJ` at most every this
             many steps (the secant estimate absorbs its change in between); also after a
             solve that took more than 3 iterations or did not converge.
         warm_radius: The current configuration is offered as a second start only when the
             weights changed by more than this (1-norm) since the previous step.
-        k_stretch: Stretching weight of the discrete-shells energy (:mod:`fem_lb.target`).
+        k_stretch: Stretching weight of the discrete-shells energy (:class:`DiscreteShells`).
         k_bend: Bending weight.
         k_volume: Volume weight (closed surfaces).
-        tol: Tolerance of the target solve (:class:`~fem_lb.target.TargetSolver`).
+        tol: Tolerance of the target solve (:class:`TargetSolver`).
         max_iter: Gauss--Newton iteration bound of the target solve.
         jacobian_dtype: Precision of the Jacobian in :math:`J^TJ` (``float32`` default).
         align_tol: The alignment stops when the Newton step is below this angle (radians).

@@ -64,7 +64,15 @@ class DiscreteShells:
 
     .. math:: \theta = \operatorname{atan2}\big(\hat e \cdot (n_1 \times n_2),\ n_1 \cdot n_2\big),
 
-    zero for a flat hinge and positive for a convex one (outward normals).
+    zero for a flat hinge and positive for a convex one (outward normals). The energy of
+    :math:`x` against a reference :math:`\bar x` (FB11 weights, scale invariant) is
+
+    .. math:: E(x, \bar x) = k_s \sum_e \frac{(l_e - \bar l_e)^2}{\bar l_e^2}
+              + k_b \sum_{e\ \mathrm{interior}} \frac{3\bar l_e^2}{\bar A_{e,1} + \bar A_{e,2}}
+                \,\mathrm{wrap}(\theta_e - \bar\theta_e)^2
+              + k_v \frac{(V - \bar V)^2}{\bar V^2}
+
+    (the volume term for closed surfaces only).
 
     Args:
         triangles: Triangle vertex indices ``(t, 3)``, consistently oriented, edge-manifold.
@@ -289,7 +297,7 @@ class DiscreteShells:
     # ---- energy ------------------------------------------------------------------------------
 
     def reference(self, x_ref: np.ndarray) -> ShellReference:
-        """Reference quantities and FB11 weights of ``x_ref`` (see the module docstring).
+        """Reference quantities and FB11 weights of ``x_ref`` (see :class:`DiscreteShells`).
 
         Args:
             x_ref: Reference vertex positions ``(n, 3)``.
@@ -310,7 +318,7 @@ class DiscreteShells:
         return ShellReference(lengths, angles, vol, self.k_stretch / lengths**2, bend_w, vol_w)
 
     def energy(self, x: np.ndarray, x_ref: np.ndarray | ShellReference) -> float:
-        r"""Discrete-shells energy :math:`E(x, \bar x)` (module docstring).
+        r"""Discrete-shells energy :math:`E(x, \bar x)` (see :class:`DiscreteShells`).
 
         Args:
             x: Vertex positions ``(n, 3)``.

@@ -87,7 +87,7 @@ class ExampleWeights:
             method is finite (the objective decreases strictly between visits of a face),
             so hitting the bound indicates a bug and raises :class:`RuntimeError`.
         kkt_tol: Largest accepted relative KKT residual of the answer; a larger one raises
-            :class:`RuntimeError` (never expected: the residual is round-off, ~1e-14).
+            :class:`RuntimeError` (never expected: the residual is at round-off level).
 
     Raises:
         ValueError: No examples, examples of dimension zero, a 1-D array (ambiguous), or
