@@ -30,7 +30,7 @@ from fem_lb.shape_space import (
     RegionExample,
     ShapeBasis,
 )
-from fem_lb.simulation import twist_angle
+from fem_lb.simulation import bar_regions, twist_angle
 from fem_lb.spectra import eigenpairs
 
 LENGTH = 4.0
@@ -309,6 +309,14 @@ def region_poses(basis):
     return [pose(x, *p) for p in POSES]
 
 
+def two_region_pose(x: np.ndarray, *parts) -> np.ndarray:
+    """``x`` with each ``(region, pose)`` of ``parts`` taking that pose on its vertices."""
+    y = x.copy()
+    for region, p in parts:
+        y[region.vertex_map] = p[region.vertex_map]
+    return y
+
+
 def test_regional_fixed_point_per_region(basis, halves):
     """The current region = example k restricted to it: that region's weight is delta_k, its
     displacement zero; another region's example j at the same time: delta_j there."""
@@ -321,9 +329,7 @@ def test_regional_fixed_point_per_region(basis, halves):
     k = len(poses)
     for i in range(k):
         j = (i + 1) % k
-        y = x.copy()
-        y[left.vertex_map] = poses[i][left.vertex_map]
-        y[right.vertex_map] = poses[j][right.vertex_map]
+        y = two_region_pose(x, (left, poses[i]), (right, poses[j]))
         interp.reset()
         res = interp.step(y)
         assert isinstance(res, RegionalResult)
@@ -443,9 +449,7 @@ def test_masked_regional_fixed_point_per_region(basis, kinds):
     k = len(poses)
     for i in range(k):
         j = (i + 2) % k
-        y = x.copy()
-        y[left.vertex_map] = poses[i][left.vertex_map]
-        y[right.vertex_map] = poses[j][right.vertex_map]
+        y = two_region_pose(x, (left, poses[i]), (right, poses[j]))
         for rotated in (False, True):
             yy = y @ Q.T + SHIFT if rotated else y
             interp.reset()
@@ -528,30 +532,9 @@ def test_masked_two_half_bar_follows_each_example(basis):
 
 # ------------------------------------------------------------------ region examples on other meshes
 def bar_pairs(x: np.ndarray, xo: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Corresponding regions of two 4 x 1 x 1 bars: 12 slabs along x and, in each third of
-    the length, 8 angular sectors of the rim (they break the square section's symmetry)."""
-
-    def regions(p):
-        out = []
-        edges = np.linspace(0.0, LENGTH, 13)
-        edges[-1] += 1e-9
-        out += [
-            np.flatnonzero((p[:, 0] >= a) & (p[:, 0] < b))
-            for a, b in zip(edges[:-1], edges[1:], strict=True)
-        ]
-        theta = np.arctan2(p[:, 2], p[:, 1])
-        rim = np.linalg.norm(p[:, 1:], axis=1) > 0.2
-        thirds = np.linspace(0.0, LENGTH + 1e-9, 4)
-        for a, b in zip(thirds[:-1], thirds[1:], strict=True):
-            for s in range(8):
-                lo = -np.pi + np.pi * s / 4
-                sel = (
-                    (p[:, 0] >= a) & (p[:, 0] < b) & rim & (theta >= lo) & (theta < lo + np.pi / 4)
-                )
-                out.append(np.flatnonzero(sel))
-        return out
-
-    return [(a, b) for a, b in zip(regions(x), regions(xo), strict=True) if a.size and b.size]
+    """Corresponding regions of two 4 x 1 x 1 bars (the scene bars' correspondences)."""
+    pairs = zip(bar_regions(x, LENGTH, 0.5, 0.5), bar_regions(xo, LENGTH, 0.5, 0.5), strict=True)
+    return [(a, b) for a, b in pairs if a.size and b.size]
 
 
 @pytest.mark.parametrize("kind", ["local", "masked"])
@@ -561,11 +544,7 @@ def test_region_example_on_another_resolution(basis, kind):
     of the other bar registered to the object region's submesh basis with the bar
     correspondences restricted to the halves (register_region), or a MaskedRegion on the
     other bar's global basis registered to the object's -- gives nearly the same per-region
-    result as the same poses on the object's mesh. Measured (local / masked): relative
-    examples' coefficients within 3.6% / 4.9%, absolute ones 8.7% / 8.5% (the rest shapes
-    of the two resolutions differ, as for global examples); weights of an off-manifold
-    configuration within 0.007 / 0.0013; its displacement within 0.65% / 1.1% of the
-    region's deformation."""
+    result as the same poses on the object's mesh (measured: docs/design/interpolation.md)."""
     from fem_lb.registration import register, register_region
 
     surface, x = basis.surface, basis.x_rest
