@@ -1,4 +1,9 @@
-"""Run-time interpolation: example weights, alignment, discrete shells, target."""
+"""Run-time interpolation: example weights, alignment, discrete shells, target.
+
+Usage: ``ExampleInterpolator(basis, examples).step(x)`` once per time step (its
+``displacement`` drives the control energy). Numpy only, no collective calls: every rank
+computes the same. Design notes: ``docs/design/interpolation.md``.
+"""
 
 from fem_lb.interpolation.align import (
     RigidAlignment,

@@ -1,4 +1,9 @@
-"""The LB shape space: projection, bases, examples and regions (Secs. 5.2-7)."""
+"""The LB shape space: projection, bases, examples and regions (Secs. 5.2-7).
+
+Usage: ``ShapeBasis(surface, spectrum, m).coefficients(x)``. Numpy only and local, except
+a :class:`LocalRegion` built without a spectrum (its eigen-solve is collective). Design
+notes: ``docs/design/shape_space.md``.
+"""
 
 from fem_lb.shape_space.basis import (
     ShapeBasis,

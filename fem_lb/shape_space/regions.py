@@ -290,7 +290,7 @@ class LocalRegion:
         self.submesh, self.vertex_map = region_submesh(surface, vertices, name=self.name)
         self.mask = np.zeros(surface.n_vertices, dtype=bool)
         self.mask[self.vertex_map] = True
-        if spectrum is None:
+        if spectrum is None:  # the package's one DOLFINx-layer call (kept for the callers)
             from fem_lb.spectra import eigenpairs
 
             spectrum = eigenpairs(self.submesh, m, comm=comm, **eig_kwargs)
