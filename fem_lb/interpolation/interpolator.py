@@ -96,7 +96,7 @@ class ExampleInterpolator:
             solve that took more than 3 iterations or did not converge.
         warm_radius: The current configuration is offered as a second start only when the
             weights changed by more than this (1-norm) since the previous step.
-        k_stretch: Stretching weight of the discrete-shells energy (:class:`DiscreteShells`).
+        k_stretch: Stretching weight of the discrete-shells energy (:class:`TargetSolver`).
         k_bend: Bending weight.
         k_volume: Volume weight (closed surfaces).
         tol: Tolerance of the target solve (:class:`TargetSolver`).

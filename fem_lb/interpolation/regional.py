@@ -77,7 +77,7 @@ class RegionalInterpolator:
       object's *global* (registered) eigenfunctions,
       :math:`c^R = \lambda f^T M \chi_R(x - \bar x^R)`; the interpolator works on the
       :class:`~fem_lb.shape_space.MaskedBasis` (the global eigenfunctions at the region's
-      vertices). Target energy: the discrete-shells energy (:class:`DiscreteShells`) of the
+      vertices). Target energy: the discrete-shells energy of the
       region's triangles only (all three corners in the region; an open surface, so no
       volume term), evaluated on the region's Eq. (9) reconstruction
       :math:`x_R(t) = x_{rest,R} + (f/\lambda)_R(t - c^R_{rest})`. The energy outside the
