@@ -233,7 +233,7 @@ class ExampleInterpolator:
         """
         if not isinstance(name, str) or not name:
             raise ValueError(f"an example set needs a non-empty name, got {name!r}")
-        ex = self._example_matrix(examples)
+        ex = example_matrix(self.basis, examples)
         solver = None
         if not self._linear:
             b = self.basis
@@ -266,20 +266,6 @@ class ExampleInterpolator:
     def reset(self) -> None:
         """Forget the warm-start state of the active set (the next step is cold)."""
         self._sets[self.current_set].reset()
-
-    def _example_matrix(self, examples: Any) -> np.ndarray:
-        if isinstance(examples, np.ndarray) and examples.ndim == 3:
-            ex = np.asarray(examples, dtype=np.float64)
-            if ex.shape[0] == 0:
-                raise ValueError("no examples given: at least one example is required")
-            if ex.shape[1:] != (self.m, 3):
-                raise ValueError(
-                    f"examples of shape {ex.shape[1:]} do not match the basis' ({self.m}, 3)"
-                )
-            if not np.all(np.isfinite(ex)):
-                raise ValueError("examples contain NaN or inf")
-            return ex.copy()
-        return example_matrix(self.basis, list(examples))
 
     # ------------------------------------------------------------------ step
     def step(self, x_current: ArrayLike) -> InterpResult:

@@ -273,11 +273,19 @@ class VolumeBasis(ShapeBasis):
         mesh: A prepared :class:`VolumeMesh` (``points``/``tets`` then ignored).
     """
 
-    def __init__(self, points, tets, spectrum: Spectrum, m: int | None = None, *,
-                 name: str = "<tetra>", mesh: VolumeMesh | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        points: ArrayLike,
+        tets: ArrayLike,
+        spectrum: Spectrum,
+        m: int | None = None,
+        *,
+        name: str = "<tetra>",
+        mesh: VolumeMesh | None = None,
+    ) -> None:
         if mesh is None:
-            mesh = VolumeMesh(np.asarray(points, dtype=np.float64),
-                              np.asarray(tets, dtype=np.int64), name)  # fmt: skip
+            pts = np.asarray(points, dtype=np.float64)
+            mesh = VolumeMesh(pts, np.asarray(tets, dtype=np.int64), name)
         lumped = bool(getattr(spectrum, "lumped", False))
         super().__init__(mesh, spectrum, m, mass=tet_mass(mesh.vertices, mesh.tets, lumped=lumped))
         self.mass_kind = "lumped" if lumped else "consistent"

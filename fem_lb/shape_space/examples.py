@@ -65,16 +65,31 @@ class Example:
         return obj.rest_coefficients + (e_def - e_rest)
 
 
-def example_matrix(obj: ShapeBasis, examples: Sequence[Example | ArrayLike]) -> np.ndarray:
+def example_matrix(
+    obj: ShapeBasis, examples: Sequence[Example | RegionExample | ArrayLike] | np.ndarray
+) -> np.ndarray:
     """Stack the examples' coefficients, ``(k, m, 3)`` (the weights QP's input).
 
     Args:
         obj: The object's basis.
-        examples: :class:`Example` objects or ready ``(m, 3)`` coefficient matrices.
+        examples: :class:`Example` (or :class:`RegionExample`) objects or ready ``(m, 3)``
+            coefficient matrices; or a ready ``(k, m, 3)`` array (copied).
 
     Raises:
         ValueError: No examples, or one of the wrong shape / with NaN.
     """
+    if isinstance(examples, np.ndarray) and examples.ndim == 3:
+        ex = np.asarray(examples, dtype=np.float64)
+        if ex.shape[0] == 0:
+            raise ValueError("no examples given: at least one example is required")
+        if ex.shape[1:] != (obj.m, 3):
+            raise ValueError(
+                f"examples of shape {ex.shape[1:]} do not match the basis' ({obj.m}, 3)"
+            )
+        if not np.all(np.isfinite(ex)):
+            raise ValueError("examples contain NaN or inf")
+        return ex.copy()
+    examples = list(examples)
     if len(examples) == 0:
         raise ValueError("no examples given: at least one example is required")
     out = []

@@ -12,6 +12,8 @@ from fem_lb.geometry import MeshError, SurfaceMesh, check_positions, from_arrays
 from fem_lb.shape_space.basis import ShapeBasis, check_coefficients
 
 if TYPE_CHECKING:
+    from mpi4py import MPI
+
     from fem_lb.spectra import Spectrum
 
 __all__ = [
@@ -85,7 +87,7 @@ class MaskedRegion:
         return self.basis.m
 
     @property
-    def surface(self) -> Any:
+    def surface(self) -> SurfaceMesh:
         """The global basis' mesh."""
         return self.basis.surface
 
@@ -280,7 +282,7 @@ class LocalRegion:
         m: int,
         *,
         spectrum: Spectrum | None = None,
-        comm: Any = None,
+        comm: MPI.Intracomm | None = None,
         mass: str | None = None,
         name: str = "",
         **eig_kwargs: Any,
