@@ -3,15 +3,18 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from fem_lb.geometry import MeshError, SurfaceMesh, from_arrays
-from fem_lb.geometry.mass import check_positions, region_vertices
-from fem_lb.shape_space.basis import ShapeBasis, _check_matrix
-from fem_lb.spectra import Spectrum
+from fem_lb.geometry import MeshError, SurfaceMesh, check_positions, from_arrays, region_vertices
+from fem_lb.shape_space.basis import ShapeBasis, check_coefficients
+
+if TYPE_CHECKING:
+    from mpi4py import MPI
+
+    from fem_lb.spectra import Spectrum
 
 __all__ = [
     "LocalRegion",
@@ -84,7 +87,7 @@ class MaskedRegion:
         return self.basis.m
 
     @property
-    def surface(self) -> Any:
+    def surface(self) -> SurfaceMesh:
         """The global basis' mesh."""
         return self.basis.surface
 
@@ -154,7 +157,7 @@ class MaskedRegion:
 
     def reconstruct_example(self, e: ArrayLike) -> np.ndarray:
         """Eq. (9) for the region: rest positions plus the region's displacement."""
-        ee = _check_matrix(e, self.m, "example coefficients")
+        ee = check_coefficients(e, self.m, "example coefficients")
         return self.basis.x_rest + self.displacement(ee - self.rest_coefficients)
 
 
@@ -205,7 +208,7 @@ class MaskedBasis:
 
     def displacement(self, d: ArrayLike) -> np.ndarray:
         r"""``(n_R, 3)`` displacement :math:`\sum_i d^i f_i/\lambda_i` at the region."""
-        dd = _check_matrix(d, self.m, "displacement coefficients")
+        dd = check_coefficients(d, self.m, "displacement coefficients")
         return (self.eigenvectors / self.eigenvalues) @ dd
 
 
@@ -279,7 +282,7 @@ class LocalRegion:
         m: int,
         *,
         spectrum: Spectrum | None = None,
-        comm: Any = None,
+        comm: MPI.Intracomm | None = None,
         mass: str | None = None,
         name: str = "",
         **eig_kwargs: Any,
@@ -289,7 +292,7 @@ class LocalRegion:
         self.submesh, self.vertex_map = region_submesh(surface, vertices, name=self.name)
         self.mask = np.zeros(surface.n_vertices, dtype=bool)
         self.mask[self.vertex_map] = True
-        if spectrum is None:
+        if spectrum is None:  # the package's one DOLFINx-layer call (kept for the callers)
             from fem_lb.spectra import eigenpairs
 
             spectrum = eigenpairs(self.submesh, m, comm=comm, **eig_kwargs)
@@ -347,7 +350,7 @@ class LocalRegion:
 
     def reconstruct_example(self, e: ArrayLike) -> np.ndarray:
         """Eq. (9) for the region: rest positions plus the region's displacement."""
-        ee = _check_matrix(e, self.m, "example coefficients")
+        ee = check_coefficients(e, self.m, "example coefficients")
         return self.surface.vertices + self.displacement(ee - self.rest_coefficients)
 
 
