@@ -65,6 +65,9 @@ def imports(path: Path) -> list[tuple[str, bool]]:
     """``(module, at module top)`` of every import in ``path``, relative ones resolved."""
     tree = ast.parse(path.read_text())
     top = {id(node) for node in tree.body}
+    for node in tree.body:  # if TYPE_CHECKING: / try: ... except ImportError: at module top
+        if isinstance(node, ast.If | ast.Try):
+            top |= {id(n) for n in node.body}
     out = []
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):

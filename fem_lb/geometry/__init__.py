@@ -32,7 +32,6 @@ from fem_lb.geometry.surface import (
 )
 from fem_lb.geometry.tets import (
     TetMesh,
-    VolumeMesh,
     tet_components,
     validate_tetrahedra,
 )
@@ -45,7 +44,6 @@ __all__ = [
     "TRIANGLE_TYPES",
     "TetMesh",
     "VOLUME_TYPES",
-    "VolumeMesh",
     "boundary_of_tetrahedra",
     "check_finite",
     "check_positions",

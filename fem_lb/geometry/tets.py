@@ -20,7 +20,6 @@ from fem_lb.geometry.surface import (
 
 __all__ = [
     "TetMesh",
-    "VolumeMesh",
     "tet_components",
     "validate_tetrahedra",
 ]
@@ -88,10 +87,6 @@ class TetMesh:
     def volumes(self) -> np.ndarray:
         """Signed volumes of the tetrahedra."""
         return tet_volumes(self.points, self.tets)
-
-
-#: the former name of :class:`TetMesh` (shape_space and simulation use it)
-VolumeMesh = TetMesh
 
 
 def validate_tetrahedra(

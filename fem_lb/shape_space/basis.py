@@ -12,7 +12,7 @@ from fem_lb.geometry import (
     MASS_KINDS,
     MeshError,
     SurfaceMesh,
-    VolumeMesh,
+    TetMesh,
     check_positions,
     tet_mass,
     vertex_mass,
@@ -261,7 +261,7 @@ class VolumeBasis(ShapeBasis):
     mesh's vertices and the s-inner product is over the volume (:func:`tet_mass`), so
     :math:`c = \langle x, \lambda_i f_i\rangle` and the displacement
     :math:`\sum_i d^i f_i/\lambda_i` is at every volume vertex -- no surface-to-volume
-    transfer. ``surface`` is a :class:`VolumeMesh`; its boundary (``boundary_rows``,
+    transfer. ``surface`` is a :class:`TetMesh`; its boundary (``boundary_rows``,
     ``boundary_triangles``) carries the discrete-shells target energy.
 
     Args:
@@ -270,7 +270,7 @@ class VolumeBasis(ShapeBasis):
         spectrum: Its volume eigenpairs (eigenvectors ``(N, k)``, input order).
         m: Number of modes used.
         name: Used in messages.
-        mesh: A prepared :class:`VolumeMesh` (``points``/``tets`` then ignored).
+        mesh: A prepared :class:`TetMesh` (``points``/``tets`` then ignored).
     """
 
     def __init__(
@@ -281,11 +281,11 @@ class VolumeBasis(ShapeBasis):
         m: int | None = None,
         *,
         name: str = "<tetra>",
-        mesh: VolumeMesh | None = None,
+        mesh: TetMesh | None = None,
     ) -> None:
         if mesh is None:
             pts = np.asarray(points, dtype=np.float64)
-            mesh = VolumeMesh(pts, np.asarray(tets, dtype=np.int64), name)
+            mesh = TetMesh(pts, np.asarray(tets, dtype=np.int64), name)
         lumped = bool(getattr(spectrum, "lumped", False))
         super().__init__(mesh, spectrum, m, mass=tet_mass(mesh.vertices, mesh.tets, lumped=lumped))
         self.mass_kind = "lumped" if lumped else "consistent"

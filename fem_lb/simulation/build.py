@@ -23,7 +23,7 @@ from mpi4py import MPI
 
 from fem_lb.body import SoftBody
 from fem_lb.control import SurfaceCoupling
-from fem_lb.geometry import SurfaceMesh, VolumeMesh, from_meshio
+from fem_lb.geometry import SurfaceMesh, TetMesh, from_meshio
 from fem_lb.interpolation import ExampleInterpolator, RegionalInterpolator
 from fem_lb.registration import Registration
 from fem_lb.scene import OFF, Scene
@@ -213,7 +213,7 @@ def _volume_space(
     spectrum = volume_eigenpairs(
         points, tets, ss.m, comm=comm, lumped=ss.lumped, name=name, complete_clusters=True
     )
-    mesh = VolumeMesh(
+    mesh = TetMesh(
         points,
         tets,
         name,

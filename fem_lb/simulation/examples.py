@@ -21,7 +21,7 @@ import meshio
 import numpy as np
 from mpi4py import MPI
 
-from fem_lb.geometry import SurfaceMesh, VolumeMesh, from_meshio, read_surface
+from fem_lb.geometry import SurfaceMesh, TetMesh, from_meshio, read_surface
 from fem_lb.registration import Registration, register, register_region
 from fem_lb.scene import Deform, MeshSource, Scene
 from fem_lb.scene import Example as SceneExample
@@ -362,7 +362,7 @@ class ExampleFactory:
             name=name,
             complete_clusters=True,
         )
-        mesh = VolumeMesh(basis_pts, base_tets, name)
+        mesh = TetMesh(basis_pts, base_tets, name)
         reg = None
         if ss.registration != "none":
             corr = volume_correspondences(
