@@ -21,46 +21,15 @@ from fem_lb.geometry import MeshError, read_surface
 from fem_lb.meshes import primitives
 from fem_lb.spectra import eigenpairs
 
+from _mpi_helpers import assert_same_eigenspaces, rank_dir, shared_dir
+
 COMM = MPI.COMM_WORLD
 K = 8  # the l = 1 (3) and l = 2 (5) multiplets of the sphere
-
-
-def shared_dir(base: Path) -> Path:
-    """Rank 0's ``base / "shared"`` on every rank (created before anyone uses it)."""
-    path = Path(COMM.bcast(str(base / "shared") if COMM.rank == 0 else None, root=0))
-    if COMM.rank == 0:
-        path.mkdir(parents=True, exist_ok=True)
-    COMM.barrier()
-    return path
-
-
-def rank_dir(base: Path) -> Path:
-    d = base / f"rank{COMM.rank}"
-    d.mkdir(parents=True, exist_ok=True)
-    return d
 
 
 def read_json(path: Path) -> dict:
     COMM.barrier()  # rank 0 wrote it
     return json.loads(path.read_text())
-
-
-def gap_groups(lam, rtol=0.05):
-    groups = [[0]]
-    for i in range(1, lam.size):
-        if lam[i] - lam[i - 1] <= rtol * lam[i]:
-            groups[-1].append(i)
-        else:
-            groups.append([i])
-    return groups
-
-
-def assert_same_eigenspaces(phi, phi_ref, lam_ref, tol=1e-8):
-    assert phi.shape == phi_ref.shape
-    for g in gap_groups(lam_ref):
-        P_ref = phi_ref[:, g] @ phi_ref[:, g].T
-        P = phi[:, g] @ phi[:, g].T
-        assert np.max(np.abs(P - P_ref)) <= tol * np.max(np.abs(P_ref)), g
 
 
 def assert_one_error_line(err: str, *names: str) -> str:

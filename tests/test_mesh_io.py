@@ -21,31 +21,15 @@ from fem_lb.geometry import (
 from fem_lb.meshes import bars, primitives
 from fem_lb.spectra import clusters_of, eigenpairs
 
+from _mpi_helpers import assert_same_eigenspaces, rank_dir
+
 COMM = MPI.COMM_WORLD
 K = 8  # l = 1 (3) and l = 2 (5) on the sphere: both groups complete
 EIG_RTOL = 1e-10
-PROJ_TOL = 1e-8
-
-
-def rank_dir(base):
-    d = base / f"rank{COMM.rank}"
-    d.mkdir(parents=True, exist_ok=True)
-    return d
 
 
 def max_rel(a, b):
     return float(np.max(np.abs(a - b) / np.abs(b)))
-
-
-def assert_same_eigenspaces(phi, phi_ref, lam_ref, tol=PROJ_TOL):
-    """Invariant-subspace projectors P = Φ Φᵀ agree group by group (basis-independent)."""
-    assert phi.shape == phi_ref.shape
-    groups = clusters_of(lam_ref, 0.05)
-    assert groups[-1][-1] == lam_ref.size - 1
-    for g in groups:
-        P_ref = phi_ref[:, g] @ phi_ref[:, g].T
-        P = phi[:, g] @ phi[:, g].T
-        assert np.max(np.abs(P - P_ref)) <= tol * np.max(np.abs(P_ref)), g
 
 
 @pytest.fixture(scope="module")

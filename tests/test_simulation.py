@@ -24,27 +24,14 @@ from fem_lb.control import ExampleControl
 from fem_lb.scene import parse_scene
 from fem_lb.simulation import CSV_COLUMNS, Simulation, twist_angle
 
+from _mpi_helpers import rank_dir, shared_dir
+
 COMM = MPI.COMM_WORLD
 CLAMP = "[[dirichlet]]\nregion = { box = [[-0.01, -1.0, -1.0], [0.01, 1.0, 1.0]] }\n"
 
 
 def scene_from(text: str, name: str = "test_scene"):
     return parse_scene(tomllib.loads(text), Path(f"{name}.toml"))
-
-
-def shared_dir(base: Path, name: str = "shared") -> Path:
-    """Rank 0's ``base / name`` on every rank (created before anyone uses it)."""
-    path = Path(COMM.bcast(str(base / name) if COMM.rank == 0 else None, root=0))
-    if COMM.rank == 0:
-        path.mkdir(parents=True, exist_ok=True)
-    COMM.barrier()
-    return path
-
-
-def rank_dir(base: Path) -> Path:
-    d = base / f"rank{COMM.rank}"
-    d.mkdir(parents=True, exist_ok=True)
-    return d
 
 
 def bar(h: float = 0.35) -> str:
