@@ -2,13 +2,13 @@
 
 Runs ``fem-lb run SCENE --steps 1`` in-process with ``[solver] snes_rtol`` set to a marker
 value and records, with ``sys.settrace``, every call into fem-lb's own files whose
-arguments carry the marker (directly, or one or two levels down in mappings, sequences,
-dataclasses and fem-lb objects; ``self`` does not count), and the calls on the stack of
-the first SNES solve. It
-prints the files in call order (consecutive calls in one file merged), the number of files,
-the moves between files and how many of those return to a file the path had already left.
-For the whole run up to that solve it also counts the calls from one fem-lb file into
-another and those of them that go back up the pipeline (into a later stage).
+arguments carry the marker (the value itself, or a mapping, sequence, dataclass or fem-lb
+object that holds it; with ``CALL_PATH_DEPTH=2`` also one that holds such a container, such
+as the whole scene; ``self`` does not count), and the calls on the stack of the first SNES
+solve. It prints the files in call order (consecutive calls in one file merged), the number
+of files, the moves between files and how many of those return to a file the path had
+already left. For the whole run up to that solve it also counts the calls from one fem-lb
+file into another and those of them that go back up the pipeline (into a later stage).
 
 Usage: ``python tools/call_path.py [scene.toml]`` (default ``scenes/bar_twist.toml``).
 """
@@ -18,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import linecache
+import os
 import re
 import sys
 import tempfile
@@ -29,6 +30,9 @@ from pathlib import Path
 import fem_lb  # noqa: F401  (first: dolfinx_solver, PETSc)
 
 MARKER = 1.234567e-7
+#: how deep in an argument the marker is looked for (1: the value, or a mapping or sequence
+#: or object that holds it; 2: also one that holds such a container, e.g. the whole scene)
+DEPTH = int(os.environ.get("CALL_PATH_DEPTH", "1"))
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -57,7 +61,7 @@ def stage(rel: str) -> int:
     return STAGES[name.removesuffix(".py")]
 
 
-def carries(value, depth: int = 2) -> bool:
+def carries(value, depth: int = DEPTH) -> bool:
     """Whether ``value`` is the marker or holds it ``depth`` levels down."""
     try:
         return _carries(value, depth)

@@ -26,7 +26,7 @@ from fem_lb.control import SurfaceCoupling
 from fem_lb.geometry import SurfaceMesh, TetMesh, from_meshio
 from fem_lb.interpolation import ExampleInterpolator, RegionalInterpolator
 from fem_lb.registration import Registration
-from fem_lb.scene import OFF, Scene
+from fem_lb.scene import OFF, Region, Scene
 from fem_lb.shape_space import Example, LocalRegion, MaskedRegion, ShapeBasis, VolumeBasis
 from fem_lb.simulation.correspondences import _region_on
 from fem_lb.simulation.examples import CacheDir, ExampleFactory
@@ -66,6 +66,13 @@ def check_scene(scene: Scene) -> None:
             f"{scene.path}: [object] surface_h does not apply to transfer = 'volumetric' "
             "(the eigenfunctions are computed on the tet mesh); remove it"
         )
+
+
+def _selected(region: Region, points: np.ndarray) -> np.ndarray:
+    """A scene region's vertices of ``points``: a box evaluated here (the body takes the
+    result, so it never calls back into the scene), a vertex file as its indices."""
+    selection = region.selection()
+    return np.asarray(selection(points) if callable(selection) else selection)
 
 
 def build_body(
@@ -119,9 +126,9 @@ def build_body(
     for s in sc.spheres:
         body.add_sphere_obstacle(s.path.position, s.radius, s.kappa)
     for f in sc.forces:
-        body.add_drag(f.region.selection(), f.force, f.t_start, f.t_end)
+        body.add_drag(_selected(f.region, points), f.force, f.t_start, f.t_end)
     for d in sc.dirichlet:  # at t = 0: value + velocity t (later entries win)
-        mask = body.vertex_mask(d.region.selection())
+        mask = body.vertex_mask(_selected(d.region, points))
         if not mask.any():
             raise ValueError(
                 f"{sc.path}: [[dirichlet]] region {d.region.describe()} holds no vertex"
