@@ -416,7 +416,7 @@ def test_round_trip(tmp):
         + "[[walls]]\nnormal = [1, 0, 0]\noffset = -1\n"
         + "[[forces]]\nregion = {box = [[3,-1,-1],[4,1,1]]}\nforce = [0, 0, 5]\n"
         + "[[triggers]]\nwhen = {centroid_axis = 'x', crosses = 1}\nthen = {example_set = 'a'}\n"
-        + "[time]\nsteps = 3\n[solver]\nsnes_monitor = true\nrefresh_ratio = 0.3\n"
+        + "[time]\nsteps = 3\n[solver]\nsnes_linesearch_type = 'bt'\nrefresh_ratio = 0.3\n"
         + "[output]\ndir = 'results'\n"
         + "[material]\nmass_damping = 0.5\nstiffness_damping = 1e-3\n"
         + "[ground]\nfriction = 0.4\nslip_velocity = 0.01\n"
@@ -605,6 +605,7 @@ def schema_errors(value, schema, root=None, where="$"):
                     errors.append(f"{where}: {value!r} does not match {arg}")
         elif kw in (
             "properties",
+            "patternProperties",
             "additionalProperties",
             "required",
             "propertyNames",
@@ -615,9 +616,17 @@ def schema_errors(value, schema, root=None, where="$"):
                     for k, s in arg.items():
                         if k in value:
                             errors += sub(value[k], s, f"{where}.{k}")
-                elif kw == "additionalProperties":
+                elif kw == "patternProperties":
                     for k in value:
-                        if k not in schema.get("properties", {}):
+                        for pattern, s in arg.items():
+                            if re.search(pattern, k):
+                                errors += sub(value[k], s, f"{where}.{k}")
+                elif kw == "additionalProperties":
+                    patterns = schema.get("patternProperties", {})
+                    for k in value:
+                        if k not in schema.get("properties", {}) and not any(
+                            re.search(p, k) for p in patterns
+                        ):
                             errors += (
                                 [f"{where}: unknown key {k!r}"]
                                 if arg is False
@@ -654,7 +663,7 @@ SCHEMA = sc.json_schema()
 
 def test_schema_checker_refuses_unknown_keywords():
     with pytest.raises(KeyError, match="not known"):
-        schema_errors({}, {"patternProperties": {}})
+        schema_errors({}, {"contains": {}})
     assert schema_errors({"a": 1}, {"type": "object", "additionalProperties": False})
     assert not schema_errors([1.0, 2, 3], {"$ref": "#/definitions/vec3"}, SCHEMA)
 
@@ -749,3 +758,48 @@ def test_a_material_registered_at_run_time_is_a_scene_material(tmp):
     finally:
         del elasticity.MODELS["half_stvk"]
     bad(tmp, text, r"is not one of")
+
+
+@pytest.mark.parametrize(
+    "line, match",
+    [
+        # code: a Python solver type or a Python class to import
+        ("snes_type = 'python'", r"snes_type = 'python' is not one of 'newtonls'"),
+        ("snes_python_type = '/tmp/x.py:S'", r"not allowed in a scene \(no Python solver"),
+        ("pc_type = 'python'", r"pc_type = 'python' is not one of"),
+        # files and viewers
+        ("snes_monitor = 'ascii:/tmp/any'", r"not allowed in a scene \(no monitors\)"),
+        ("snes_view = true", r"not allowed in a scene \(no viewers\)"),
+        ("options_file = 'opts.txt'", r"not allowed in a scene \(no option files\)"),
+        ("ksp_monitor = true", r"-fem_lb_snes_ksp_monitor"),
+        # typos and wrong kinds
+        ("snes_max_itz = 3", r"'snes_max_itz' is not a PETSc option .*did you mean 'snes_max_it'"),
+        ("snes_max_it = 2.5", r"snes_max_it: expected an integer, got 2.5"),
+        ("snes_max_it = true", r"snes_max_it: expected an integer"),
+        ("snes_rtol = 'tiny'", r"snes_rtol: expected a finite number, got 'tiny'"),
+        ("snes_rtol = inf", r"snes_rtol: expected a finite number"),
+        ("snes_ksp_ew = 1", r"snes_ksp_ew: expected a boolean"),
+        ("mat_mumps_icntl_14 = 'big'", r"mat_mumps_icntl_14: expected an integer"),
+    ],
+)
+def test_solver_table_is_an_allow_list(tmp, line, match):
+    """A scene names data, never code, files or viewers: [solver] takes listed PETSc options
+    with numbers, booleans or enumerated values only, and says which key was meant."""
+    err = bad(tmp, BAR + f"[solver]\n{line}\n", r"\[solver\] .*" + match)
+    assert str(tmp / "scene.toml") in str(err)
+
+
+def test_solver_allow_list_accepts_what_the_project_uses(tmp):
+    text = BAR + (
+        "[solver]\nsnes_type = 'newtonls'\nsnes_rtol = 1e-8\nsnes_max_it = 20\n"
+        "snes_linesearch_type = 'basic'\nksp_type = 'preonly'\npc_type = 'cholesky'\n"
+        "pc_factor_mat_solver_type = 'mumps'\nmat_mumps_icntl_24 = 1\n"
+        "mat_mumps_cntl_3 = 1e-12\nsnes_ksp_ew = true\nrefresh_ratio = 0.5\n"
+    )
+    s = load_scene(write(tmp, text))
+    assert dict(s.solver)["mat_mumps_icntl_24"] == 1 and s.refresh_ratio == 0.5
+    for key, kind in sc.SOLVER_OPTIONS.items():  # every listed key takes its kind
+        value = (
+            {"real": 1.0, "int": 1, "bool": True}.get(kind) if isinstance(kind, str) else kind[0]
+        )
+        sc.check_solver_option(key, value)

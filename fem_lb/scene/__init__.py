@@ -84,6 +84,11 @@ from fem_lb.scene.schema import (
     json_schema,
     main,
 )
+from fem_lb.scene.solver_options import (
+    SOLVER_OPTION_PATTERNS,
+    SOLVER_OPTIONS,
+    check_solver_option,
+)
 from fem_lb.scene.sources import (
     Correspondence,
     Deform,
@@ -98,6 +103,7 @@ from fem_lb.scene.sources import (
 )
 
 __all__ = [
+    "check_solver_option",
     "ARRAY_SECTIONS",
     "AXES",
     "BODY_SOLVER_KEYS",
@@ -143,6 +149,8 @@ __all__ = [
     "Region",
     "Rules",
     "SECTIONS",
+    "SOLVER_OPTIONS",
+    "SOLVER_OPTION_PATTERNS",
     "SOURCE_KEYS",
     "Scene",
     "SceneError",

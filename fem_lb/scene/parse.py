@@ -58,6 +58,7 @@ from fem_lb.scene.environment import (
 )
 from fem_lb.scene.fields import FrozenMap, is_number, keys_of
 from fem_lb.scene.model import Material, Output, Scene, ShapeSpace, Time
+from fem_lb.scene.solver_options import check_solver_option
 from fem_lb.scene.sources import (
     Correspondence,
     Deform,
@@ -332,6 +333,10 @@ def _solver(ctx: Context, data: Any) -> tuple[FrozenMap, float | str | None, flo
                 "solver",
                 f"{key}: expected a string, integer, float or boolean, got {toml_type(value)}",
             )
+        try:
+            check_solver_option(key, value)
+        except ValueError as exc:
+            raise ctx.error("solver", str(exc)) from None
     return FrozenMap(data), body.get("refresh_ratio"), body.get("velocity_tol")
 
 

@@ -54,6 +54,11 @@ from fem_lb.scene.environment import (
 )
 from fem_lb.scene.fields import field_docs, kind_of, rules_of
 from fem_lb.scene.model import Material, Output, ShapeSpace, Time
+from fem_lb.scene.solver_options import (
+    SOLVER_OPTION_PATTERNS,
+    SOLVER_OPTIONS,
+    solver_option_schema,
+)
 from fem_lb.scene.sources import Example, LocalRegion, ObjectSpec, generator_params
 
 __all__ = ["JSON_SCHEMA_DIALECT", "json_schema", "main"]
@@ -303,13 +308,18 @@ def _solver() -> dict[str, Any]:
             {"exclusiveMinimum": lo, "exclusiveMaximum": hi} if hi is not None else {"minimum": lo}
         )
         props[key] = {"anyOf": [number, {"const": OFF}]}
+    props.update({key: solver_option_schema(kind) for key, kind in SOLVER_OPTIONS.items()})
     reserved = "^(" + "|".join(re.escape(p) for p in RESERVED_SOLVER_PREFIXES) + ")"
     return {
         "type": "object",
         "properties": props,
+        "patternProperties": {
+            pattern: solver_option_schema(kind) for pattern, kind in SOLVER_OPTION_PATTERNS.items()
+        },
         "propertyNames": {"pattern": PETSC_KEY_PATTERN, "not": {"pattern": reserved}},
-        "additionalProperties": {"type": ["string", "number", "boolean"]},
-        "description": "PETSc options of the step's SNES without prefix, and the body's keys",
+        "additionalProperties": False,
+        "description": "The body's keys and the PETSc options of the step's SNES a scene may "
+        "set (without prefix; numbers, booleans and enumerated types only)",
     }
 
 
