@@ -9,6 +9,7 @@ the traceback).
 from __future__ import annotations
 
 import argparse
+import difflib
 import logging
 import sys
 import time
@@ -73,6 +74,28 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--quick", action="store_true", help="smallest sizes only")
     b.add_argument("--repeat", type=int, default=None, help="default 3 (spectra), 20 (interp)")
     return p
+
+
+def _fem_lb_options(parser: argparse.ArgumentParser) -> list[str]:
+    """Every ``--long`` option of the command line and its sub-commands."""
+    out = []
+    for action in parser._actions:  # argparse keeps them here (documented in its source)
+        out += [o for o in action.option_strings if o.startswith("--")]
+        for sub in getattr(action, "choices", None) or {}:
+            if isinstance(action.choices, dict):
+                out += _fem_lb_options(action.choices[sub])
+    return sorted(set(out))
+
+
+def _check_unknown(extra: list[str], parser: argparse.ArgumentParser) -> None:
+    """A ``--long`` argument argparse did not know is a typo of fem-lb's (PETSc's options
+    take one dash): refused before anything runs, with the option it most resembles."""
+    for arg in extra:
+        if arg.startswith("--"):
+            name = arg.split("=")[0]
+            close = difflib.get_close_matches(name, _fem_lb_options(parser), n=1)
+            hint = f"; did you mean {close[0]}?" if close else ""
+            raise ValueError(f"unknown option {name}{hint} (PETSc options take one dash)")
 
 
 def _insert_petsc_options(extra: list[str]) -> None:
@@ -182,11 +205,13 @@ def cmd_bench(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``fem-lb``."""
     argv = sys.argv[1:] if argv is None else argv
-    args, extra = _parser().parse_known_args(argv)
+    parser = _parser()
+    args, extra = parser.parse_known_args(argv)
     logging.basicConfig(
         level=logging.INFO if args.verbose else logging.WARNING, format="fem-lb: %(message)s"
     )
     try:
+        _check_unknown(extra, parser)
         _insert_petsc_options(extra)
         handler = {"eigs": cmd_eigs, "run": cmd_run, "demo": cmd_demo, "bench": cmd_bench}[
             args.command

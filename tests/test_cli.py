@@ -319,3 +319,17 @@ def test_bench_step_worker_entry():
     assert proc.returncode == 0, proc.stderr
     for name in ("bar", "bar4k", "bar50k", "bar50k_linear", "bar_noex", "cylinder8k"):
         assert name in proc.stdout
+
+
+def test_misspelt_option_is_refused_before_the_run(tmp_path, capsys):
+    """``--stpes 3 --ouput DIR`` used to run the scene's 400 steps into its own folder; a
+    ``--long`` option fem-lb does not know is now one error line before anything runs."""
+    scene = Path(__file__).resolve().parents[1] / "scenes" / "bar_twist.toml"
+    out = rank_dir(tmp_path) / "out"
+    code = main(["run", str(scene), "--stpes", "3", "--ouput", str(out)])
+    assert code == 2
+    line = assert_one_error_line(capsys.readouterr().err, "--stpes")
+    assert "did you mean --steps?" in line
+    assert not out.exists()
+    assert main(["eigs", "x.obj", "-k", "3", "--lumpd"]) == 2
+    assert "did you mean --lumped?" in capsys.readouterr().err
