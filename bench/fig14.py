@@ -2,14 +2,14 @@
 
 Run: ``.venv/bin/python bench/fig14.py [--quick]`` (serial). Writes the ``fig14`` section of
 BENCHMARKS.md, bench/fig14.png and bench/fig14.json. The experiment and the error
-definitions are in :mod:`fem_lb.bench.fig14` and :mod:`fem_lb.bench.fig14_rows`.
+definitions are in :mod:`fem_lb.bench.fig14`.
 """
 
 import sys
 
 import fem_lb  # noqa: F401  (dolfinx_solver first; one BLAS thread)
 from fem_lb.bench.common import Report, markdown_table, new_figure, save_figure
-from fem_lb.bench.fig14_rows import OTHER_H, fig14_rows
+from fem_lb.bench.fig14 import OTHER_H, fig14_rows
 
 
 def plot(res, path):

@@ -461,7 +461,8 @@ def test_names_match_the_library(tmp):
     from fem_lb.forms.elasticity import MODELS
     from fem_lb.registration import METHODS
 
-    assert set(sc.MATERIAL_MODELS) <= set(MODELS)  # MODELS also has aliases
+    materials = sc.rules_of(sc.Material, "model").options  # the live registry's names
+    assert set(materials) <= set(MODELS)  # MODELS also has aliases
     assert set(sc.REGISTRATIONS) == {"none", *METHODS}
     from fem_lb.body import DEFAULT_SLIP_VELOCITY, SNES_PREFIX
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from fem_lb.bench.fig14_rows import fig14_rows
+from fem_lb.bench.fig14 import fig14_rows
 from fem_lb.bench.interp import REPEAT as INTERP_REPEAT
 from fem_lb.bench.interp import interp_rows
 from fem_lb.bench.rates import rates_rows

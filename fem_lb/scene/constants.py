@@ -9,7 +9,7 @@ from collections.abc import Callable
 from typing import Any
 
 import fem_lb
-from fem_lb.body import MATERIALS, SNES_PREFIX
+from fem_lb.body import SNES_PREFIX
 from fem_lb.meshes import bars
 from fem_lb.registration import METHODS
 
@@ -26,7 +26,6 @@ __all__ = [
     "FULL_NEWTON",
     "GENERATORS",
     "LOCAL_REGION_KEYS",
-    "MATERIAL_MODELS",
     "MESH_ORDERS",
     "NO_REGISTRATION",
     "OBJECT_KEYS",
@@ -71,8 +70,6 @@ DEFORM_AXES: dict[str, tuple[str, ...]] = {
     "bend": ("y", "z"),
     "twist_bend": ("y", "z"),
 }
-#: ``[material] model`` values: the body's elastic models.
-MATERIAL_MODELS = MATERIALS
 #: ``[shape_space] transfer`` values: surface -> volume distribution of the control.
 TRANSFERS = ("kernel", "volumetric")
 #: ``[shape_space] registration`` value that uses the examples' eigenfunctions unregistered.
