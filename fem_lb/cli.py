@@ -21,7 +21,7 @@ from petsc4py import PETSc
 
 from fem_lb import io
 from fem_lb.bench.common import machine
-from fem_lb.bench.kernels import run_kernel
+from fem_lb.bench.kernels import KERNELS, run_kernel
 from fem_lb.geometry import from_meshio, read_surface
 from fem_lb.meshes.bars import cuboid_bar
 from fem_lb.render import render_fields
@@ -69,7 +69,7 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--steps", type=int, default=None, help=argparse.SUPPRESS)
 
     b = sub.add_parser("bench", help="benchmarks")
-    b.add_argument("which", choices=("spectra", "interp", "step", "rates", "fig14"))
+    b.add_argument("which", choices=KERNELS)
     b.add_argument("--json", metavar="PATH", default="-")
     b.add_argument("--quick", action="store_true", help="smallest sizes only")
     b.add_argument("--repeat", type=int, default=None, help="default 3 (spectra), 20 (interp)")
@@ -194,7 +194,7 @@ def cmd_demo(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    """``fem-lb bench spectra | interp | step | rates | fig14``: benchmark rows as JSON."""
+    """``fem-lb bench NAME`` (a name of :data:`fem_lb.bench.kernels.KERNELS`): rows as JSON."""
 
     result = run_kernel(args.which, quick=args.quick, repeat=args.repeat)
     if MPI.COMM_WORLD.rank == 0:
