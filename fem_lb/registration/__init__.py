@@ -1,5 +1,14 @@
 """Registration of example eigenfunctions to the object's (Sec. 5.1; numpy layer)."""
 
+from fem_lb.registration.automatic import (
+    AUTO_REGIONS,
+    CHAMFER_BOUND,
+    AlignmentError,
+    ShapeAlignment,
+    align_shapes,
+    automatic_correspondences,
+    vertex_weights,
+)
 from fem_lb.registration.cache import (
     DEFAULT_CACHE_DIR,
     cache_file,
@@ -21,6 +30,13 @@ from fem_lb.registration.driver import (
     register_region,
     restrict_correspondences,
 )
+from fem_lb.registration.quality import (
+    MIN_TRANSFER,
+    MIN_VISIBILITY,
+    RegistrationError,
+    alignment_correlation,
+    check_registration,
+)
 from fem_lb.registration.solvers import (
     METHODS,
     SOLVERS,
@@ -28,6 +44,18 @@ from fem_lb.registration.solvers import (
 )
 
 __all__ = [
+    "AUTO_REGIONS",
+    "AlignmentError",
+    "CHAMFER_BOUND",
+    "MIN_TRANSFER",
+    "MIN_VISIBILITY",
+    "RegistrationError",
+    "ShapeAlignment",
+    "align_shapes",
+    "alignment_correlation",
+    "automatic_correspondences",
+    "check_registration",
+    "vertex_weights",
     "DEFAULT_CACHE_DIR",
     "Indicator",
     "METHODS",

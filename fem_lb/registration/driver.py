@@ -67,6 +67,9 @@ class Registration:
         transfer_correlation: ``(m,)`` correlation of transferred functions (only when
             ``vertex_map`` was given), else ``None``.
         transfer_correlation_before: The same for the unregistered basis.
+        visibility: ``(m,)`` how much of each object mode the correspondences see:
+            :math:`\|a_i\|` with s-normalised indicators and eigenfunctions (0: the
+            regions cannot orient the mode; about 1 for regions that tile the mesh).
         method: ``"signs"``, ``"procrustes"`` or ``"coupled"``.
         mu: Weight of the data term.
         objective_initial: :math:`E` of the (b) initialisation (for ``"coupled"``).
@@ -102,6 +105,7 @@ class Registration:
     seconds: float = 0.0
     transfer_correlation: np.ndarray | None = None
     transfer_correlation_before: np.ndarray | None = field(default=None, repr=False)
+    visibility: np.ndarray | None = None
 
     def to_json(self) -> dict:
         """A JSON-serialisable summary (no eigenvectors)."""
@@ -123,6 +127,8 @@ class Registration:
             "key": self.key,
             "seconds": float(self.seconds),
         }
+        if self.visibility is not None:
+            out["visibility"] = [float(x) for x in self.visibility]
         if self.transfer_correlation is not None:
             out["transfer_correlation"] = [float(x) for x in self.transfer_correlation]
         return out
@@ -299,6 +305,7 @@ def register(
         from_cache=bool(result["from_cache"]),
         cache_file=path_s,
         key=key,
+        visibility=np.linalg.norm(a, axis=0),
     )
     if vmap is not None:
         reg.transfer_correlation = transfer_correlation(phi_o, mass_o, phi_reg, vmap)

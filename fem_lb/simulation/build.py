@@ -25,7 +25,7 @@ from fem_lb.body import SoftBody
 from fem_lb.control import SurfaceCoupling
 from fem_lb.geometry import SurfaceMesh, TetMesh, from_meshio
 from fem_lb.interpolation import ExampleInterpolator, RegionalInterpolator
-from fem_lb.registration import Registration
+from fem_lb.registration import Registration, alignment_correlation, check_registration
 from fem_lb.scene import OFF, Region, Scene
 from fem_lb.shape_space import Example, LocalRegion, MaskedRegion, ShapeBasis, VolumeBasis
 from fem_lb.simulation.correspondences import _region_on
@@ -287,6 +287,8 @@ def _global_examples(
     examples, registrations = [], []
     for i in range(len(scene.examples)):
         example, reg = factory.example(i)
+        if reg is not None:
+            _check_registered(scene, i, basis, example, reg)
         examples.append(example)
         registrations.append(reg)
     sets = scene.example_sets
@@ -298,6 +300,20 @@ def _global_examples(
         shell=shell,
     )
     return examples, registrations, interp
+
+
+def _check_registered(
+    scene: Scene, i: int, basis: ShapeBasis | VolumeBasis, example: Example, reg: Registration
+) -> None:
+    """Refuse (one line, before the run) example ``i``'s registration where it is too poor
+    to simulate (:func:`~fem_lb.registration.check_registration`: a mode its
+    correspondences do not see, or one that disagrees with the shapes' alignment)."""
+    m = basis.m
+    corr = alignment_correlation(
+        basis.surface, basis.eigenvectors, basis.mass, example.basis.surface,
+        example.basis.eigenvectors[:, :m],
+    )  # fmt: skip
+    check_registration(reg, f"{scene.path}: [examples[{i}]]", alignment=corr)
 
 
 def _regional(

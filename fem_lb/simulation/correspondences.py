@@ -2,7 +2,8 @@
 
 :func:`bar_correspondences` pairs regions of two bar generators by rest position;
 :func:`surface_correspondences` and :func:`volume_correspondences` turn a scene example's
-``correspondences`` (or, for bars, :func:`bar_correspondences`) into the region pairs of
+``correspondences`` (or, for two bars, :func:`bar_correspondences`; for any other pair
+:func:`fem_lb.registration.automatic_correspondences`) into the region pairs of
 :func:`fem_lb.registration.register`. Local computations (no communication).
 """
 
@@ -13,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fem_lb.geometry import SurfaceMesh
-from fem_lb.registration import Indicator
+from fem_lb.registration import Indicator, automatic_correspondences
 from fem_lb.scene import Example as SceneExample
 from fem_lb.scene import MeshSource, Region, Scene
 
@@ -189,6 +190,8 @@ class _Side:
         n_file: Number of values an indicator file must hold.
         mesh: What the files number, in messages (``"the object's tet mesh"``).
         files: Whether vertex/indicator files can be used on this mesh.
+        triangles: Surface triangles (area weights of the automatic alignment), ``None``
+            for volume vertices.
     """
 
     x: np.ndarray
@@ -197,6 +200,7 @@ class _Side:
     n_file: int
     mesh: str
     files: bool = True
+    triangles: np.ndarray | None = None
 
 
 def surface_correspondences(
@@ -237,13 +241,21 @@ def surface_correspondences(
         n_points,
         "the object's tet mesh",
         files=index_of is not None,
+        triangles=surface.corner_triangles,
     )
     if base.input_index is None:
         rows, n_file = np.arange(base.n_vertices), base.n_vertices
     else:
         rows = np.asarray(base.input_index, dtype=np.int64)
         n_file = int(np.max(base.input_index)) + 1
-    ex_side = _Side(base.vertices, _file_index(base), rows, n_file, "the example's mesh")
+    ex_side = _Side(
+        base.vertices,
+        _file_index(base),
+        rows,
+        n_file,
+        "the example's mesh",
+        triangles=base.corner_triangles,
+    )
     return _region_pairs(scene, ex, obj_side, ex_side, rest_src, where)
 
 
@@ -317,10 +329,13 @@ def _region_pairs(
                     )
             out.append(tuple(pair))
         return out
-    if obj_src.generator is not None and rest_src.generator is not None:
+    if _is_bar(obj_src) and _is_bar(rest_src):
         return bar_correspondences(obj_side.x, obj_src, ex_side.x, rest_src, groups=groups)
-    raise ValueError(
-        f"{where}: registration = {scene.shape_space.registration!r} needs "
-        "correspondences (object and example are not both bar generators); add "
-        "'correspondences' or set [shape_space] registration = 'none'"
+    pairs, _ = automatic_correspondences(
+        obj_side.x, ex_side.x, obj_side.triangles, ex_side.triangles, name=where
     )
+    return pairs
+
+
+def _is_bar(source: MeshSource) -> bool:
+    return source.generator in ("cuboid_bar", "cylinder_bar")

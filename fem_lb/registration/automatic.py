@@ -1,0 +1,324 @@
+"""Automatic correspondences of two similar shapes: rigid alignment, then region pairs.
+
+``automatic_correspondences(x_obj, x_ex)`` aligns the example's vertices to the object's
+(centre, RMS-radius scale, principal axes with every proper sign flip -- and every axis
+permutation when principal moments are close -- and the frame as given, each refined by
+rigid ICP and scored by the symmetric Chamfer distance), then pairs regions: Voronoi cells of
+farthest-point centres on the object, each with the example vertices whose nearest aligned
+object vertex lies in it. Where it cannot decide it raises :class:`AlignmentError` (one
+line). Numpy only, local. Design: ``docs/design/registration.md``.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.spatial import cKDTree
+
+__all__ = [
+    "AUTO_REGIONS",
+    "CHAMFER_BOUND",
+    "AlignmentError",
+    "ShapeAlignment",
+    "align_shapes",
+    "automatic_correspondences",
+    "vertex_weights",
+]
+
+#: Region pairs made by :func:`automatic_correspondences`.
+AUTO_REGIONS = 40
+#: Largest symmetric Chamfer distance (mean, in units of the RMS radius) of an alignment.
+CHAMFER_BOUND = 0.12
+#: Relative score margin under which two distinct alignments are a tie.
+TIE_MARGIN = 0.15
+#: Rotation angle (degrees) above which two alignments are distinct.
+DISTINCT_DEG = 25.0
+#: Points sampled per shape for the alignment.
+_SAMPLES = 3000
+
+
+class AlignmentError(ValueError):
+    """The shapes could not be aligned automatically (a tie or a poor match)."""
+
+
+def vertex_weights(points: ArrayLike, triangles: ArrayLike | None = None) -> np.ndarray:
+    """Per-vertex weights of a point set: a third of the adjacent triangles' area, or 1.
+
+    Args:
+        points: ``(n, 3)`` vertices.
+        triangles: ``(t, 3)`` triangles, or ``None`` (a point cloud: uniform weights).
+    """
+    x = np.asarray(points, dtype=np.float64)
+    if triangles is None:
+        return np.ones(len(x))
+    tri = np.asarray(triangles, dtype=np.int64)
+    area = 0.5 * np.linalg.norm(np.cross(x[tri[:, 1]] - x[tri[:, 0]], x[tri[:, 2]] - x[tri[:, 0]]), axis=1)
+    w = np.zeros(len(x))
+    for k in range(3):
+        np.add.at(w, tri[:, k], area / 3.0)
+    return w
+
+
+def _frame(x: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, float, np.ndarray, np.ndarray]:
+    """``(centre, RMS radius, axes (columns, decreasing variance, right-handed), moments)``."""
+    w = w / w.sum()
+    c = w @ x
+    y = x - c
+    cov = (y * w[:, None]).T @ y
+    evals, evecs = np.linalg.eigh(cov)
+    order = np.argsort(evals)[::-1]
+    evals, axes = evals[order], evecs[:, order]
+    if np.linalg.det(axes) < 0:
+        axes[:, 2] *= -1.0
+    return c, float(np.sqrt(max(evals.sum(), 1e-300))), axes, evals
+
+
+def _sample(n: int, k: int) -> np.ndarray:
+    """``k`` evenly spread indices of ``0..n-1`` (all if ``n <= k``; deterministic)."""
+    if n <= k:
+        return np.arange(n)
+    return np.unique(np.linspace(0, n - 1, k).astype(np.int64))
+
+
+def _kabsch(p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Proper ``R``, ``t`` minimising ``|p R + t - q|`` (rows are points)."""
+    pc, qc = p.mean(axis=0), q.mean(axis=0)
+    u, _, vt = np.linalg.svd((p - pc).T @ (q - qc))
+    d = np.sign(np.linalg.det(u @ vt)) or 1.0
+    R = u @ np.diag([1.0, 1.0, d]) @ vt
+    return R, qc - pc @ R
+
+
+def _chamfer(p: np.ndarray, tp: cKDTree, q: np.ndarray, tq: cKDTree) -> float:
+    """Symmetric mean nearest-point distance of two point sets."""
+    return 0.5 * (float(tq.query(p)[0].mean()) + float(tp.query(q)[0].mean()))
+
+
+def _icp(
+    p: np.ndarray, q: np.ndarray, tq: cKDTree, R: np.ndarray, t: np.ndarray, iters: int = 25
+) -> tuple[np.ndarray, np.ndarray]:
+    """Rigid ICP of ``p`` onto ``q`` from ``(R, t)``, both directions' pairs (no scale)."""
+    tp_idx = None
+    for _ in range(iters):
+        pm = p @ R + t
+        j = tq.query(pm)[1]
+        tp = cKDTree(pm)
+        tp_idx = tp.query(q)[1]
+        src = np.concatenate([p, p[tp_idx]])
+        dst = np.concatenate([q[j], q])
+        R_new, t_new = _kabsch(src, dst)
+        done = np.abs(R_new - R).max() < 1e-7 and np.abs(t_new - t).max() < 1e-7
+        R, t = R_new, t_new
+        if done:
+            break
+    return R, t
+
+
+def _angle_deg(R1: np.ndarray, R2: np.ndarray) -> float:
+    c = (np.trace(R1.T @ R2) - 1.0) / 2.0
+    return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
+
+
+@dataclass(frozen=True)
+class ShapeAlignment:
+    r"""A similarity that maps the example onto the object.
+
+    ``map(x_ex) = (x_ex - c_ex) / s_ex @ R * s_obj + t * s_obj + c_obj`` (rows are points):
+    both shapes centred and scaled to unit RMS radius, the example rotated by the proper
+    ``R`` (and shifted by ``t``) onto the object.
+
+    Attributes:
+        object_centre: ``(3,)`` weighted centroid of the object.
+        object_scale: Its RMS radius.
+        example_centre: ``(3,)`` of the example.
+        example_scale: Its RMS radius.
+        rotation: ``(3, 3)`` proper rotation (normalised example -> normalised object).
+        shift: ``(3,)`` shift in normalised units.
+        chamfer: Symmetric mean Chamfer distance after alignment (units of the RMS radius).
+        runner_up: The best score of an alignment distinct from the chosen one (``inf``:
+            none), for the tie test.
+        as_given: Whether the chosen alignment comes from the frame as given (no rotation
+            guessed).
+    """
+
+    object_centre: np.ndarray
+    object_scale: float
+    example_centre: np.ndarray
+    example_scale: float
+    rotation: np.ndarray
+    shift: np.ndarray
+    chamfer: float
+    runner_up: float
+    as_given: bool
+
+    def normalised_object(self, x: ArrayLike) -> np.ndarray:
+        """Object points in the normalised frame."""
+        return (np.asarray(x, dtype=np.float64) - self.object_centre) / self.object_scale
+
+    def normalised_example(self, x: ArrayLike) -> np.ndarray:
+        """Example points mapped into the object's normalised frame."""
+        y = (np.asarray(x, dtype=np.float64) - self.example_centre) / self.example_scale
+        return y @ self.rotation + self.shift
+
+    def map(self, x: ArrayLike) -> np.ndarray:
+        """Example points mapped onto the object (its units and position)."""
+        return self.normalised_example(x) * self.object_scale + self.object_centre
+
+    def vertex_map(self, x_obj: ArrayLike, x_ex: ArrayLike) -> np.ndarray:
+        """The nearest (aligned) example vertex of every object vertex, ``(n_obj,)``."""
+        tree = cKDTree(self.normalised_example(x_ex))
+        return tree.query(self.normalised_object(x_obj))[1].astype(np.int64)
+
+
+def align_shapes(
+    x_obj: ArrayLike,
+    x_ex: ArrayLike,
+    w_obj: ArrayLike | None = None,
+    w_ex: ArrayLike | None = None,
+    *,
+    bound: float = CHAMFER_BOUND,
+    margin: float = TIE_MARGIN,
+    name: str = "the example",
+) -> ShapeAlignment:
+    """Align the example's points to the object's (a similarity), or say why not.
+
+    Candidates: the frame as given (centres and scales matched, no rotation) and the
+    principal-axes frames (every proper sign flip; every axis permutation too when two
+    principal moments are within 15 %), each refined by rigid ICP and scored by the
+    symmetric Chamfer distance. The frame as given wins when it scores within ``margin``
+    of the best (the user's axes decide a symmetric shape's ambiguity).
+
+    Args:
+        x_obj: ``(n, 3)`` object vertices.
+        x_ex: ``(n_ex, 3)`` example vertices.
+        w_obj: Object vertex weights (:func:`vertex_weights`; default uniform).
+        w_ex: Example vertex weights.
+        bound: Largest Chamfer distance accepted (units of the RMS radius).
+        margin: Relative score difference below which two distinct alignments tie.
+        name: The example, in messages.
+
+    Raises:
+        AlignmentError: The best alignment's Chamfer distance exceeds ``bound`` (the shapes
+            are not similar enough), or two distinct alignments tie (a symmetry that the
+            geometry cannot decide).
+    """
+    xo = np.asarray(x_obj, dtype=np.float64)
+    xe = np.asarray(x_ex, dtype=np.float64)
+    wo = np.ones(len(xo)) if w_obj is None else np.asarray(w_obj, dtype=np.float64)
+    we = np.ones(len(xe)) if w_ex is None else np.asarray(w_ex, dtype=np.float64)
+    co, so, ao, mo = _frame(xo, wo)
+    ce, se, ae, me = _frame(xe, we)
+    po = ((xo - co) / so)[_sample(len(xo), _SAMPLES)]
+    pe = ((xe - ce) / se)[_sample(len(xe), _SAMPLES)]
+    to = cKDTree(po)
+    starts = [(np.eye(3), True)]
+    close = np.any(np.abs(np.diff(mo)) <= 0.15 * mo[:-1]) or np.any(
+        np.abs(np.diff(me)) <= 0.15 * me[:-1]
+    )
+    perms = list(itertools.permutations(range(3))) if close else [(0, 1, 2)]
+    for perm in perms:
+        P = np.eye(3)[:, list(perm)]
+        for signs in itertools.product((1.0, -1.0), repeat=3):
+            S = np.diag(signs)
+            Q = P @ S
+            if np.linalg.det(Q) < 0:
+                continue
+            # example principal axis perm[k] (times sign) -> object principal axis k
+            starts.append((ae @ Q @ ao.T, False))
+    found: list[tuple[float, np.ndarray, np.ndarray, bool]] = []
+    for R0, given in starts:
+        R, t = _icp(pe, po, to, R0, np.zeros(3))
+        pm = pe @ R + t
+        found.append((_chamfer(pm, cKDTree(pm), po, to), R, t, given))
+    best = min(found, key=lambda f: f[0])
+    given = next(f for f in found if f[3])
+    chosen = given if given[0] <= best[0] * (1.0 + margin) + 1e-12 else best
+    rivals = [f[0] for f in found if _angle_deg(f[1], chosen[1]) > DISTINCT_DEG]
+    runner_up = min(rivals) if rivals else float("inf")
+    if chosen[0] > bound:
+        raise AlignmentError(
+            f"{name}: cannot register automatically: after the best rigid alignment the shapes "
+            f"differ by a Chamfer distance of {chosen[0]:.3f} of their size (bound {bound}); "
+            "give 'correspondences'"
+        )
+    if not chosen[3] and runner_up <= chosen[0] * (1.0 + margin):
+        raise AlignmentError(
+            f"{name}: cannot register automatically: two alignments "
+            f"{_angle_deg(chosen[1], next(f[1] for f in found if f[0] == runner_up)):.0f} "
+            f"degrees apart fit equally well (Chamfer {chosen[0]:.3f} and {runner_up:.3f}; a "
+            "symmetry); give 'correspondences' or the example in the object's axes"
+        )
+    return ShapeAlignment(co, so, ce, se, chosen[1], chosen[2], chosen[0], runner_up, chosen[3])
+
+
+def _farthest_points(x: np.ndarray, k: int) -> np.ndarray:
+    """``k`` farthest-point samples of ``x`` (deterministic: starts at the point farthest
+    from the centroid)."""
+    idx = [int(np.argmax(np.linalg.norm(x - x.mean(axis=0), axis=1)))]
+    d = np.linalg.norm(x - x[idx[0]], axis=1)
+    for _ in range(1, min(k, len(x))):
+        i = int(np.argmax(d))
+        idx.append(i)
+        d = np.minimum(d, np.linalg.norm(x - x[i], axis=1))
+    return np.asarray(idx)
+
+
+def automatic_correspondences(
+    x_obj: ArrayLike,
+    x_ex: ArrayLike,
+    tri_obj: ArrayLike | None = None,
+    tri_ex: ArrayLike | None = None,
+    *,
+    regions: int = AUTO_REGIONS,
+    bound: float = CHAMFER_BOUND,
+    margin: float = TIE_MARGIN,
+    name: str = "the example",
+) -> tuple[list[tuple[np.ndarray, np.ndarray]], ShapeAlignment]:
+    """Region pairs of two similar shapes (different meshes, sizes, poses) and the alignment.
+
+    :func:`align_shapes`, then ``regions`` farthest-point centres on the normalised object:
+    object region ``r`` is the Voronoi cell of centre ``r`` among the object's vertices,
+    example region ``r`` the example vertices whose nearest aligned object vertex lies in
+    that cell. Pairs with an empty side are dropped.
+
+    Args:
+        x_obj: ``(n, 3)`` object vertices (surface or volume).
+        x_ex: ``(n_ex, 3)`` example vertices.
+        tri_obj: Object triangles (area weights for the alignment), or ``None``.
+        tri_ex: Example triangles, or ``None``.
+        regions: Number of region pairs.
+        bound: See :func:`align_shapes`.
+        margin: See :func:`align_shapes`.
+        name: The example, in messages.
+
+    Returns:
+        ``(pairs, alignment)``: ``(object vertex indices, example vertex indices)`` pairs.
+
+    Raises:
+        AlignmentError: See :func:`align_shapes`.
+    """
+    xo = np.asarray(x_obj, dtype=np.float64)
+    xe = np.asarray(x_ex, dtype=np.float64)
+    al = align_shapes(
+        xo,
+        xe,
+        vertex_weights(xo, tri_obj),
+        vertex_weights(xe, tri_ex),
+        bound=bound,
+        margin=margin,
+        name=name,
+    )
+    yo = al.normalised_object(xo)
+    ye = al.normalised_example(xe)
+    centres = yo[_farthest_points(yo, regions)]
+    cell_o = cKDTree(centres).query(yo)[1]
+    cell_e = cell_o[cKDTree(yo).query(ye)[1]]
+    pairs = []
+    for r in range(len(centres)):
+        a, b = np.flatnonzero(cell_o == r), np.flatnonzero(cell_e == r)
+        if a.size and b.size:
+            pairs.append((a, b))
+    return pairs, al
