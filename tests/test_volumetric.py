@@ -385,3 +385,32 @@ def test_volumetric_example_on_another_mesh_is_registered():
     assert angles["own"] > 45.0
     assert abs(angles["other"] - angles["own"]) <= 5.0, angles
     assert angles["none"] < 0.0, angles
+
+
+@pytest.mark.parametrize("factor", [2.0, 0.5])
+def test_volume_coefficients_are_scale_invariant(factor):
+    """Issue 9 item 7: a tet mesh scaled by a (x2, x0.5), with its own volume eigenpairs,
+    has the object's coefficients (to the eigensolver's reproducibility), while the plain
+    surface formula lambda f^T M x would grow as a^(1/2) on a 3-manifold."""
+    x, t = box((5, 4, 3))
+    k = 8
+    ref = VolumeBasis(x, t, volume_eigenpairs(x, t, k, comm=COMM))
+    xs = factor * x + np.array([0.3, -1.0, 2.0])
+    spec = volume_eigenpairs(xs, t, k, comm=COMM)
+    # the same vertices: the solver's sign choice may differ between the two solves
+    signs = np.sign(np.einsum("ij,ij->j", spec.eigenvectors, ref.eigenvectors))
+    spec = as_spectrum(spec.eigenvalues, spec.eigenvectors * signs)
+    scaled = VolumeBasis(xs, t, spec)
+    c0, c1 = ref.coefficients(), scaled.coefficients()
+    assert np.abs(c1 - c0).max() <= 1e-8 * np.abs(c0).max()
+    # the volume weight is what makes it so: lambda f^T M x alone grows as a^(1/2)
+    raw = [b.eigenvalues / b.scale for b in (ref, scaled)]
+    plain = [
+        r[:, None] * (b.eigenvectors.T @ (b.mass @ (b.x_rest - b.centroid())))
+        for r, b in zip(raw, (ref, scaled), strict=True)
+    ]
+    assert np.allclose(plain[1], np.sqrt(factor) * plain[0], rtol=1e-8, atol=1e-10)
+    # displacements bring the size back: the rest shape is reconstructed at its scale
+    d = scaled.displacement(c1) + scaled.centroid()
+    d0 = factor * (ref.displacement(c0) + ref.centroid()) + np.array([0.3, -1.0, 2.0])
+    assert np.abs(d - d0).max() <= 1e-8 * factor

@@ -37,7 +37,7 @@ TIE_MARGIN = 0.15
 #: Rotation angle (degrees) above which two alignments are distinct.
 DISTINCT_DEG = 25.0
 #: Points sampled per shape for the alignment.
-_SAMPLES = 3000
+_SAMPLES = 1500
 
 
 class AlignmentError(ValueError):
@@ -55,7 +55,8 @@ def vertex_weights(points: ArrayLike, triangles: ArrayLike | None = None) -> np.
     if triangles is None:
         return np.ones(len(x))
     tri = np.asarray(triangles, dtype=np.int64)
-    area = 0.5 * np.linalg.norm(np.cross(x[tri[:, 1]] - x[tri[:, 0]], x[tri[:, 2]] - x[tri[:, 0]]), axis=1)
+    e1, e2 = x[tri[:, 1]] - x[tri[:, 0]], x[tri[:, 2]] - x[tri[:, 0]]
+    area = 0.5 * np.linalg.norm(np.cross(e1, e2), axis=1)
     w = np.zeros(len(x))
     for k in range(3):
         np.add.at(w, tri[:, k], area / 3.0)
@@ -230,7 +231,7 @@ def align_shapes(
             starts.append((ae @ Q @ ao.T, False))
     found: list[tuple[float, np.ndarray, np.ndarray, bool]] = []
     for R0, given in starts:
-        R, t = _icp(pe, po, to, R0, np.zeros(3))
+        R, t = _icp(pe, po, to, R0, np.zeros(3), iters=15)
         pm = pe @ R + t
         found.append((_chamfer(pm, cKDTree(pm), po, to), R, t, given))
     best = min(found, key=lambda f: f[0])

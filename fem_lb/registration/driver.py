@@ -68,7 +68,7 @@ class Registration:
             ``vertex_map`` was given), else ``None``.
         transfer_correlation_before: The same for the unregistered basis.
         visibility: ``(m,)`` how much of each object mode the correspondences see:
-            :math:`\|a_i\|` with s-normalised indicators and eigenfunctions (0: the
+            :math:`\\|a_i\\|` with s-normalised indicators and eigenfunctions (0: the
             regions cannot orient the mode; about 1 for regions that tile the mesh).
         method: ``"signs"``, ``"procrustes"`` or ``"coupled"``.
         mu: Weight of the data term.

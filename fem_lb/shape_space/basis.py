@@ -264,6 +264,14 @@ class VolumeBasis(ShapeBasis):
     transfer. ``surface`` is a :class:`TetMesh`; its boundary (``boundary_rows``,
     ``boundary_triangles``) carries the discrete-shells target energy.
 
+    Scale: on a 3-manifold scaled by :math:`a`, :math:`\lambda \to a^{-2}\lambda`, the
+    s-normalised :math:`f \to a^{-3/2} f` and :math:`M \to a^3 M`, so
+    :math:`\lambda f^TMx` grows as :math:`a^{1/2}`. The projection weights
+    (:attr:`eigenvalues`) are therefore :math:`\lambda_i |\Omega|^{-1/6}` (volume
+    :math:`|\Omega|`): the coefficients are scale invariant, and the displacement
+    :math:`\sum_i d^i f_i / (\lambda_i |\Omega|^{-1/6})` carries the size back (the
+    surface weights :math:`\lambda_i` are the special case :math:`|S|^0`).
+
     Args:
         points: ``(N, 3)`` rest positions of the tet mesh.
         tets: ``(C, 4)`` tetrahedra.
@@ -289,6 +297,9 @@ class VolumeBasis(ShapeBasis):
         lumped = bool(getattr(spectrum, "lumped", False))
         super().__init__(mesh, spectrum, m, mass=tet_mass(mesh.vertices, mesh.tets, lumped=lumped))
         self.mass_kind = "lumped" if lumped else "consistent"
+        # |Omega|^(-1/6): the projection weights are scale * lambda (scale invariance)
+        self.scale = float(self.area) ** (-1.0 / 6.0)
+        self.eigenvalues = self.eigenvalues * self.scale
 
     @property
     def shell(self) -> tuple[np.ndarray, np.ndarray]:
