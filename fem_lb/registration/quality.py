@@ -27,7 +27,7 @@ __all__ = [
 ]
 
 #: Smallest :attr:`Registration.visibility` of a registered mode.
-MIN_VISIBILITY = 0.2
+MIN_VISIBILITY = 0.05
 #: Smallest correlation of a registered mode with the object's through the alignment.
 MIN_TRANSFER = 0.5
 
