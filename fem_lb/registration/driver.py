@@ -251,8 +251,11 @@ def register(
         name=f"example {example_surface.name!r}",
         cell=kind_e,
     )
-    a = correspondence_coefficients(phi_o, mass_o, F)
-    b = correspondence_coefficients(phi_e, mass_e, G)
+    loads_o = _loads(object_spectrum, m)
+    loads_e = _loads(example_spectrum, None)
+    # degree 2, 3: the consistent projection of the P1 indicators (F^T loads)
+    a = correspondence_coefficients(phi_o, mass_o, F) if loads_o is None else F.T @ loads_o
+    b = correspondence_coefficients(phi_e, mass_e, G) if loads_e is None else G.T @ loads_e
     vmap = _check_vertex_map(vertex_map, object_surface.n_vertices, example_surface.n_vertices)
 
     params = {
@@ -284,7 +287,9 @@ def register(
     clusters = [list(map(int, c)) for c in getattr(object_spectrum, "clusters", [])]
     clusters = [[i for i in c if i < m] for c in clusters]
     clusters = [c for c in clusters if c] or [[i] for i in range(m)]
-    spec = replace_eigenpairs(example_spectrum, lam_reg, phi_reg, clusters)
+    spec = replace_eigenpairs(
+        example_spectrum, lam_reg, phi_reg, clusters, None if loads_e is None else loads_e @ A
+    )
     A_id = np.eye(p, m)
     reg = Registration(
         rotation=A,
@@ -312,6 +317,15 @@ def register(
         reg.transfer_correlation_before = transfer_correlation(phi_o, mass_o, phi_e[:, :m], vmap)
     reg.seconds = time.perf_counter() - t0
     return reg
+
+
+def _loads(spectrum: Spectrum, m: int | None) -> np.ndarray | None:
+    """The spectrum's P1 loads (degree 2, 3; first ``m`` columns), or ``None``."""
+    loads = getattr(spectrum, "loads", None)
+    if loads is None:
+        return None
+    loads = np.asarray(loads, dtype=np.float64)
+    return loads if m is None else loads[:, :m]
 
 
 def _check_options(

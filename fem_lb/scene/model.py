@@ -70,6 +70,8 @@ class ShapeSpace:
         m: Number of eigenfunctions.
         alpha: Control stiffness scale.
         lumped: Lumped LB mass.
+        degree: Lagrange degree (1, 2, 3) of the simulation's eigenfunctions (object and
+            examples; paper Sec. 5.1 uses cubic); projected consistently (their P1 loads).
         rotation_invariant: Rotation-invariant interpolation (default on, also for clamped
             bodies; why: ``docs/design/scene.md``).
         transfer: ``"kernel"`` or ``"volumetric"`` surface->volume distribution.
@@ -82,6 +84,7 @@ class ShapeSpace:
     m: int = key_field(14, ge=1)
     alpha: float = key_field(1.0, ge=0.0)
     lumped: bool = False
+    degree: int = key_field(1, ge=1)
     rotation_invariant: bool = True
     transfer: str = key_field("kernel", choices=TRANSFERS)
     kernel_radius: float | None = key_field(None, gt=0.0)

@@ -218,6 +218,12 @@ def _shape_space(ctx: Context, data: Any) -> ShapeSpace:
     ss = ShapeSpace(**t.fields(ShapeSpace))
     if ss.kernel_radius is not None and ss.transfer != "kernel":
         raise t.error("kernel_radius only applies to transfer = 'kernel'")
+    if ss.degree not in (1, 2, 3):
+        raise t.error(f"degree must be 1, 2 or 3, got {ss.degree}")
+    if ss.lumped and ss.degree == 2:
+        raise t.error("lumped = true needs degree 1 or 3 (the P2 lumped mass is singular)")
+    if ss.lumped and ss.degree > 1 and ss.transfer == "volumetric":
+        raise t.error("lumped = true needs degree 1 with transfer = 'volumetric'")
     return ss
 
 

@@ -75,6 +75,9 @@ class ShapeBasis:
         mass_kind: ``"consistent"``, ``"lumped"`` or ``"given"``.
         x_rest: ``(n, 3)`` rest positions (a copy of the corner vertices).
         ones_mass: :math:`1^T M`, ``(n,)`` (each vertex's share of the total mass).
+        loads: ``(n, m)`` :math:`\int f_i \phi_v` against each vertex's P1 hat function:
+            :math:`M f` for P1 eigenfunctions, the spectrum's ``loads`` for degree 2, 3
+            (their consistent projection; the corner values reconstruct).
     """
 
     def __init__(
@@ -120,6 +123,14 @@ class ShapeBasis:
         self.x_rest = check_positions(surface.vertices, n, name=f"{name}: rest vertices")
         self.mass_kind, self.mass = self._mass(mass, bool(getattr(spectrum, "lumped", False)))
         self.ones_mass = np.asarray(self.mass.sum(axis=0)).ravel()  # 1^T M
+        loads = getattr(spectrum, "loads", None)
+        if loads is not None:  # degree 2, 3: the consistent projection (any mass: centroid)
+            loads = np.asarray(loads, dtype=np.float64)[:, :m]
+            if loads.shape != (n, m):
+                raise MeshError(f"{name}: spectrum loads of shape {loads.shape}, expected {(n, m)}")
+            self.loads = np.ascontiguousarray(loads)
+        else:
+            self.loads = np.ascontiguousarray(self.mass.T @ self.eigenvectors)
         self._total = float(self.ones_mass.sum())
         self._rest: np.ndarray | None = None
 
@@ -169,6 +180,7 @@ class ShapeBasis:
         out.m = int(m)
         out.eigenvalues = self.eigenvalues[:m].copy()
         out.eigenvectors = np.ascontiguousarray(self.eigenvectors[:, :m])
+        out.loads = np.ascontiguousarray(self.loads[:, :m])
         out._rest = None if self._rest is None else self._rest[:m].copy()
         return out
 
@@ -199,7 +211,7 @@ class ShapeBasis:
         """
         xs = self.positions(x, name=name)
         xc = xs - self.centroid(xs)
-        return self.eigenvalues[:, None] * (self.eigenvectors.T @ (self.mass @ xc))
+        return self.eigenvalues[:, None] * (self.loads.T @ xc)
 
     def projector(self) -> tuple[np.ndarray, np.ndarray]:
         r"""The linear map of :meth:`coefficients`: ``(P, w)`` with :math:`c = P(x - 1 w^Tx)`.
@@ -207,7 +219,7 @@ class ShapeBasis:
         :math:`P = \mathrm{diag}(\lambda) f^T M` (``(m, n)``) and :math:`w = M1/1^TM1`
         (``(n,)``, the centroid's weights).
         """
-        proj = self.eigenvalues[:, None] * (self.mass.T @ self.eigenvectors).T
+        proj = self.eigenvalues[:, None] * self.loads.T
         return np.ascontiguousarray(proj), self.ones_mass / self._total
 
     def displacement(self, d: ArrayLike) -> np.ndarray:

@@ -47,8 +47,9 @@ def check_scene(scene: Scene) -> None:
     """Refuse (one line) what a simulation does not support.
 
     Raises:
-        ValueError: ``[[regions]]`` with ``transfer = "volumetric"`` or with
-            ``[[triggers]]``; ``surface_h`` with ``transfer = "volumetric"``.
+        ValueError: ``[[regions]]`` with ``transfer = "volumetric"``, with
+            ``[[triggers]]`` or with ``degree`` 2, 3; ``surface_h`` with
+            ``transfer = "volumetric"``.
     """
     volumetric = bool(scene.examples) and scene.shape_space.transfer == "volumetric"
     if scene.regions and volumetric:
@@ -60,6 +61,10 @@ def check_scene(scene: Scene) -> None:
         raise ValueError(
             f"{scene.path}: [[triggers]] do not apply to [[regions]] (every region has its "
             "own fixed examples); remove one of them"
+        )
+    if scene.regions and scene.shape_space.degree != 1:
+        raise ValueError(
+            f"{scene.path}: [[regions]] (local examples, Sec. 7) need [shape_space] degree = 1"
         )
     if volumetric and scene.object.surface_h is not None:
         raise ValueError(
@@ -218,7 +223,14 @@ def _volume_space(
         raise ValueError(f"{sc.path}: m = {ss.m} needs a tet mesh with more vertices")
     name = f"{sc.name} tet mesh"
     spectrum = volume_eigenpairs(
-        points, tets, ss.m, comm=comm, lumped=ss.lumped, name=name, complete_clusters=True
+        points,
+        tets,
+        ss.m,
+        comm=comm,
+        lumped=ss.lumped,
+        name=name,
+        complete_clusters=True,
+        degree=ss.degree,
     )
     mesh = TetMesh(
         points,
@@ -252,7 +264,9 @@ def _surface_space(
     coupling = SurfaceCoupling(points, boundary, surface, radius=ss.kernel_radius)
     if ss.m >= surface.n_vertices:
         raise ValueError(f"{sc.path}: m = {ss.m} needs a surface with more vertices")
-    spectrum = eigenpairs(surface, ss.m, comm=comm, lumped=ss.lumped, complete_clusters=True)
+    spectrum = eigenpairs(
+        surface, ss.m, comm=comm, lumped=ss.lumped, complete_clusters=True, degree=ss.degree
+    )
     basis = ShapeBasis(surface, spectrum, ss.m)
     index_of = None  # tet-mesh vertex -> eigen-surface vertex (-1: interior)
     if coupling.identity:

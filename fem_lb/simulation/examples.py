@@ -292,7 +292,12 @@ class ExampleFactory:
             return Example(self.basis, positions=g.pose, rest=g.rest, name=g.name), None
         k = min(ss.m + EXAMPLE_EXTRA_MODES, g.basis_surface.n_vertices - 2)
         spec = eigenpairs(
-            g.basis_surface, k, comm=self.comm, lumped=ss.lumped, complete_clusters=True
+            g.basis_surface,
+            k,
+            comm=self.comm,
+            lumped=ss.lumped,
+            complete_clusters=True,
+            degree=ss.degree,
         )
         reg = None
         if ss.registration != "none":
@@ -361,6 +366,7 @@ class ExampleFactory:
             lumped=ss.lumped,
             name=name,
             complete_clusters=True,
+            degree=ss.degree,
         )
         mesh = TetMesh(basis_pts, base_tets, name)
         reg = None

@@ -51,7 +51,7 @@ class _MaxIterations(SpectrumError):
 
 
 class LaplaceBeltrami:
-    """Assembled LB operators of a surface, ready for eigen-solves. Collective.
+    r"""Assembled LB operators of a surface, ready for eigen-solves. Collective.
 
     Args:
         surface: The mesh (identical on all ranks).
@@ -70,6 +70,9 @@ class LaplaceBeltrami:
         components: Number of connected components (zero modes).
         vertex_order: Owned vertex nodes in input vertex order.
         vectors: Owned-dof arrays of the last :meth:`solve`'s eigenvectors (empty before).
+        B: For degree 2, 3: the mixed mass :math:`B_{vj} = \int \phi^{P1}_v \psi_j` (P1
+            test, degree-``degree`` trial), ``None`` for degree 1.
+        vertex_order_p1: The P1 space's vertex order (degree 2, 3; else ``None``).
     """
 
     def __init__(
@@ -122,6 +125,36 @@ class LaplaceBeltrami:
         self.components = int(components)
         self.vertex_order = VertexOrder(self.V, corners, surface.n_vertices)
         self.vectors: list[np.ndarray] = []
+        self.B: PETSc.Mat | None = None
+        self.vertex_order_p1: VertexOrder | None = None
+        if degree > 1:  # the consistent P1 projection of P2/P3 functions (their loads)
+            V1 = dolfinx.fem.functionspace(mesh, ("Lagrange", 1))
+            self.B = dolfinx.fem.petsc.assemble_matrix(
+                dolfinx.fem.form(lb_forms.mass(u, ufl.TestFunction(V1)))
+            )
+            self.B.assemble()
+            self.vertex_order_p1 = VertexOrder(V1, corners, surface.n_vertices)
+
+    def loads(self, arrays: list[np.ndarray]) -> np.ndarray | None:
+        r""":math:`\int f\,\phi^{P1}_v` of degree-2/3 functions at every vertex, on every
+        rank (``None`` for degree 1, where it is :math:`Mf`). Collective.
+
+        Args:
+            arrays: Local owned dof arrays (one per function).
+        """
+        if self.B is None or self.vertex_order_p1 is None:
+            return None
+        x, y = self.B.createVecRight(), self.B.createVecLeft()
+        out = []
+        for arr in arrays:
+            x.array[:] = arr
+            self.B.mult(x, y)
+            out.append(y.array.copy())
+        x.destroy()
+        y.destroy()
+        if not out:
+            return np.zeros((self.vertex_order_p1.n_vertices, 0))
+        return self.vertex_order_p1.gather(np.column_stack(out))
 
     @property
     def comm(self) -> MPI.Intracomm:
@@ -280,6 +313,7 @@ class LaplaceBeltrami:
         signs = _signs(values)
         values = values * signs
         self.vectors = [v * s for v, s in zip(vec_out, signs, strict=True)]
+        loads = self.loads(self.vectors)
         seconds = time.perf_counter() - t0
         return Spectrum(
             eigenvalues=lam_out,
@@ -296,6 +330,7 @@ class LaplaceBeltrami:
             attempts=attempts,
             verified=verified,
             residuals=res[ncomp:stop],
+            loads=loads,
         )
 
     def krylov_schur(

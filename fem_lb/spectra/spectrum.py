@@ -57,15 +57,20 @@ def as_spectrum(
 
 
 def replace_eigenpairs(spectrum: Spectrum, eigenvalues: np.ndarray, eigenvectors: np.ndarray,
-                       clusters: list[list[int]] | None = None) -> Spectrum:  # fmt: skip
-    """A copy of ``spectrum`` with other eigenpairs (e.g. registered ones)."""
+                       clusters: list[list[int]] | None = None,
+                       loads: np.ndarray | None = None) -> Spectrum:  # fmt: skip
+    """A copy of ``spectrum`` with other eigenpairs (e.g. registered ones; ``loads``: theirs,
+    required where ``spectrum`` has loads)."""
     if isinstance(spectrum, Spectrum):
+        if spectrum.loads is not None and loads is None:
+            raise ValueError("replace_eigenpairs: the spectrum has loads; give the new ones")
         return dataclasses.replace(
             spectrum,
             eigenvalues=np.asarray(eigenvalues, dtype=np.float64),
             eigenvectors=np.asarray(eigenvectors, dtype=np.float64),
             clusters=clusters if clusters is not None else [[i] for i in range(len(eigenvalues))],
             residuals=None,
+            loads=None if loads is None else np.asarray(loads, dtype=np.float64),
         )
     return as_spectrum(
         eigenvalues, eigenvectors, lumped=bool(getattr(spectrum, "lumped", False)),
@@ -83,7 +88,7 @@ class SpectrumError(RuntimeError):
 
 @dataclass
 class Spectrum:
-    """Result of :func:`eigenpairs`.
+    r"""Result of :func:`eigenpairs`.
 
     Attributes:
         eigenvalues: ``(k,)`` smallest nonzero eigenvalues, ascending.
@@ -100,6 +105,9 @@ class Spectrum:
         attempts: Number of SLEPc solves (1 unless a cluster was found incomplete).
         verified: Whether the inertia count confirmed that nothing was skipped.
         residuals: ``(k,)`` relative residual norms reported by SLEPc.
+        loads: Degree 2, 3: ``(n_vertices, k)`` :math:`\int f_i\,\phi_v` against the P1
+            hat function of every vertex (the consistent projection of a P1 field onto
+            the eigenfunctions is ``loads.T @ x``); ``None`` for degree 1 (``M f``).
     """
 
     eigenvalues: np.ndarray
@@ -116,6 +124,7 @@ class Spectrum:
     attempts: int = 1
     verified: bool = False
     residuals: np.ndarray | None = None
+    loads: np.ndarray | None = None
 
     def to_json(self) -> dict:
         """A JSON-serialisable summary (no eigenvectors)."""
