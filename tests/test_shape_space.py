@@ -366,3 +366,104 @@ def test_bad_input(small_bar):
         basis.reconstruct_example(np.zeros((3, 3)))
     with pytest.raises(ValueError, match="mass must be"):
         ShapeBasis(surface, spec, mass="diagonal")
+
+
+# ------------------------------------------------------------------ degree 2, 3 (issue 9.6)
+def _eq9_error(surface, spec, m, y):
+    """(max, M-norm) relative error of Eq. (9) on the object's own basis, translation out."""
+    basis = ShapeBasis(surface, spec).truncate(m)
+    x = surface.vertices
+    w = basis.ones_mass / basis.area
+    u = (y - x) - w @ (y - x)
+    d = basis.reconstruct_example(basis.coefficients(y)) - x
+    err = (d - w @ d) - u
+    return np.linalg.norm(err, axis=1).max() / np.linalg.norm(u, axis=1).max(), m_norm(
+        basis, err
+    ) / m_norm(basis, u)
+
+
+def test_higher_degree_projection_is_consistent():
+    """P2/P3 eigenfunctions enter through their P1 loads (int f phi_v): orthogonal to the
+    constants to round-off (the corner values with a P1 mass leak O(h^2)), and scale
+    invariant as P1."""
+    import dataclasses
+
+    surface = from_meshio(bars.cuboid_bar(LENGTH, 1.0, 1.0, h=0.35), name="bar")
+    for degree in (2, 3):
+        spec = eigenpairs(surface, 8, degree=degree)
+        assert spec.loads.shape == (surface.n_vertices, 8)
+        basis = ShapeBasis(surface, spec)
+        corners = ShapeBasis(surface, dataclasses.replace(spec, loads=None))
+        assert np.abs(spec.loads.sum(axis=0)).max() <= 1e-10
+        assert np.abs(corners.ones_mass @ corners.eigenvectors).max() >= 1e-5
+        x = twist_bend(surface.vertices, 0.8, 0.5)
+        c = basis.coefficients(x)
+        assert np.abs(basis.coefficients(x + 3.0) - c).max() <= 1e-12 * np.abs(c).max()
+        big = from_arrays(surface.points * 2.0, surface.triangles, name="bar x2")
+        s_big = eigenpairs(big, 8, degree=degree)
+        signs = np.sign(np.einsum("ij,ij->j", s_big.eigenvectors, spec.eigenvectors))
+        s_big = dataclasses.replace(
+            s_big, eigenvectors=s_big.eigenvectors * signs, loads=s_big.loads * signs
+        )
+        assert (
+            np.abs(ShapeBasis(big, s_big).coefficients(2.0 * x) - c).max() <= 1e-8 * np.abs(c).max()
+        )
+
+
+def test_higher_degree_eq9_error_against_p1():
+    """Eq. (9) at equal m (twist 90 + bend 90, m = 14): P2 gives P1's M-norm error (the
+    truncation dominates, 0.137) and is mesh independent (max error 0.250 at h = 0.3 and
+    0.18, where P1 moves 0.236 -> 0.244); the consistent projection beats the corner values
+    with a P1 mass. Numbers: docs/design/shape_space.md."""
+    import dataclasses
+
+    rows = {}
+    for h in (0.3, 0.18):
+        surface = from_meshio(bars.cuboid_bar(LENGTH, 1.0, 1.0, h=h), name=f"bar h={h}")
+        y = twist_bend(surface.vertices, np.pi / 2, np.pi / 2)
+        for degree in (1, 2):
+            spec = eigenpairs(surface, 14, degree=degree)
+            rows[h, degree] = _eq9_error(surface, spec, 14, y)
+            if degree == 2:
+                rows[h, "corners"] = _eq9_error(
+                    surface, dataclasses.replace(spec, loads=None), 14, y
+                )
+    table = "\n".join(
+        f"h={k[0]} P{k[1]}: max {v[0]:.4f}  M-norm {v[1]:.4f}" for k, v in rows.items()
+    )
+    if COMM.rank == 0:
+        print(f"\nEq. 9 at m = 14:\n{table}")
+    for h in (0.3, 0.18):
+        assert abs(rows[h, 2][1] - rows[h, 1][1]) <= 0.01, table
+        assert rows[h, 2][0] < rows[h, "corners"][0], table
+    p1_moves = abs(rows[0.3, 1][0] - rows[0.18, 1][0])
+    assert abs(rows[0.3, 2][0] - rows[0.18, 2][0]) <= 0.5 * p1_moves, table
+
+
+def test_degree_key_refusals():
+    """[shape_space] degree: 1, 2, 3; lumped needs 1 or 3; [[regions]] need 1."""
+    import tomllib
+    from pathlib import Path
+
+    from fem_lb.scene import SceneError, parse_scene
+    from fem_lb.simulation import check_scene
+
+    base = (
+        '[object]\ngenerator = "cuboid_bar"\nparams = { h = 0.5 }\n[shape_space]\nm = 6\n'
+        '[[examples]]\ngenerator = "cuboid_bar"\nparams = { h = 0.45 }\n'
+    )
+
+    def parse(extra: str):
+        text = base.replace("m = 6\n", "m = 6\n" + extra)
+        return parse_scene(tomllib.loads(text), Path("deg.toml"))
+
+    assert parse("degree = 3\n").shape_space.degree == 3
+    with pytest.raises(SceneError, match=r"deg.toml: \[shape_space\] degree must be 1, 2 or 3"):
+        parse("degree = 4\n")
+    with pytest.raises(SceneError, match="lumped = true needs degree 1 or 3"):
+        parse("degree = 2\nlumped = true\n")
+    import dataclasses
+
+    regions = dataclasses.replace(parse("degree = 2\n"), regions=[object()])
+    with pytest.raises(ValueError, match=r"\[\[regions\]\] .* need \[shape_space\] degree = 1"):
+        check_scene(regions)
