@@ -46,13 +46,17 @@ def _table(name: str, rows: dict[str, np.ndarray]) -> str:
     return text
 
 
-def _registered(obj, ex, truth, pairs=None):
-    s_obj = eigenpairs(obj, M, complete_clusters=True)
-    s_ex = eigenpairs(ex, M + 8, complete_clusters=True)
+def _registered(obj, ex, truth, pairs=None, spectra=None, **parts):
+    if spectra is None:
+        spectra = (
+            eigenpairs(obj, M, complete_clusters=True),
+            eigenpairs(ex, M + 8, complete_clusters=True),
+        )
     if pairs is None:
         pairs, _ = automatic_correspondences(
-            obj.vertices, ex.vertices, obj.corner_triangles, ex.corner_triangles
+            obj.vertices, ex.vertices, obj.corner_triangles, ex.corner_triangles, **parts
         )
+    s_obj, s_ex = spectra
     return register(obj, s_obj, ex, s_ex, pairs, m=M, cache=False, vertex_map=truth, comm=COMM)
 
 
@@ -90,10 +94,33 @@ def test_creature_remeshed_and_reposed(creatures):
     obj, ex0 = creatures
     ex = from_arrays(rp.repose(ex0.vertices), ex0.triangles, name="re-posed creature")
     truth = cKDTree(ex0.vertices).query(obj.vertices)[1]
-    reg = _registered(obj, ex, truth)
-    text = _table("creature -> re-posed creature", {"automatic": reg.transfer_correlation})
+    spectra = (
+        eigenpairs(obj, M, complete_clusters=True),
+        eigenpairs(ex, M + 8, complete_clusters=True),
+    )
+    reg = _registered(obj, ex, truth, spectra=spectra)
+    # the generator's named parts (here: nearest ellipsoid), paired by name
+    parts = {"parts_obj": _parts(obj.vertices), "parts_ex": _parts(ex0.vertices)}
+    named = _registered(obj, ex, truth, spectra=spectra, **parts)
+    text = _table(
+        "creature -> re-posed creature",
+        {"automatic": reg.transfer_correlation, "with parts": named.transfer_correlation},
+    )
     assert reg.transfer_correlation.min() >= 0.9, text
+    assert named.transfer_correlation.min() >= 0.9, text
     assert np.sum(np.abs(reg.transfer_correlation_before) < 0.9) >= 3, text
+    pairs, _ = automatic_correspondences(obj.vertices, ex.vertices, **parts)
+    for k, name in enumerate(sorted(rp.CREATURE_PARTS)):  # whole parts first, by name
+        assert np.array_equal(pairs[k][0], parts["parts_obj"][name])
+        assert np.array_equal(pairs[k][1], parts["parts_ex"][name])
+
+
+def _parts(x: np.ndarray) -> dict[str, np.ndarray]:
+    """Part name -> vertices of the creature (its nearest ellipsoid, unposed coordinates)."""
+    d = [np.linalg.norm((x - np.array(c)) / np.array(r), axis=1)
+         for c, r in rp.CREATURE_PARTS.values()]  # fmt: skip
+    label = np.argmin(np.stack(d, axis=1), axis=1)
+    return {name: np.flatnonzero(label == i) for i, name in enumerate(rp.CREATURE_PARTS)}
 
 
 def test_stool_with_other_legs():

@@ -12,6 +12,7 @@ line). Numpy only, local. Design: ``docs/design/registration.md``.
 from __future__ import annotations
 
 import itertools
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -277,13 +278,18 @@ def automatic_correspondences(
     bound: float = CHAMFER_BOUND,
     margin: float = TIE_MARGIN,
     name: str = "the example",
+    parts_obj: Mapping[str, ArrayLike] | None = None,
+    parts_ex: Mapping[str, ArrayLike] | None = None,
 ) -> tuple[list[tuple[np.ndarray, np.ndarray]], ShapeAlignment]:
     """Region pairs of two similar shapes (different meshes, sizes, poses) and the alignment.
 
     :func:`align_shapes`, then ``regions`` farthest-point centres on the normalised object:
     object region ``r`` is the Voronoi cell of centre ``r`` among the object's vertices,
     example region ``r`` the example vertices whose nearest aligned object vertex lies in
-    that cell. Pairs with an empty side are dropped.
+    that cell. Pairs with an empty side are dropped. With named parts on both shapes (a
+    generator's part labels: ``head``, ``arm_left``, ...), parts of the same name are paired
+    as a whole too, and an example vertex of a part the object also has takes its nearest
+    object vertex in that part only.
 
     Args:
         x_obj: ``(n, 3)`` object vertices (surface or volume).
@@ -294,6 +300,8 @@ def automatic_correspondences(
         bound: See :func:`align_shapes`.
         margin: See :func:`align_shapes`.
         name: The example, in messages.
+        parts_obj: Part name -> object vertex indices (optional).
+        parts_ex: Part name -> example vertex indices (optional).
 
     Returns:
         ``(pairs, alignment)``: ``(object vertex indices, example vertex indices)`` pairs.
@@ -316,8 +324,15 @@ def automatic_correspondences(
     ye = al.normalised_example(xe)
     centres = yo[_farthest_points(yo, regions)]
     cell_o = cKDTree(centres).query(yo)[1]
-    cell_e = cell_o[cKDTree(yo).query(ye)[1]]
+    nearest = cKDTree(yo).query(ye)[1]
     pairs = []
+    for part in sorted(set(parts_obj or {}) & set(parts_ex or {})):
+        io = np.unique(np.asarray(parts_obj[part], dtype=np.int64))
+        ie = np.unique(np.asarray(parts_ex[part], dtype=np.int64))
+        if io.size and ie.size:
+            nearest[ie] = io[cKDTree(yo[io]).query(ye[ie])[1]]
+            pairs.append((io, ie))
+    cell_e = cell_o[nearest]
     for r in range(len(centres)):
         a, b = np.flatnonzero(cell_o == r), np.flatnonzero(cell_e == r)
         if a.size and b.size:
