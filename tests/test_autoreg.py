@@ -61,7 +61,7 @@ def _registered(obj, ex, truth, pairs=None, spectra=None, **parts):
 
 
 def test_cylinder_to_cuboid_without_bar_code():
-    """Automatic >= 0.9 on every mode (measured 0.97), as the bar slabs and sectors."""
+    """Automatic >= 0.9 on every mode (measured 0.964; the bar slabs and sectors 0.941)."""
     cub = from_meshio(bars.cuboid_bar(4.0, 1.0, 1.0, h=0.2), name="cuboid")
     cyl0 = from_meshio(bars.cylinder_bar(4.0, 0.5, h=0.2), name="cylinder")
     cyl = from_arrays(1.6 * cyl0.vertices + np.array([1.0, -2.0, 0.5]), cyl0.triangles)

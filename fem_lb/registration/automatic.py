@@ -39,6 +39,8 @@ TIE_MARGIN = 0.15
 DISTINCT_DEG = 25.0
 #: Points sampled per shape for the alignment.
 _SAMPLES = 1500
+#: Principal-axes starts refined by ICP (the best by their Chamfer distance before ICP).
+_REFINED = 6
 
 
 class AlignmentError(ValueError):
@@ -230,8 +232,11 @@ def align_shapes(
                 continue
             # example principal axis perm[k] (times sign) -> object principal axis k
             starts.append((ae @ Q @ ao.T, False))
+    # ICP from the frame as given and the best-scoring principal-axes starts only
+    pre = [_chamfer(pe @ R0, cKDTree(pe @ R0), po, to) for R0, _ in starts[1:]]
+    keep = [0] + [1 + int(i) for i in np.argsort(pre)[:_REFINED]]
     found: list[tuple[float, np.ndarray, np.ndarray, bool]] = []
-    for R0, given in starts:
+    for R0, given in (starts[i] for i in keep):
         R, t = _icp(pe, po, to, R0, np.zeros(3), iters=15)
         pm = pe @ R + t
         found.append((_chamfer(pm, cKDTree(pm), po, to), R, t, given))
