@@ -414,3 +414,35 @@ def test_volume_coefficients_are_scale_invariant(factor):
     d = scaled.displacement(c1) + scaled.centroid()
     d0 = factor * (ref.displacement(c0) + ref.centroid()) + np.array([0.3, -1.0, 2.0])
     assert np.abs(d - d0).max() <= 1e-8 * factor
+
+
+def test_volumetric_scaled_examples_are_the_unscaled_one():
+    """Issue 9 item 7 through a scene: with transfer = "volumetric", examples x2 and x0.5
+    (a scale deform of the example's tet mesh, registered on it) are the x1 example; before
+    the volume weight they differed by a^(1/2)."""
+    import tomllib
+    from pathlib import Path
+
+    from fem_lb.scene import parse_scene
+    from fem_lb.simulation import Simulation
+
+    def example(extra: str) -> str:
+        return (
+            '[[examples]]\ngenerator = "cuboid_bar"\n'
+            "params = { length = 4.0, width = 1.0, height = 1.0, h = 0.45 }\n" + extra
+        )
+
+    text = (
+        '[object]\ngenerator = "cuboid_bar"\n'
+        "params = { length = 4.0, width = 1.0, height = 1.0, h = 0.5 }\n"
+        '[shape_space]\nm = 6\ntransfer = "volumetric"\n'
+        + example("")
+        + example('deform = { type = "scale", factor = 2.0 }\n')
+        + example('deform = { type = "scale", factor = 0.5 }\n')
+    )
+    sim = Simulation(parse_scene(tomllib.loads(text), Path("vol_scale.toml")), COMM,
+                     cache_dir=False, progress=False)  # fmt: skip
+    ex = sim.interpolator.examples
+    scale = float(np.abs(ex[0]).max())
+    assert np.abs(ex[1] - ex[0]).max() <= 1e-8 * scale
+    assert np.abs(ex[2] - ex[0]).max() <= 1e-8 * scale
