@@ -225,3 +225,25 @@ def test_rest_shape_example_keeps_the_body_at_rest(tmp_path):
     with pytest.raises(ValueError, match=r"\[examples\[0\]\]: the correspondences do not see "
                        r"eigenfunction\(s\) \[.*\] \(visibility 0\.\d\d < 0\.05"):  # fmt: skip
         Simulation(parse_scene(tomllib.loads(text), d / "four.toml"), COMM, cache_dir=False)
+
+
+def test_degree_two_registration_uses_the_loads():
+    """P2 spectra register through their P1 loads (the consistent projection of the
+    indicators) and the registered spectrum carries the rotated loads: cylinder -> cuboid
+    >= 0.9 on every mode at h = 0.35 (m = 10)."""
+    cub = from_meshio(bars.cuboid_bar(4.0, 1.0, 1.0, h=0.35), name="cuboid")
+    cyl = from_meshio(bars.cylinder_bar(4.0, 0.5, h=0.35), name="cylinder")
+    s_cub = eigenpairs(cub, 10, degree=2, complete_clusters=True)
+    s_cyl = eigenpairs(cyl, 18, degree=2, complete_clusters=True)
+    pairs, _ = automatic_correspondences(
+        cub.vertices, cyl.vertices, cub.corner_triangles, cyl.corner_triangles
+    )
+    yz = cub.vertices[:, 1:]
+    r = np.linalg.norm(yz, axis=1)
+    f = np.where(r > 0, np.abs(yz).max(axis=1) / np.where(r > 0, r, 1.0), 1.0)
+    truth = cKDTree(cyl.vertices).query(np.column_stack([cub.vertices[:, 0], yz * f[:, None]]))
+    reg = register(cub, s_cub, cyl, s_cyl, pairs, m=10, cache=False, vertex_map=truth[1])
+    text = _table("P2 cylinder -> cuboid", {"automatic": reg.transfer_correlation})
+    assert reg.transfer_correlation.min() >= 0.9, text
+    assert np.allclose(reg.spectrum.loads, s_cyl.loads @ reg.rotation, rtol=0, atol=1e-14)
+    assert np.min(reg.correlation) > 0.9
