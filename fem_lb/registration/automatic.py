@@ -105,12 +105,10 @@ def _icp(
     p: np.ndarray, q: np.ndarray, tq: cKDTree, R: np.ndarray, t: np.ndarray, iters: int = 25
 ) -> tuple[np.ndarray, np.ndarray]:
     """Rigid ICP of ``p`` onto ``q`` from ``(R, t)``, both directions' pairs (no scale)."""
-    tp_idx = None
     for _ in range(iters):
         pm = p @ R + t
         j = tq.query(pm)[1]
-        tp = cKDTree(pm)
-        tp_idx = tp.query(q)[1]
+        tp_idx = cKDTree(pm).query(q)[1]
         src = np.concatenate([p, p[tp_idx]])
         dst = np.concatenate([q[j], q])
         R_new, t_new = _kabsch(src, dst)
