@@ -4,6 +4,11 @@ The bridge to DOLFINx, :mod:`fem_lb.geometry.dolfinx_mesh`, is imported from its
 this package does not re-export it (its other modules import no DOLFINx, PETSc or MPI).
 """
 
+from fem_lb.geometry.files import (
+    expand_path,
+    read_mesh,
+    read_vtk_polydata,
+)
 from fem_lb.geometry.mass import (
     MASS_KINDS,
     check_positions,
@@ -48,9 +53,12 @@ __all__ = [
     "check_finite",
     "check_positions",
     "connected_components",
+    "expand_path",
     "from_arrays",
     "from_meshio",
+    "read_mesh",
     "read_surface",
+    "read_vtk_polydata",
     "region_vertices",
     "tet_components",
     "tet_mass",

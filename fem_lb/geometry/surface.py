@@ -7,8 +7,6 @@ and checks: ``docs/design/geometry.md``.
 
 from __future__ import annotations
 
-import contextlib
-import io
 import os
 from dataclasses import dataclass, field
 
@@ -17,6 +15,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components as _graph_components
 
+from fem_lb.geometry.files import MeshError, read_mesh
 from fem_lb.geometry.simplices import tet_volumes, triangle_areas
 
 __all__ = [
@@ -42,10 +41,6 @@ TRIANGLE_TYPES = {"triangle": (1, 3), "triangle6": (2, 6), "triangle10": (3, 10)
 IGNORED_TYPES = {"vertex", "line", "line3", "line4"}
 #: volume cell types whose boundary is taken as the surface
 VOLUME_TYPES = {"tetra"}
-
-
-class MeshError(ValueError):
-    """A mesh that cannot be used; the message names the source and the offending item."""
 
 
 def check_finite(points: np.ndarray, name: str) -> None:
@@ -276,28 +271,18 @@ def from_meshio(
 
 
 def read_surface(path: str | os.PathLike, *, merge_tol: float = 1e-12) -> SurfaceMesh:
-    """Read any meshio-readable surface (OBJ, OFF, STL, PLY, VTK/VTU, MSH) or tet mesh.
+    """Read a surface (OBJ, OFF, STL, PLY, VTK/VTU, MSH) or tet mesh (:func:`read_mesh`).
 
     Args:
         path: The file.
         merge_tol: Relative distance below which points are merged (see :func:`from_arrays`).
 
     Raises:
-        MeshError: The file is missing, unreadable or fails :func:`validate`.
+        MeshError: The file is missing, unreadable (:func:`read_mesh`) or fails
+            :func:`validate`.
     """
-    name = os.fspath(path)
-    if not os.path.isfile(name):
-        raise MeshError(f"{name}: no such file")
-    # meshio prints its readers' errors and then calls sys.exit(1) when a file of a known
-    # extension cannot be parsed: capture what it prints and turn the exit into MeshError
-    chatter = io.StringIO()
-    try:
-        with contextlib.redirect_stdout(chatter), contextlib.redirect_stderr(chatter):
-            m = meshio.read(name)
-    except (Exception, SystemExit) as exc:  # one clear line is what users need
-        said = " ".join(chatter.getvalue().split())
-        detail = said if isinstance(exc, SystemExit) and said else f"{type(exc).__name__}: {exc}"
-        raise MeshError(f"{name}: cannot read mesh ({detail})") from None
+    name = os.path.expanduser(os.fspath(path))
+    m = read_mesh(name)
     return from_meshio(m, name=name, merge_tol=merge_tol)
 
 

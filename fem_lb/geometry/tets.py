@@ -5,6 +5,7 @@
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,6 +18,8 @@ from fem_lb.geometry.surface import (
     check_finite,
     connected_components,
 )
+
+log = logging.getLogger(__name__)
 
 __all__ = [
     "TetMesh",
@@ -96,8 +99,8 @@ def validate_tetrahedra(
 
     Checks: shapes ``(N, 3)`` and ``(C, 4)``; non-empty; finite coordinates; indices in
     ``0..N-1``; every vertex used (an unused one would get no eigenfunction value);
-    no inverted tetrahedron (negative signed volume) and no degenerate one (``|V|`` below
-    ``volume_rtol`` times its longest edge cubed).
+    no degenerate tetrahedron (``|V|`` below ``volume_rtol`` times its longest edge cubed).
+    Negatively oriented tetrahedra are reoriented (two vertices swapped; logged).
 
     Raises:
         MeshError: Naming ``name`` and the first offending vertex or tetrahedron.
@@ -142,13 +145,11 @@ def validate_tetrahedra(
             f"{name}: tetrahedron {t} (vertices {tets[t].tolist()}) has zero volume "
             f"({vol[t]:.3e}; {bad.size} degenerate tetrahedra)"
         )
-    bad = np.flatnonzero(vol < 0)
-    if bad.size:
-        t = bad[0]
-        raise MeshError(
-            f"{name}: tetrahedron {t} (vertices {tets[t].tolist()}) is inverted (signed "
-            f"volume {vol[t]:.3e}; {bad.size} inverted tetrahedra; swap two vertices)"
-        )
+    neg = vol < 0
+    if neg.any():  # a tet's vertex order is not its geometry: swap two vertices
+        log.info("%s: %d negatively oriented tetrahedra reoriented", name, int(neg.sum()))
+        tets = tets.copy()
+        tets[neg] = tets[neg][:, [0, 1, 3, 2]]
     return TetMesh(points, tets, name)
 
 

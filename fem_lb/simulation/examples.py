@@ -17,11 +17,10 @@ import os
 from dataclasses import dataclass
 from typing import Any
 
-import meshio
 import numpy as np
 from mpi4py import MPI
 
-from fem_lb.geometry import SurfaceMesh, TetMesh, from_meshio, read_surface
+from fem_lb.geometry import SurfaceMesh, TetMesh, from_meshio, read_mesh, read_surface
 from fem_lb.registration import Registration, register, register_region
 from fem_lb.scene import Deform, MeshSource, Scene
 from fem_lb.scene import Example as SceneExample
@@ -82,7 +81,7 @@ def _tet_mesh(source: MeshSource) -> tuple[np.ndarray, np.ndarray, np.ndarray | 
         mesh = source.function(**source.kwargs(), volume=True)
         name = source.describe()
     else:
-        mesh = meshio.read(source.path)
+        mesh = read_mesh(source.path)
         name = str(source.path)
     tets = [np.asarray(c.data, dtype=np.int64) for c in mesh.cells if c.type == "tetra"]
     if not tets:
