@@ -580,12 +580,13 @@ def schema_errors(value, schema, root=None, where="$"):
         elif kw == "const":
             if value != arg or isinstance(value, bool) != isinstance(arg, bool):
                 errors.append(f"{where}: {value!r} != {arg!r}")
-        elif kw in ("minimum", "exclusiveMinimum", "exclusiveMaximum"):
+        elif kw in ("minimum", "exclusiveMinimum", "exclusiveMaximum", "maximum"):
             if _TYPES["number"](value):
                 ok = {
                     "minimum": value >= arg,
                     "exclusiveMinimum": value > arg,
                     "exclusiveMaximum": value < arg,
+                    "maximum": value <= arg,
                 }[kw]
                 if not ok or math.isnan(value):
                     errors.append(f"{where}: {value} violates {kw} {arg}")

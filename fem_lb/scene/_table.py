@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from fem_lb.scene.constants import SceneError, Vec3
-from fem_lb.scene.fields import is_number, kind_of, rules_of
+from fem_lb.scene.fields import MAX_MAGNITUDE, is_number, kind_of, rules_of
 
 __all__ = ["REQUIRED", "Context", "Table", "read_toml", "shown", "toml_type"]
 
@@ -122,8 +122,8 @@ class Table:
         lt: float | None,
         finite: bool,
     ) -> float:
-        if math.isnan(v) or (finite and math.isinf(v)):
-            raise self.error(f"{key} must be finite, got {v}")
+        if math.isnan(v) or (finite and not abs(v) < MAX_MAGNITUDE):
+            raise self.error(f"{key} must be finite (below {MAX_MAGNITUDE:g}), got {v}")
         if gt is not None and not v > gt:
             raise self.error(f"{key} must be > {gt:g}, got {v:g}")
         if ge is not None and not v >= ge:
@@ -150,8 +150,10 @@ class Table:
             raise self.type_error(key, "a float", v)
         return self._check_float(key, float(v), gt, ge, lt, finite)
 
-    def int_(self, key: str, default: Any = REQUIRED, *, ge: int | None = None) -> Any:
-        """An integer (not a float, not a boolean) ``>= ge``, else ``default``."""
+    def int_(
+        self, key: str, default: Any = REQUIRED, *, ge: int | None = None, le: int | None = None
+    ) -> Any:
+        """An integer (not a float, not a boolean) ``>= ge``, ``<= le``, else ``default``."""
         v = self.get(key, default)
         if key not in self.data:
             return v
@@ -159,6 +161,8 @@ class Table:
             raise self.type_error(key, "an integer", v)
         if ge is not None and v < ge:
             raise self.error(f"{key} must be >= {ge}, got {v}")
+        if le is not None and v > le:
+            raise self.error(f"{key} must be <= {le}, got {v}")
         return v
 
     def bool_(self, key: str, default: Any = REQUIRED) -> Any:
@@ -223,7 +227,7 @@ class Table:
         if kind == "float":
             return self.float_(name, default, gt=r.gt, ge=r.ge, lt=r.lt, finite=r.finite)
         if kind == "int":
-            return self.int_(name, default, ge=None if r.ge is None else int(r.ge))
+            return self.int_(name, default, ge=None if r.ge is None else int(r.ge), le=r.le)
         if kind == "bool":
             return self.bool_(name, default)
         if kind == "str":

@@ -29,6 +29,11 @@ from fem_lb.scene.constants import Vec3
 
 __all__ = [
     "KINDS",
+    "MAX_DT",
+    "MAX_DURATION",
+    "MAX_MAGNITUDE",
+    "MAX_STEPS",
+    "MIN_DT",
     "FrozenMap",
     "Rules",
     "field_docs",
@@ -43,6 +48,15 @@ __all__ = [
 #: Scalar kinds of scene keys (the TOML value a key takes).
 KINDS = ("float", "int", "bool", "str", "vec3", "path")
 _RULES = "fem_lb.scene"
+
+#: Sane bounds of ``[time]``: the smallest and (exclusive) largest step (s), the largest
+#: duration (s) and number of steps (also of ``duration / h``).
+MIN_DT = 1e-9
+MAX_DT = 1e3
+MAX_DURATION = 1e9
+MAX_STEPS = 10**8
+#: No finite float key may reach this magnitude (beyond it products overflow).
+MAX_MAGNITUDE = 1e100
 
 
 class FrozenMap(Mapping[str, Any]):
@@ -86,15 +100,18 @@ class Rules:
         gt: Exclusive lower bound (numbers).
         ge: Inclusive lower bound (numbers).
         lt: Exclusive upper bound (floats).
+        le: Inclusive upper bound (integers).
         choices: Allowed strings (empty: any), or a function that returns them when the key
             is read (a registry that may grow at run time, as the materials).
         nonzero: A 3-vector that must not be zero.
-        finite: A float that must be finite (``inf`` refused; ``nan`` always is).
+        finite: A float that must be finite (``inf`` and magnitudes from
+            :data:`MAX_MAGNITUDE` on refused; ``nan`` always is).
     """
 
     gt: float | None = None
     ge: float | None = None
     lt: float | None = None
+    le: int | None = None
     choices: tuple[str, ...] | Callable[[], tuple[str, ...]] = ()
     nonzero: bool = False
     finite: bool = True

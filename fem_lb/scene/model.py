@@ -24,7 +24,15 @@ from fem_lb.scene.environment import (
     Trigger,
     Wall,
 )
-from fem_lb.scene.fields import FrozenMap, format_vec, key_field
+from fem_lb.scene.fields import (
+    MAX_DT,
+    MAX_DURATION,
+    MAX_STEPS,
+    MIN_DT,
+    FrozenMap,
+    format_vec,
+    key_field,
+)
 from fem_lb.scene.sources import Example, LocalRegion, ObjectSpec
 
 __all__ = [
@@ -101,9 +109,9 @@ class Time:
         max_halvings: Step halvings allowed before a step is given up.
     """
 
-    h: float = key_field(DEFAULT_DT, gt=0.0)
-    duration: float | None = key_field(1.0, gt=0.0)
-    steps: int | None = key_field(None, ge=1)
+    h: float = key_field(DEFAULT_DT, gt=0.0, ge=MIN_DT, lt=MAX_DT)
+    duration: float | None = key_field(1.0, gt=0.0, lt=MAX_DURATION)
+    steps: int | None = key_field(None, ge=1, le=MAX_STEPS)
     max_halvings: int = key_field(MAX_HALVINGS, ge=0)
 
     @property

@@ -419,7 +419,7 @@ def _output(ctx: Context, data: Any, stem: str) -> Output:
     raw = t.str_("dir", None)
     if raw is not None and not raw.strip():
         raise t.error("dir must be a nonempty string")
-    out_dir = Path(raw) if raw is not None else Path("out") / stem
+    out_dir = Path(raw).expanduser() if raw is not None else Path("out") / stem  # ADIOS2: ~
     return Output(dir=out_dir, **t.fields(Output, ("vtx", "png", "csv", "every")))
 
 

@@ -91,7 +91,7 @@ def _key(cls: type, name: str) -> dict[str, Any]:
         raise TypeError(f"{cls.__name__}.{name} is not a scalar scene key")  # pragma: no cover
     out = _kind_schema(kind)
     r = rules_of(cls, name)
-    bounds = {"exclusiveMinimum": r.gt, "minimum": r.ge, "exclusiveMaximum": r.lt}
+    bounds = {"exclusiveMinimum": r.gt, "minimum": r.ge, "exclusiveMaximum": r.lt, "maximum": r.le}
     out.update({k: v for k, v in bounds.items() if v is not None})
     if r.options:
         out["enum"] = list(r.options)

@@ -362,8 +362,26 @@ def generator_params(name: str) -> dict[str, tuple[str, Any]]:
     return out
 
 
+def _why(exc: BaseException) -> str:
+    """One line of an OS or parse error (the path left out: the message names it)."""
+    if isinstance(exc, OSError) and exc.strerror:
+        return exc.strerror.lower()
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
+def _read_text(path: Path, what: str) -> str:
+    """The text of ``path`` (a UTF-8 byte-order mark skipped), one-line errors."""
+    try:
+        if path.is_dir():
+            raise SceneError(f"cannot read {what} from {path}: is a directory")
+        return path.read_text(encoding="utf-8-sig")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SceneError(f"cannot read {what} from {path}: {_why(exc)}") from None
+
+
 def read_indices(path: Path) -> np.ndarray:
-    """0-based vertex indices from a text file (whitespace/comma separated, ``#`` comments).
+    """0-based vertex indices from a text file (whitespace/comma separated, ``#`` comments;
+    ``~`` expanded, a UTF-8 byte-order mark skipped).
 
     Args:
         path: The vertex file.
@@ -374,14 +392,12 @@ def read_indices(path: Path) -> np.ndarray:
     Raises:
         SceneError: An unreadable file, a token that is not an integer, a negative index.
     """
-    try:
-        text = path.read_text()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SceneError(f"cannot read vertex indices from {path}: {exc}") from None
+    path = Path(path).expanduser()
+    text = _read_text(path, "vertex indices")
     tokens = [t for line in text.splitlines() for t in line.split("#")[0].replace(",", " ").split()]
     try:
         idx = np.array([int(t) for t in tokens], dtype=np.int64)
-    except ValueError as exc:
+    except (ValueError, OverflowError) as exc:
         raise SceneError(f"{path}: vertex indices must be integers ({exc})") from None
     if idx.size and idx.min() < 0:
         raise SceneError(f"{path}: vertex indices must be >= 0, got {idx.min()}")
@@ -402,16 +418,20 @@ def read_values(path: Path) -> np.ndarray:
         SceneError: An unreadable file, or values that are not a nonempty 1-D array of
             finite non-negative numbers, not all zero (the message names the file).
     """
-    try:
-        if path.suffix.lower() == ".npy":
+    path = Path(path).expanduser()
+    if path.suffix.lower() == ".npy":
+        try:
             vals = np.load(path, allow_pickle=False)
-        else:
-            text = path.read_text()
-            lines = [line.split("#")[0].replace(",", " ") for line in text.splitlines()]
-            tokens = [t for line in lines for t in line.split()]
+        except (OSError, ValueError, EOFError) as exc:
+            raise SceneError(f"cannot read indicator values from {path}: {_why(exc)}") from None
+    else:
+        text = _read_text(path, "indicator values")
+        lines = [line.split("#")[0].replace(",", " ") for line in text.splitlines()]
+        tokens = [t for line in lines for t in line.split()]
+        try:
             vals = np.array([float(t) for t in tokens], dtype=np.float64)
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise SceneError(f"cannot read indicator values from {path}: {exc}") from None
+        except ValueError as exc:
+            raise SceneError(f"cannot read indicator values from {path}: {exc}") from None
     if vals.dtype.kind not in "biuf" or vals.ndim != 1:
         raise SceneError(
             f"{path}: indicator values must be a 1-D array of real numbers, got "
