@@ -28,8 +28,16 @@ from fem_lb.interpolation import ExampleInterpolator, RegionalInterpolator
 from fem_lb.registration import Registration
 from fem_lb.scene import OFF, Region, Scene
 from fem_lb.shape_space import Example, LocalRegion, MaskedRegion, ShapeBasis, VolumeBasis
+from fem_lb.simulation.checks import (
+    ObjectNumbering,
+    check_obstacles,
+    check_pose_order,
+    check_tet_mesh,
+    check_time,
+    region_vertices,
+)
 from fem_lb.simulation.correspondences import _region_on
-from fem_lb.simulation.examples import CacheDir, ExampleFactory
+from fem_lb.simulation.examples import CacheDir, ExampleFactory, _tet_mesh
 from fem_lb.spectra import Spectrum, eigenpairs, volume_eigenpairs
 
 __all__ = [
@@ -66,13 +74,36 @@ def check_scene(scene: Scene) -> None:
             f"{scene.path}: [object] surface_h does not apply to transfer = 'volumetric' "
             "(the eigenfunctions are computed on the tet mesh); remove it"
         )
+    check_time(scene)
 
 
-def _selected(region: Region, points: np.ndarray) -> np.ndarray:
+def _object_files(scene: Scene) -> list[Region]:
+    """The scene's vertex-file regions on the object."""
+    regions = [f.region for f in scene.forces] + [d.region for d in scene.dirichlet]
+    regions += [r.region for r in scene.regions]
+    regions += [c.object for ex in scene.examples for c in ex.correspondences]
+    return [r for r in regions if r.vertices is not None]
+
+
+def object_numbering(scene: Scene, n_points: int) -> ObjectNumbering:
+    """How the scene's vertex files number the object (the file's points; the file is
+    read again only when a vertex file is used on a mesh-file object)."""
+    src = scene.object.source
+    if src.path is None or not _object_files(scene):
+        return ObjectNumbering(n_points, None, src.describe())
+    _, _, kept, n_file = _tet_mesh(src)
+    return ObjectNumbering(n_file, kept, str(src.path))
+
+
+def _selected(
+    region: Region, points: np.ndarray, numbering: ObjectNumbering, where: str
+) -> np.ndarray:
     """A scene region's vertices of ``points``: a box evaluated here (the body takes the
-    result, so it never calls back into the scene), a vertex file as its indices."""
-    selection = region.selection()
-    return np.asarray(selection(points) if callable(selection) else selection)
+    result, so it never calls back into the scene), a vertex file as its indices (mapped
+    from the file's numbering, :func:`~fem_lb.simulation.checks.region_vertices`)."""
+    if region.box is not None:
+        return np.asarray(region.contains(points))
+    return region_vertices(region, numbering, where)
 
 
 def build_body(
@@ -93,9 +124,14 @@ def build_body(
             ``[solver]`` table is its ``options``, its body keys override their defaults.
 
     Raises:
-        ValueError: A ``[[dirichlet]]`` region that holds no vertex.
+        ValueError: The set-up checks of :mod:`fem_lb.simulation.checks` (an exploded tet
+            mesh, a body inside an obstacle, a vertex file past the mesh), a
+            ``[[dirichlet]]`` or ``[[forces]]`` region that holds no vertex.
     """
     sc, mat = scene, scene.material
+    check_tet_mesh(points, tets, sc.object.source.describe())
+    check_obstacles(sc, points)
+    numbering = object_numbering(sc, len(points))
     extra = dict(options or {})
     for key in ("refresh_ratio", "velocity_tol"):  # [solver] keys of the body: "none"
         value = getattr(sc, key)  # switches the feature off, absent keeps its default
@@ -125,14 +161,17 @@ def build_body(
         body.add_wall(w.normal, w.offset, w.kappa)
     for s in sc.spheres:
         body.add_sphere_obstacle(s.path.position, s.radius, s.kappa)
-    for f in sc.forces:
-        body.add_drag(_selected(f.region, points), f.force, f.t_start, f.t_end)
-    for d in sc.dirichlet:  # at t = 0: value + velocity t (later entries win)
-        mask = body.vertex_mask(_selected(d.region, points))
+    for i, f in enumerate(sc.forces):
+        where = f"{sc.path}: [[forces]] {i}"
+        mask = body.vertex_mask(_selected(f.region, points, numbering, where))
         if not mask.any():
-            raise ValueError(
-                f"{sc.path}: [[dirichlet]] region {d.region.describe()} holds no vertex"
-            )
+            raise ValueError(f"{where}: region {f.region.describe()} holds no vertex")
+        body.add_drag(mask, f.force, f.t_start, f.t_end)
+    for i, d in enumerate(sc.dirichlet):  # at t = 0: value + velocity t (later entries win)
+        where = f"{sc.path}: [[dirichlet]] {i}"
+        mask = body.vertex_mask(_selected(d.region, points, numbering, where))
+        if not mask.any():
+            raise ValueError(f"{where}: region {d.region.describe()} holds no vertex")
         body.add_dirichlet(mask, d.value, velocity=d.velocity)
     if sc.examples:
         body.add_control(sc.shape_space.alpha)
@@ -216,6 +255,13 @@ def _volume_space(
     sc, ss = scene, scene.shape_space
     if ss.m >= len(points) - 1:
         raise ValueError(f"{sc.path}: m = {ss.m} needs a tet mesh with more vertices")
+    numbering = object_numbering(sc, len(points))
+    if numbering.kept is not None and _object_files(sc):
+        raise ValueError(
+            f"{sc.path}: {numbering.name} has points no tetrahedron uses; with transfer = "
+            "'volumetric' its vertex files would be numbered ambiguously: remove the unused "
+            "points from the file"
+        )
     name = f"{sc.name} tet mesh"
     spectrum = volume_eigenpairs(
         points, tets, ss.m, comm=comm, lumped=ss.lumped, name=name, complete_clusters=True
@@ -249,15 +295,23 @@ def _surface_space(
     if sc.object.surface_h is not None:
         kw = dict(src.kwargs(), h=sc.object.surface_h)
         surface = from_meshio(src.function(**kw), name=f"{sc.name} eigen-surface")
-    coupling = SurfaceCoupling(points, boundary, surface, radius=ss.kernel_radius)
+    try:
+        coupling = SurfaceCoupling(points, boundary, surface, radius=ss.kernel_radius)
+    except ValueError as exc:
+        raise ValueError(f"{sc.path}: {exc}") from None
     if ss.m >= surface.n_vertices:
         raise ValueError(f"{sc.path}: m = {ss.m} needs a surface with more vertices")
     spectrum = eigenpairs(surface, ss.m, comm=comm, lumped=ss.lumped, complete_clusters=True)
     basis = ShapeBasis(surface, spectrum, ss.m)
-    index_of = None  # tet-mesh vertex -> eigen-surface vertex (-1: interior)
+    index_of = None  # file point of the tet mesh -> eigen-surface vertex (-1: interior)
     if coupling.identity:
         index_of = np.full(len(points), -1, dtype=np.int64)
         index_of[surface.volume_vertices] = np.arange(surface.n_vertices)
+        numbering = object_numbering(sc, len(points))
+        if numbering.kept is not None:  # vertex files number the file's points
+            file_index = np.full(numbering.n_file, -1, dtype=np.int64)
+            file_index[numbering.kept] = index_of
+            index_of = file_index
     factory = ExampleFactory(sc, comm, points, tets, surface, spectrum, basis, index_of, cache_dir)
     if not sc.regions:
         examples, regs, interp = _global_examples(sc, basis, factory)
@@ -286,6 +340,7 @@ def _global_examples(
     first; ``shell``: the target energy's surface, as the interpolator's)."""
     examples, registrations = [], []
     for i in range(len(scene.examples)):
+        _check_pose(scene, factory, i)
         example, reg = factory.example(i)
         examples.append(example)
         registrations.append(reg)
@@ -298,6 +353,15 @@ def _global_examples(
         shell=shell,
     )
     return examples, registrations, interp
+
+
+def _check_pose(scene: Scene, factory: ExampleFactory, i: int) -> None:
+    """Refuse a relative surface example whose pose numbers its vertices otherwise than
+    its rest (:func:`~fem_lb.simulation.checks.check_pose_order`)."""
+    if scene.examples[i].mode != "relative" or factory.volumetric:
+        return
+    g = factory.geometry(i)
+    check_pose_order(g.rest, g.pose, g.base.corner_triangles, g.where)
 
 
 def _regional(
@@ -336,6 +400,8 @@ def _regional(
             if region.triangles.size == 0:
                 raise ValueError(f"{where}: no triangle of the eigen-surface lies in the region")
         regions[r.name] = region
+        for i in r.indices:
+            _check_pose(sc, factory, i)
         examples[r.name] = [factory.region_example(i, r, region, where) for i in r.indices]
     interp = RegionalInterpolator(regions, examples, rotation_invariant=ss.rotation_invariant)
     return regions, interp
