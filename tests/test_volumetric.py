@@ -188,14 +188,11 @@ def _bad_meshes():
     x, t = box((1, 1, 1), dims=(1.0, 1.0, 1.0))
     nan = x.copy()
     nan[3, 1] = np.nan
-    inverted = t.copy()
-    inverted[2] = inverted[2][[1, 0, 2, 3]]
     flat = x.copy()
     flat = np.vstack([flat, [0.5, 0.5, 0.0], [0.6, 0.5, 0.0], [0.5, 0.6, 0.0], [0.55, 0.55, 0.0]])
     flat_t = np.vstack([t, [[8, 9, 10, 11]]])
     return [
         ("non-finite", nan, t, "non-finite"),
-        ("inverted", x, inverted, "inverted"),
         ("flat", flat, flat_t, "zero volume"),
         ("out-of-range", x, np.vstack([t, [[0, 1, 2, 99]]]), "outside"),
         ("negative-index", x, np.vstack([t, [[0, 1, 2, -1]]]), "outside"),

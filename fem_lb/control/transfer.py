@@ -156,7 +156,7 @@ class KernelTransfer:
 
     def _too_big(self, n_int: int, n_surf: int, area: float, reach: float, bound: float) -> str:
         """The refusal: the estimate, and a ``kernel_radius`` that fits if one does."""
-        per = max(1.0, bound / _BYTES_PER_WEIGHT / max(n_int, 1) - 1.0)
+        per = max(1.0, (bound / _BYTES_PER_WEIGHT - n_surf) / max(n_int, 1) - 1.0)
         fit = math.sqrt(per * area / (2.0 * math.pi * n_surf))
         head = (
             f"the kernel transfer needs about {self.estimate_bytes / 1e9:.3g} GB ({n_int} "

@@ -130,7 +130,7 @@ def build_body(
     """
     sc, mat = scene, scene.material
     check_tet_mesh(points, tets, sc.object.source.describe())
-    check_obstacles(sc, points)
+    check_obstacles(sc, points, tets)
     numbering = object_numbering(sc, len(points))
     extra = dict(options or {})
     for key in ("refresh_ratio", "velocity_tol"):  # [solver] keys of the body: "none"

@@ -18,6 +18,7 @@ from fem_lb.scene.fields import MAX_STEPS
 
 __all__ = [
     "OVERLAP_RTOL",
+    "POSE_ORDER_FAR",
     "POSE_ORDER_SPREAD",
     "ObjectNumbering",
     "check_obstacles",
@@ -34,7 +35,10 @@ log = logging.getLogger(__name__)
 OVERLAP_RTOL = 1e-2
 #: A relative pose whose edge lengths, relative to its rest's, spread by more than this
 #: (median of ``|log ratio - median log ratio|``) does not number its vertices as its rest.
-POSE_ORDER_SPREAD = 0.5
+POSE_ORDER_SPREAD = 0.3
+#: ... nor one where more than this fraction of the edges change by over a factor 2 about
+#: the median change.
+POSE_ORDER_FAR = 0.15
 
 
 def check_time(scene: Scene) -> None:
@@ -51,9 +55,19 @@ def check_time(scene: Scene) -> None:
         )
 
 
-def check_obstacles(scene: Scene, points: np.ndarray) -> None:
+def _contains(points: np.ndarray, tets: np.ndarray, c: np.ndarray) -> bool:
+    """Whether the point ``c`` lies in a tetrahedron of the mesh."""
+    p = points[tets]
+    m = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], p[:, 3] - p[:, 0]], axis=2)
+    ok = np.abs(np.linalg.det(m)) > 0
+    lam = np.linalg.solve(m[ok], (c - p[ok, 0])[:, :, None])[:, :, 0]
+    return bool(((lam >= 0).all(axis=1) & (lam.sum(axis=1) <= 1)).any())
+
+
+def check_obstacles(scene: Scene, points: np.ndarray, tets: np.ndarray) -> None:
     """Refuse a body that starts inside the ground, a wall or a sphere (deeper than
-    :data:`OVERLAP_RTOL` times its size): the penalty would shoot it out.
+    :data:`OVERLAP_RTOL` times its size, at a vertex or a tet centroid; or a sphere centre
+    inside the body): the penalty would shoot it out.
 
     Raises:
         ValueError: Naming the scene, the obstacle, the depth and a position that fits.
@@ -80,12 +94,13 @@ def check_obstacles(scene: Scene, points: np.ndarray) -> None:
                 f"{where} the body starts {depth:.3g} m inside [[walls]] {i} (normal "
                 f"{n.round(4).tolist()}, offset {w.offset:g}); move the wall or the body"
             )
+    samples = np.vstack([x, x[tets].mean(axis=1)])
     for i, s in enumerate(scene.spheres):
         c = s.path.position(0.0)
-        depth = float(s.radius - np.linalg.norm(x - c, axis=1).min())
-        if depth > tol:
+        depth = float(s.radius - np.linalg.norm(samples - c, axis=1).min())
+        if depth > tol or _contains(x, tets, c):
             raise ValueError(
-                f"{where} the body starts {depth:.3g} m inside [[spheres]] {i} (centre "
+                f"{where} the body starts {max(depth, 0.0):.3g} m inside [[spheres]] {i} (centre "
                 f"{np.round(c, 4).tolist()} at t = 0, radius {s.radius:g}); move the sphere"
             )
 
@@ -178,7 +193,8 @@ def check_pose_order(rest: np.ndarray, pose: np.ndarray, triangles: np.ndarray, 
     a uniform scale) changes it smoothly and little about its median; a pose that numbers
     its vertices otherwise joins far-apart points, and the logs spread by orders of
     magnitude. Refused when their median absolute deviation exceeds
-    :data:`POSE_ORDER_SPREAD`.
+    :data:`POSE_ORDER_SPREAD` or more than :data:`POSE_ORDER_FAR` of them deviate by over
+    ``log 2``.
 
     Raises:
         ValueError: Naming the example and the spread.
@@ -189,10 +205,14 @@ def check_pose_order(rest: np.ndarray, pose: np.ndarray, triangles: np.ndarray, 
     ok = a > 0
     with np.errstate(divide="ignore"):
         r = np.log(np.maximum(b[ok], 1e-300 * a[ok].max()) / a[ok])
-    spread = float(np.median(np.abs(r - np.median(r)))) if r.size else 0.0
-    if spread > POSE_ORDER_SPREAD:
+    if r.size == 0:
+        return
+    dev = np.abs(r - np.median(r))
+    spread, far = float(np.median(dev)), float(np.mean(dev > np.log(2.0)))
+    if spread > POSE_ORDER_SPREAD or far > POSE_ORDER_FAR:
         raise ValueError(
             f"{where}: the pose does not number its vertices as its rest shape (edge "
-            f"lengths change by a factor {np.exp(spread):.3g} about their median, more than "
-            f"{np.exp(POSE_ORDER_SPREAD):.3g}); export both with the same vertex order"
+            f"lengths change by a factor {np.exp(spread):.3g} about their median, "
+            f"{100 * far:.0f}% of them by over 2; a pose changes them smoothly); export the "
+            "pose and its rest with the same vertex order"
         )
