@@ -15,7 +15,9 @@ from fem_lb.geometry import (
     SurfaceMesh,
     from_arrays,
     from_meshio,
+    read_mesh,
     read_surface,
+    tet_volumes,
     unique_edges,
 )
 from fem_lb.meshes import bars, primitives
@@ -357,3 +359,84 @@ def test_k_not_below_dofs(tmp_path):
     assert eigenpairs(surface, 8, degree=2).eigenvalues.size == 8
     with pytest.raises(MeshError, match="10 degrees of freedom"):
         eigenpairs(surface, 9, degree=2)
+
+
+# ---------------------------------------------------------------------------------------
+# legacy VTK POLYDATA as LaPy writes it (meshio does not read POLYDATA)
+# ---------------------------------------------------------------------------------------
+def _lapy_vtk(points: np.ndarray, cells: np.ndarray) -> str:
+    """A file as LaPy's ``write_vtk`` writes it (version 1.0, tabs, ``k i0 ..`` rows)."""
+    head = "# vtk DataFile Version 1.0\nvtk output\nASCII\nDATASET POLYDATA"
+    rows = [f"{head}\nPOINTS {len(points)} float"]
+    rows += ["\t".join(f"{v:.8f}" for v in p) for p in points]
+    rows.append(f"POLYGONS {len(cells)} {cells.size + len(cells)}")
+    rows += ["\t".join(map(str, [cells.shape[1], *c])) for c in cells]
+    return "\n".join(rows) + "\n"
+
+
+def _legacy_binary(points: np.ndarray, triangles: np.ndarray) -> bytes:
+    """A legacy (pre-5.1) BINARY POLYDATA file: big-endian arrays after each keyword."""
+    head = b"# vtk DataFile Version 3.0\nbinary test\nBINARY\nDATASET POLYDATA\n"
+    pts = f"POINTS {len(points)} double\n".encode() + points.astype(">f8").tobytes() + b"\n"
+    cells = np.column_stack([np.full(len(triangles), 3), triangles]).astype(">i4")
+    polys = f"POLYGONS {len(triangles)} {cells.size}\n".encode() + cells.tobytes() + b"\n"
+    return head + pts + polys + b"CELL_DATA 0\n"
+
+
+def test_lapy_tet_polydata_mixed_orientation(tmp_path):
+    """LaPy's tet meshes are 4-vertex POLYGONS; its test cube has half its tets negatively
+    oriented: read as tetrahedra, reoriented, same volume."""
+    tet = bars.cuboid_bar(length=1.0, width=0.5, height=0.5, h=0.25, volume=True)
+    t = np.concatenate([c.data for c in tet.cells if c.type == "tetra"])
+    t[::2] = t[::2][:, [1, 0, 2, 3]]
+    path = rank_dir(tmp_path) / "cubeTetra.vtk"
+    path.write_text(_lapy_vtk(tet.points, t))
+    m = read_mesh(path)
+    assert [c.type for c in m.cells] == ["tetra"]
+    got = m.cells[0].data
+    vol = tet_volumes(m.points, got)
+    assert vol.min() > 0 and np.isclose(vol.sum(), 0.25, rtol=1e-7)
+    assert np.array_equal(np.sort(got, axis=1), np.sort(t, axis=1))
+    s = read_surface(path)  # its boundary: the bar's surface
+    assert np.isclose(s.area(), 2 * (0.5 + 0.5 + 0.25), rtol=1e-7)
+
+
+def test_lapy_and_binary_triangle_polydata(tmp_path, sphere_mesh):
+    """A triangle POLYDATA as LaPy writes it, and a legacy BINARY one: the same surface
+    and spectrum as the meshio file."""
+    ref = from_meshio(sphere_mesh)
+    d = rank_dir(tmp_path)
+    (d / "tria.vtk").write_text(_lapy_vtk(ref.vertices, ref.corner_triangles))
+    (d / "tria_b.vtk").write_bytes(_legacy_binary(ref.vertices, ref.corner_triangles))
+    lam = eigenpairs(ref, K, comm=COMM).eigenvalues
+    for name in ("tria.vtk", "tria_b.vtk"):
+        s = read_surface(d / name)
+        assert s.n_vertices == ref.n_vertices
+        assert np.array_equal(s.corner_triangles, ref.corner_triangles)
+        tol = 1e-7 if name == "tria.vtk" else 0.0  # 8 decimals in the text file
+        assert np.allclose(s.vertices, ref.vertices, rtol=0, atol=tol)
+        assert max_rel(eigenpairs(s, K, comm=COMM).eigenvalues, lam) < 1e-6
+
+
+def test_polydata_quads_fanned_not_tets(tmp_path):
+    """Planar 4-vertex polygons are quads (fan-triangulated), not LaPy tetrahedra."""
+    x, y = np.meshgrid(np.arange(4.0), np.arange(3.0))
+    pts = np.column_stack([x.ravel(), y.ravel(), np.zeros(x.size)])
+    quads = np.array([[j * 4 + i, j * 4 + i + 1, (j + 1) * 4 + i + 1, (j + 1) * 4 + i]
+                      for j in range(2) for i in range(3)])  # fmt: skip
+    path = rank_dir(tmp_path) / "quads.vtk"
+    path.write_text(_lapy_vtk(pts, quads))
+    s = read_surface(path)
+    assert s.triangles.shape == (12, 3) and np.isclose(s.area(), 6.0)
+
+
+def test_truncated_polydata_one_line(tmp_path, sphere_mesh):
+    ref = from_meshio(sphere_mesh)
+    d = rank_dir(tmp_path)
+    text = _lapy_vtk(ref.vertices, ref.corner_triangles)
+    (d / "cut.vtk").write_text(text[: len(text) // 2])
+    (d / "cut_b.vtk").write_bytes(_legacy_binary(ref.vertices, ref.corner_triangles)[:500])
+    for name in ("cut.vtk", "cut_b.vtk"):
+        with pytest.raises(MeshError, match="truncated") as err:
+            read_surface(d / name)
+        assert str(d / name) in str(err.value) and "\n" not in str(err.value)

@@ -332,8 +332,9 @@ def read_vtk_polydata(data: bytes, name: str) -> meshio.Mesh:
     """Points and triangles of a legacy VTK POLYDATA file (ASCII or BINARY; versions up to
     5.1, whose cells are OFFSETS + CONNECTIVITY arrays).
 
-    POLYGONS are fan-triangulated, TRIANGLE_STRIPS split into triangles; VERTICES, LINES and
-    point or cell data are skipped.
+    POLYGONS are fan-triangulated, TRIANGLE_STRIPS split into triangles; polygons that all
+    have four vertices, most of them not coplanar, are tetrahedra (LaPy writes its tet meshes
+    so); VERTICES, LINES and point or cell data are skipped.
 
     Args:
         data: The file's bytes.
@@ -351,6 +352,7 @@ def read_vtk_polydata(data: bytes, name: str) -> meshio.Mesh:
     cur.binary = fmt == "BINARY"
     points = None
     tris: list[np.ndarray] = []
+    tets: list[np.ndarray] = []
     while (line := cur.line()) is not None:
         words = line.split()
         key = words[0].upper()
@@ -368,7 +370,10 @@ def read_vtk_polydata(data: bytes, name: str) -> meshio.Mesh:
                 raise MeshError(f"{name}: bad VTK line {line!r}")
             a, b = _ints(words[1:3], name, line)
             cells = _cell_lists(cur, a, b, name)
-            if key == "POLYGONS":
+            if key == "POLYGONS" and points is not None and _are_tets(points, cells):
+                log.info("%s: 4-vertex POLYGONS read as tetrahedra (LaPy's convention)", name)
+                tets.append(np.array(cells, dtype=np.int64).reshape(-1, 4))
+            elif key == "POLYGONS":
                 tris.extend(_fans(cells))
             elif key == "TRIANGLE_STRIPS":
                 tris.extend(_strips(cells))
@@ -376,8 +381,24 @@ def read_vtk_polydata(data: bytes, name: str) -> meshio.Mesh:
             raise MeshError(f"{name}: unexpected VTK section {words[0]!r}")
     if points is None:
         raise MeshError(f"{name}: no POINTS in the VTK file")
-    triangles = np.concatenate(tris) if tris else np.zeros((0, 3), dtype=np.int64)
-    return meshio.Mesh(points, [("triangle", triangles)] if len(triangles) else [])
+    blocks = [("triangle", np.concatenate(tris))] if tris else []
+    if tets:
+        blocks.append(("tetra", np.concatenate(tets)))
+    return meshio.Mesh(points, blocks)
+
+
+def _are_tets(points: np.ndarray, cells: list[np.ndarray]) -> bool:
+    """Whether 4-vertex polygons are tetrahedra (LaPy writes tet meshes so): all cells have
+    four vertices, most of them not coplanar."""
+    if not cells or any(c.size != 4 for c in cells):
+        return False
+    t = np.array(cells, dtype=np.int64)
+    if t.min() < 0 or t.max() >= len(points):
+        return False
+    p = points[t]
+    edge = np.linalg.norm(p[:, 1:] - p[:, :1], axis=2).max(axis=1)
+    solid = np.abs(tet_volumes(points, t)) > 1e-6 * edge**3
+    return bool(solid.mean() > 0.5)
 
 
 def _cell_lists(cur: _Cursor, a: int, b: int, name: str) -> list[np.ndarray]:
