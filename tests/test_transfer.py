@@ -58,6 +58,46 @@ def test_too_small_radius_refused(bar):
         KernelTransfer(points, np.array([points.shape[0]]))
 
 
+def _dense_kernel(points, surface_vertices, radius):
+    """The plain kernel of one radius, every pair evaluated (the transfer before the
+    neighbour cap)."""
+    xs = points[surface_vertices]
+    w = np.maximum(0.0, 1.0 - np.linalg.norm(points[:, None] - xs[None], axis=2) / radius)
+    w[surface_vertices] = np.eye(len(surface_vertices))
+    return w / w.sum(axis=1, keepdims=True)
+
+
+def test_same_as_the_plain_kernel_where_the_cap_does_not_bind(bar):
+    """Fewer surface vertices than ``max_neighbours`` in every kernel: the plain kernel,
+    to round-off; the cap binds only where more are in range."""
+    points, surface = bar
+    vv = surface.volume_vertices
+    T = KernelTransfer(points, vv)
+    assert np.diff(T.matrix.indptr).max() < T.max_neighbours
+    ref = _dense_kernel(points, vv, T.radius)
+    assert np.abs(T.matrix.toarray() - ref).max() < 1e-15
+    capped = KernelTransfer(points, vv, max_neighbours=16)
+    counts = np.diff(capped.matrix.indptr)
+    assert counts.max() == 16
+    plain = np.diff(T.matrix.indptr) <= 16  # rows the cap leaves alone are unchanged
+    diff = np.abs(capped.matrix.toarray() - ref).max(axis=1)
+    assert diff[plain].max() < 1e-15 and diff[~plain].min() > 0
+
+
+def test_weights_grow_linearly_in_a_thick_cube():
+    """Deep vertices of a cube see the whole surface within the default radius; the
+    weights per vertex stay below the cap under refinement."""
+    per_vertex = []
+    for h in (0.25, 0.125):
+        tet = cuboid_bar(length=1.0, width=1.0, height=1.0, h=h, volume=True)
+        s = from_meshio(tet)
+        T = KernelTransfer(tet.points, s.volume_vertices, max_neighbours=128)
+        assert np.allclose(T.matrix.sum(axis=1), 1.0, rtol=1e-14)
+        per_vertex.append(T.matrix.nnz / len(tet.points))
+    assert max(per_vertex) <= 128
+    assert np.diff(T.matrix.indptr).max() == 128  # the cap binds at h = 0.125
+
+
 def test_control_sits_below_the_body():
     """``fem_lb.control`` imports neither the body nor the simulation (not even indirectly)."""
     launcher = ("PMI_", "PMIX_", "MPI_", "MPICH_", "HYDRA_", "OMPI_")  # a fresh, serial process
