@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import contextlib
 import io
-import logging
 import os
 import tempfile
 
@@ -17,6 +16,7 @@ import meshio
 import numpy as np
 
 from fem_lb.geometry.simplices import tet_volumes
+from fem_lb.parallel import default_comm, info
 
 __all__ = [
     "MeshError",
@@ -25,7 +25,11 @@ __all__ = [
     "read_vtk_polydata",
 ]
 
-log = logging.getLogger(__name__)
+
+def _log(msg: str, *args: object) -> None:
+    """Log on rank 0 (every rank reads the same file)."""
+    info(default_comm(None), msg, *args)
+
 
 #: meshio cell type -> (linear type, corner nodes) of the higher-order cells taken by their
 #: corners
@@ -182,7 +186,7 @@ def _checked(mesh: meshio.Mesh, name: str, linear: bool, volume_rtol: float) -> 
         kind = c.type
         if kind in _CORNERS and (kind.startswith("tetra") or linear):
             kind, k = _CORNERS[c.type]
-            log.info("%s: %d %s cells taken by their corner vertices", name, len(data), c.type)
+            _log("%s: %d %s cells taken by their corner vertices", name, len(data), c.type)
             data = data[:, :k]
         blocks.setdefault(kind, []).append(data.astype(np.int64))
     if not blocks:
@@ -224,7 +228,7 @@ def _oriented(points: np.ndarray, tets: np.ndarray, name: str, volume_rtol: floa
         )
     neg = vol < 0
     if neg.any():
-        log.info("%s: %d negatively oriented tetrahedra reoriented", name, int(neg.sum()))
+        _log("%s: %d negatively oriented tetrahedra reoriented", name, int(neg.sum()))
         tets = tets.copy()
         tets[neg] = tets[neg][:, [0, 1, 3, 2]]
     return tets
@@ -371,7 +375,7 @@ def read_vtk_polydata(data: bytes, name: str) -> meshio.Mesh:
             a, b = _ints(words[1:3], name, line)
             cells = _cell_lists(cur, a, b, name)
             if key == "POLYGONS" and points is not None and _are_tets(points, cells):
-                log.info("%s: 4-vertex POLYGONS read as tetrahedra (LaPy's convention)", name)
+                _log("%s: 4-vertex POLYGONS read as tetrahedra (LaPy's convention)", name)
                 tets.append(np.array(cells, dtype=np.int64).reshape(-1, 4))
             elif key == "POLYGONS":
                 tris.extend(_fans(cells))

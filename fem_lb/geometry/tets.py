@@ -5,7 +5,6 @@
 
 from __future__ import annotations
 
-import logging
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,14 +17,18 @@ from fem_lb.geometry.surface import (
     check_finite,
     connected_components,
 )
-
-log = logging.getLogger(__name__)
+from fem_lb.parallel import default_comm, info
 
 __all__ = [
     "TetMesh",
     "tet_components",
     "validate_tetrahedra",
 ]
+
+
+def _log(msg: str, *args: object) -> None:
+    """Log on rank 0 (every rank reads the same file)."""
+    info(default_comm(None), msg, *args)
 
 
 @dataclass
@@ -147,7 +150,7 @@ def validate_tetrahedra(
         )
     neg = vol < 0
     if neg.any():  # a tet's vertex order is not its geometry: swap two vertices
-        log.info("%s: %d negatively oriented tetrahedra reoriented", name, int(neg.sum()))
+        _log("%s: %d negatively oriented tetrahedra reoriented", name, int(neg.sum()))
         tets = tets.copy()
         tets[neg] = tets[neg][:, [0, 1, 3, 2]]
     return TetMesh(points, tets, name)

@@ -7,12 +7,12 @@ same error (no collective is left waiting).
 
 from __future__ import annotations
 
-import logging
 from dataclasses import dataclass
 
 import numpy as np
 
 from fem_lb.geometry import tet_components, unique_edges
+from fem_lb.parallel import default_comm, info
 from fem_lb.scene import Region, Scene
 from fem_lb.scene.fields import MAX_STEPS
 
@@ -28,7 +28,11 @@ __all__ = [
     "region_vertices",
 ]
 
-log = logging.getLogger(__name__)
+
+def _log(msg: str, *args: object) -> None:
+    """Log on rank 0 (every rank reads the same file)."""
+    info(default_comm(None), msg, *args)
+
 
 #: A body may start inside an obstacle by at most this fraction of its size (a resting
 #: contact starts at its static penetration).
@@ -182,7 +186,7 @@ def region_vertices(region: Region, numbering: ObjectNumbering, where: str) -> n
             f"that belongs to no tetrahedron ({bad.size} such indices; vertex files number "
             "the file's points)"
         )
-    log.info("%s: %s numbers the file's points; mapped past the unused ones", where, file)
+    _log("%s: %s numbers the file's points; mapped past the unused ones", where, file)
     return out
 
 
