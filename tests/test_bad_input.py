@@ -282,20 +282,24 @@ def test_utf8_bom_and_tilde_accepted(shared, monkeypatch):
 
 
 @TIMEOUT
-@pytest.mark.parametrize("binary", [False, True], ids=["ascii", "binary"])
 @pytest.mark.parametrize("strips", [False, True], ids=["polygons", "strips"])
-def test_legacy_vtk_polydata(shared, binary, strips):
-    """LaPy's test meshes are legacy VTK POLYDATA, which meshio does not read."""
+def test_legacy_vtk_polydata(shared, strips):
+    """VTK 5.1 POLYDATA as VTK writes it (ASCII and BINARY), which meshio does not read
+    (LaPy's legacy files: tests/test_mesh_io.py)."""
     import pyvista as pv
 
-    path = shared / f"poly_{binary}_{strips}.vtk"
     plane = pv.Plane(i_size=2.0, j_size=1.0, i_resolution=4, j_resolution=3)
     sphere = pv.Sphere(theta_resolution=10, phi_resolution=8)
     mesh = plane.strip() if strips else sphere
-    if COMM.rank == 0:
-        mesh.save(path, binary=binary)
-    COMM.barrier()
-    s = read_surface(path)
+    for binary in (False, True):
+        path = shared / f"poly_{binary}_{strips}.vtk"
+        if COMM.rank == 0:
+            mesh.save(path, binary=binary)
+        COMM.barrier()
+        _check_polydata(read_surface(path), sphere, strips)
+
+
+def _check_polydata(s, sphere, strips: bool) -> None:
     area = 2.0 if strips else sphere.area
     assert np.isclose(s.area(), area, rtol=1e-6)
     assert s.n_vertices == (20 if strips else sphere.n_points)
@@ -305,23 +309,24 @@ def test_legacy_vtk_polydata(shared, binary, strips):
         assert (nz > 0).all() or (nz < 0).all()
 
 
+BAD_VERTEX_FILES = {
+    "word": ("0 1 x\n", "vertex indices must be integers"),
+    "negative": ("0 -3\n", "must be >= 0"),
+    "not-utf8": (b"\xff\xfe0 1\n", "cannot read vertex indices"),
+}
+
+
 @TIMEOUT
-@pytest.mark.parametrize(
-    ("text", "words"),
-    [
-        ("0 1 x\n", ["vertex indices must be integers"]),
-        ("0 -3\n", ["must be >= 0"]),
-        (b"\xff\xfe0 1\n", ["cannot read vertex indices"]),
-    ],
-    ids=["word", "negative", "not-utf8"],
-)
-def test_bad_vertex_file_one_line(shared, text, words):
-    path = write(shared / "bad.txt", text)
-    body = obj_scene() + f'[[dirichlet]]\nregion = {{ vertices = "{path}" }}\n'
-    scene = scene_file(shared, body)
-    with pytest.raises(SceneError) as err:  # read when the scene is loaded
-        load_scene(scene)
-    one_line(err.value, str(scene), str(path), *words)
+def test_bad_vertex_file_one_line(shared):
+    """A vertex file with a word, a negative index, or not text: one line naming the scene
+    and the file, when the scene is loaded."""
+    for case, (text, words) in BAD_VERTEX_FILES.items():
+        path = write(shared / f"bad_{case}.txt", text)
+        body = obj_scene() + f'[[dirichlet]]\nregion = {{ vertices = "{path}" }}\n'
+        scene = scene_file(shared, body, f"{case}.toml")
+        with pytest.raises(SceneError) as err:
+            load_scene(scene)
+        one_line(err.value, str(scene), str(path), words)
 
 
 # ---------------------------------------------------------------------------------------
@@ -490,17 +495,26 @@ def test_pose_order_check():
 
 
 @TIMEOUT
-def test_relative_pose_shuffled_refused(shared):
-    """A relative example whose pose file numbers its vertices otherwise than its rest."""
+@pytest.mark.parametrize("transfer", ["kernel", "volumetric"])
+def test_relative_pose_shuffled_refused(shared, transfer):
+    """A relative example whose pose file numbers its vertices otherwise than its rest
+    (a surface file, or a tet file for the volumetric transfer)."""
     params = "{ length = 4.0, width = 1.0, height = 1.0, h = 0.5 }"
-    s = from_meshio(cuboid_bar(length=4.0, width=1.0, height=1.0, h=0.5))
-    perm = np.random.default_rng(2).permutation(s.n_vertices)
-    inv = np.argsort(perm)
-    pose = Deform("twist", 45.0, "x").apply(s.vertices, 4.0)[perm]
-    path = write(shared / "pose.obj", meshio.Mesh(pose, [("triangle", inv[s.corner_triangles])]))
+    kw = dict(length=4.0, width=1.0, height=1.0, h=0.5)
+    rng = np.random.default_rng(2)
+    if transfer == "kernel":
+        s = from_meshio(cuboid_bar(**kw))
+        x, cells, kind, suffix = s.vertices, s.corner_triangles, "triangle", "obj"
+    else:
+        tet = cuboid_bar(**kw, volume=True)
+        x, cells, kind, suffix = tet.points, tets_of(tet), "tetra", "vtu"
+    perm = rng.permutation(len(x))
+    pose = Deform("twist", 45.0, "x").apply(x, 4.0)[perm]
+    path = write(shared / f"pose.{suffix}", meshio.Mesh(pose, [(kind, np.argsort(perm)[cells])]))
     ex = (
         f'[[examples]]\nmesh = "{path}"\nmode = "relative"\n'
-        f'rest = {{ generator = "cuboid_bar", params = {params} }}\n[shape_space]\nm = 6\n'
+        f'rest = {{ generator = "cuboid_bar", params = {params} }}\n'
+        f'[shape_space]\nm = 6\ntransfer = "{transfer}"\n'
     )
     obj = f'[object]\ngenerator = "cuboid_bar"\nparams = {params}\n[time]\nh = 0.01\nsteps = 1\n'
     scene = load_scene(scene_file(shared, obj + ex))
@@ -524,13 +538,13 @@ BAD_NUMBERS = {
 
 
 @TIMEOUT
-@pytest.mark.parametrize("case", list(BAD_NUMBERS))
-def test_numbers_out_of_bounds_schema_error(shared, case):
-    text, words = BAD_NUMBERS[case]
-    body = f'[object]\ngenerator = "cuboid_bar"\nparams = {BAR_PARAMS}\n{text}'
-    with pytest.raises(SceneError) as err:
-        parse_scene(tomllib.loads(body), Path("numbers.toml"))
-    one_line(err.value, "numbers.toml", words)
+def test_numbers_out_of_bounds_schema_error():
+    """Overflowing or insane [time] numbers: a schema error each, never a traceback."""
+    for case, (text, words) in BAD_NUMBERS.items():
+        body = f'[object]\ngenerator = "cuboid_bar"\nparams = {BAR_PARAMS}\n{text}'
+        with pytest.raises(SceneError) as err:
+            parse_scene(tomllib.loads(body), Path("numbers.toml"))
+        one_line(err.value, "numbers.toml", words, "[time]" if case != "E=1e300" else "E")
 
 
 @TIMEOUT

@@ -15,7 +15,7 @@ stages.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -37,7 +37,7 @@ from fem_lb.simulation.checks import (
     region_vertices,
 )
 from fem_lb.simulation.correspondences import _region_on
-from fem_lb.simulation.examples import CacheDir, ExampleFactory, _tet_mesh
+from fem_lb.simulation.examples import CacheDir, ExampleFactory, _tet_mesh, object_mesh
 from fem_lb.spectra import Spectrum, eigenpairs, volume_eigenpairs
 
 __all__ = [
@@ -358,10 +358,20 @@ def _global_examples(
 def _check_pose(scene: Scene, factory: ExampleFactory, i: int) -> None:
     """Refuse a relative surface example whose pose numbers its vertices otherwise than
     its rest (:func:`~fem_lb.simulation.checks.check_pose_order`)."""
-    if scene.examples[i].mode != "relative" or factory.volumetric:
+    ex = scene.examples[i]
+    if ex.mode != "relative":
         return
-    g = factory.geometry(i)
-    check_pose_order(g.rest, g.pose, g.base.corner_triangles, g.where)
+    if not factory.volumetric:
+        g = factory.geometry(i)
+        check_pose_order(g.rest, g.pose, g.base.corner_triangles, g.where)
+        return
+    if replace(ex.source, deform=None) == replace(ex.rest, deform=None):
+        return  # one mesh, posed by its deform: the same order
+    rest, tets = object_mesh(ex.rest)
+    pose, _ = object_mesh(ex.source)
+    if len(pose) == len(rest):  # else the factory refuses the pair
+        faces = np.concatenate([tets[:, [0, 1, 2]], tets[:, [0, 1, 3]], tets[:, [0, 2, 3]]])
+        check_pose_order(rest, pose, faces, f"{scene.path}: [examples[{i}]]")
 
 
 def _regional(
