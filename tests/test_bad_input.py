@@ -29,7 +29,7 @@ from fem_lb.geometry import (
     validate_tetrahedra,
 )
 from fem_lb.meshes.bars import cuboid_bar
-from fem_lb.scene import Deform, SceneError, load_scene, parse_scene
+from fem_lb.scene import Deform, SceneError, load_scene, parse_scene, read_values
 from fem_lb.simulation import Simulation
 from fem_lb.simulation.build import object_numbering
 from fem_lb.simulation.checks import POSE_ORDER_SPREAD, check_pose_order, region_vertices
@@ -327,6 +327,25 @@ def test_bad_vertex_file_one_line(shared):
         with pytest.raises(SceneError) as err:
             load_scene(scene)
         one_line(err.value, str(scene), str(path), words)
+
+
+@TIMEOUT
+def test_bad_indicator_file_one_line(shared):
+    """A truncated or non-array .npy indicator, a missing one: one line naming the file."""
+    whole = shared / "whole.npy"
+    if COMM.rank == 0:
+        np.save(whole, np.ones(10))
+    COMM.barrier()
+    cases = {
+        "cut.npy": (whole.read_bytes()[:90], "EOF"),
+        "junk.npy": (b"garbage", "not a numeric .npy array"),
+        "gone.npy": (None, "no such file"),
+    }
+    for name, (data, words) in cases.items():
+        path = shared / name if data is None else write(shared / name, data)
+        with pytest.raises(SceneError) as err:
+            read_values(path)
+        one_line(err.value, f"cannot read indicator values from {path}", words)
 
 
 # ---------------------------------------------------------------------------------------

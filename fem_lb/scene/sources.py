@@ -423,7 +423,10 @@ def read_values(path: Path) -> np.ndarray:
         try:
             vals = np.load(path, allow_pickle=False)
         except (OSError, ValueError, EOFError) as exc:
-            raise SceneError(f"cannot read indicator values from {path}: {_why(exc)}") from None
+            why = _why(exc)
+            if "pickle" in why:  # numpy's advice to unpickle is not for a scene's file
+                why = "not a numeric .npy array (pickled objects, or another format)"
+            raise SceneError(f"cannot read indicator values from {path}: {why}") from None
     else:
         text = _read_text(path, "indicator values")
         lines = [line.split("#")[0].replace(",", " ") for line in text.splitlines()]
