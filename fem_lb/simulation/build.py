@@ -45,6 +45,7 @@ __all__ = [
     "build_body",
     "build_shape_space",
     "check_scene",
+    "object_numbering",
 ]
 
 
