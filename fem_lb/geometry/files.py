@@ -242,7 +242,9 @@ def _is_binary_stl(data: bytes) -> bool:
     if len(data) < 84:
         return False
     n = int(np.frombuffer(data, dtype="<u4", count=1, offset=80)[0])
-    return len(data) == 84 + 50 * n
+    if len(data) != 84 + 50 * n:
+        return False
+    return not (_is_text(data) and b"endsolid" in data[-256:])  # an ASCII STL of that size
 
 
 def _is_text(data: bytes) -> bool:
