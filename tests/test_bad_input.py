@@ -32,7 +32,12 @@ from fem_lb.meshes.bars import cuboid_bar
 from fem_lb.scene import Deform, SceneError, load_scene, parse_scene, read_values
 from fem_lb.simulation import Simulation
 from fem_lb.simulation.build import object_numbering
-from fem_lb.simulation.checks import POSE_ORDER_SPREAD, check_pose_order, region_vertices
+from fem_lb.simulation.checks import (
+    POSE_ORDER_SPREAD,
+    check_pose_order,
+    pose_order_spread,
+    region_vertices,
+)
 from fem_lb.spectra import volume_eigenpairs
 
 from _mpi_helpers import shared_dir
@@ -474,36 +479,22 @@ def test_exploded_tet_mesh_refused(shared, bar_tet):
     one_line(err.value, str(path), f"falls into {len(tets)} parts", "1 part(s)", "exploded")
 
 
-def _bar_surface():
-    s = from_meshio(cuboid_bar(length=4.0, width=1.0, height=1.0, h=0.25))
-    return s.vertices, s.corner_triangles
-
-
-def _spread(rest, pose, tri) -> float:
-    """The statistic of :func:`check_pose_order`, for the report."""
-    from fem_lb.geometry import unique_edges
-
-    e, _ = unique_edges(tri)
-    r = np.log(np.linalg.norm(pose[e[:, 0]] - pose[e[:, 1]], axis=1)
-               / np.linalg.norm(rest[e[:, 0]] - rest[e[:, 1]], axis=1))  # fmt: skip
-    return float(np.median(np.abs(r - np.median(r))))
-
-
 @TIMEOUT
 def test_pose_order_check():
     """Twist 90, bend 90 and scale 2 pass; a shuffled vertex order does not."""
-    x, tri = _bar_surface()
+    s = from_meshio(cuboid_bar(length=4.0, width=1.0, height=1.0, h=0.25))
+    x, tri = s.vertices, s.corner_triangles
     for d in (
         Deform("twist", 90.0, "x"),
         Deform("bend", 90.0, "y"),
         Deform("scale", factor=(2.0,) * 3),
     ):
         pose = d.apply(x, 4.0)
-        assert _spread(x, pose, tri) < 0.25 * POSE_ORDER_SPREAD, d
+        assert pose_order_spread(x, pose, tri)[0] < 0.25 * POSE_ORDER_SPREAD, d
         check_pose_order(x, pose, tri, "ok")
     pose = Deform("twist", 90.0, "x").apply(x, 4.0)
     shuffled = pose[np.random.default_rng(1).permutation(len(x))]
-    assert _spread(x, shuffled, tri) > 1.3 * POSE_ORDER_SPREAD
+    assert pose_order_spread(x, shuffled, tri)[0] > 1.3 * POSE_ORDER_SPREAD
     with pytest.raises(ValueError, match="does not number its vertices as its rest"):
         check_pose_order(x, shuffled, tri, "ex")
     # two vertices swapped is not caught by a median statistic: the check is about an

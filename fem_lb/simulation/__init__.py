@@ -13,6 +13,7 @@ from fem_lb.simulation.checks import (
     check_pose_order,
     check_tet_mesh,
     check_time,
+    pose_order_spread,
     region_vertices,
 )
 from fem_lb.simulation.core import (
@@ -71,6 +72,7 @@ __all__ = [
     "demo_scene",
     "object_mesh",
     "object_numbering",
+    "pose_order_spread",
     "region_vertices",
     "render_strip",
     "surface_correspondences",

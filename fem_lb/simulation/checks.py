@@ -25,6 +25,7 @@ __all__ = [
     "check_pose_order",
     "check_tet_mesh",
     "check_time",
+    "pose_order_spread",
     "region_vertices",
 ]
 
@@ -190,29 +191,36 @@ def region_vertices(region: Region, numbering: ObjectNumbering, where: str) -> n
     return out
 
 
-def check_pose_order(rest: np.ndarray, pose: np.ndarray, triangles: np.ndarray, where: str) -> None:
-    """Refuse a relative pose whose vertex order is not its rest's.
+def pose_order_spread(
+    rest: np.ndarray, pose: np.ndarray, triangles: np.ndarray
+) -> tuple[float, float]:
+    """How a pose changes the edge lengths of its rest: ``(spread, far)``.
 
-    On the rest mesh's edges, ``log(|pose edge| / |rest edge|)``: a pose (twist, bend,
-    a uniform scale) changes it smoothly and little about its median; a pose that numbers
-    its vertices otherwise joins far-apart points, and the logs spread by orders of
-    magnitude. Refused when their median absolute deviation exceeds
-    :data:`POSE_ORDER_SPREAD` or more than :data:`POSE_ORDER_FAR` of them deviate by over
-    ``log 2``.
-
-    Raises:
-        ValueError: Naming the example and the spread.
+    On the rest mesh's edges, ``r = log(|pose edge| / |rest edge|)``; ``spread`` is the
+    median of ``|r - median r|``, ``far`` the fraction of edges with ``|r - median r| >
+    log 2``. A pose (twist, bend, a uniform scale) changes the edges smoothly and little
+    about their median; a pose that numbers its vertices otherwise joins far-apart points.
     """
     edges, _ = unique_edges(np.asarray(triangles)[:, :3])
     a = np.linalg.norm(rest[edges[:, 0]] - rest[edges[:, 1]], axis=1)
     b = np.linalg.norm(pose[edges[:, 0]] - pose[edges[:, 1]], axis=1)
     ok = a > 0
-    with np.errstate(divide="ignore"):
-        r = np.log(np.maximum(b[ok], 1e-300 * a[ok].max()) / a[ok])
-    if r.size == 0:
-        return
+    if not ok.any():
+        return 0.0, 0.0
+    r = np.log(np.maximum(b[ok], 1e-300 * a[ok].max()) / a[ok])
     dev = np.abs(r - np.median(r))
-    spread, far = float(np.median(dev)), float(np.mean(dev > np.log(2.0)))
+    return float(np.median(dev)), float(np.mean(dev > np.log(2.0)))
+
+
+def check_pose_order(rest: np.ndarray, pose: np.ndarray, triangles: np.ndarray, where: str) -> None:
+    """Refuse a relative pose whose vertex order is not its rest's: a
+    :func:`pose_order_spread` above :data:`POSE_ORDER_SPREAD`, or more than
+    :data:`POSE_ORDER_FAR` of the edges changed by over a factor 2 about the median.
+
+    Raises:
+        ValueError: Naming the example and both statistics.
+    """
+    spread, far = pose_order_spread(rest, pose, triangles)
     if spread > POSE_ORDER_SPREAD or far > POSE_ORDER_FAR:
         raise ValueError(
             f"{where}: the pose does not number its vertices as its rest shape (edge "
