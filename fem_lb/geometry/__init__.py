@@ -4,6 +4,12 @@ The bridge to DOLFINx, :mod:`fem_lb.geometry.dolfinx_mesh`, is imported from its
 this package does not re-export it (its other modules import no DOLFINx, PETSc or MPI).
 """
 
+from fem_lb.geometry.diagnose import (
+    CleanSurface,
+    SurfaceReport,
+    diagnose_surface,
+    winding_numbers,
+)
 from fem_lb.geometry.mass import (
     MASS_KINDS,
     check_positions,
@@ -30,6 +36,16 @@ from fem_lb.geometry.surface import (
     unique_edges,
     validate,
 )
+from fem_lb.geometry.tetrahedralize import (
+    MESHERS,
+    QUALITIES,
+    TetReport,
+    TetResult,
+    cached_tetrahedralize,
+    default_cache_dir,
+    min_dihedral_angles,
+    tetrahedralize,
+)
 from fem_lb.geometry.tets import (
     TetMesh,
     tet_components,
@@ -39,25 +55,37 @@ from fem_lb.geometry.tets import (
 __all__ = [
     "IGNORED_TYPES",
     "MASS_KINDS",
+    "MESHERS",
+    "QUALITIES",
+    "CleanSurface",
     "MeshError",
+    "SurfaceReport",
+    "TetReport",
+    "TetResult",
     "SurfaceMesh",
     "TRIANGLE_TYPES",
     "TetMesh",
     "VOLUME_TYPES",
     "boundary_of_tetrahedra",
+    "cached_tetrahedralize",
     "check_finite",
     "check_positions",
     "connected_components",
+    "default_cache_dir",
+    "diagnose_surface",
     "from_arrays",
     "from_meshio",
+    "min_dihedral_angles",
     "read_surface",
     "region_vertices",
     "tet_components",
     "tet_mass",
     "tet_volumes",
+    "tetrahedralize",
     "triangle_areas",
     "unique_edges",
     "validate",
     "validate_tetrahedra",
     "vertex_mass",
+    "winding_numbers",
 ]
