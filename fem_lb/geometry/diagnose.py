@@ -207,7 +207,9 @@ def _triangle_graph(tri: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return eid.reshape(-1), edges, counts
 
 
-def _orient(tri: np.ndarray, eid: np.ndarray, counts: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+def _orient(
+    tri: np.ndarray, eid: np.ndarray, counts: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, int]:
     """Consistent orientation over manifold edges by a breadth-first walk.
 
     Returns:
