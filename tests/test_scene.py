@@ -293,7 +293,7 @@ def test_paths_relative_to_scene_file(tmp):
     assert s.examples[0].correspondences[0].object == region
     (tmp / "sel" / "bad.txt").write_text("1 -2\n")
     bad(tmp, BAR + '[[dirichlet]]\nregion = {vertices = "sel/bad.txt"}\n', r"must be >= 0")
-    bad(tmp, '[object]\nmesh = "meshes/ex.obj"\n', r"unsupported mesh format '\.obj'")
+    bad(tmp, '[object]\nmesh = "sel/end.txt"\n', r"unsupported mesh format '\.txt'")
     (tmp / "sel" / "empty.txt").write_text("# nothing\n")
     bad(tmp, BAR + '[[dirichlet]]\nregion = {vertices = "sel/empty.txt"}\n', r"no vertex indices")
 

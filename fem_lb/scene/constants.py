@@ -63,12 +63,16 @@ DEFORMS: dict[str, tuple[str, ...]] = {
     "bend": ("angle", "axis"),
     "twist_bend": ("twist", "bend", "axis"),
     "scale": ("factor",),
+    "s_shape": ("angle", "axis"),
+    "wave": ("angle", "axis"),
 }
 #: Allowed (and default first) axes of the deformations that take one.
 DEFORM_AXES: dict[str, tuple[str, ...]] = {
     "twist": ("x",),
     "bend": ("y", "z"),
     "twist_bend": ("y", "z"),
+    "s_shape": ("y", "z"),
+    "wave": ("y", "z"),
 }
 #: ``[shape_space] transfer`` values: surface -> volume distribution of the control.
 TRANSFERS = ("kernel", "volumetric")
@@ -82,9 +86,10 @@ EXAMPLE_MODES = ("absolute", "relative")
 TRIGGER_DIRECTIONS = ("up", "down", "either")
 #: Coordinate axes (``[[triggers]] when.centroid_axis``).
 AXES = ("x", "y", "z")
-#: Mesh file formats accepted for the object (tetrahedral) and for examples / rests.
-OBJECT_MESH_SUFFIXES = (".msh", ".vtu")
+#: Mesh file formats accepted for the object (a tet mesh, or a surface it tetrahedralizes)
+#: and for examples / rests.
 EXAMPLE_MESH_SUFFIXES = (".msh", ".vtu", ".vtk", ".obj", ".off", ".stl", ".ply")
+OBJECT_MESH_SUFFIXES = EXAMPLE_MESH_SUFFIXES
 #: ``[solver]`` value that switches a body feature off: ``refresh_ratio = "none"`` asks for
 #: full Newton, ``velocity_tol = "none"`` for PETSc's tests alone.
 OFF = "none"
@@ -124,8 +129,8 @@ ARRAY_SECTIONS = ("examples", "regions", "walls", "spheres", "forces", "dirichle
 #: (with ``params``).
 SOURCE_KEYS = ("mesh", "generator", "params")
 #: Keys of ``[object]``, of ``[[examples]]`` and of an example's ``rest``.
-OBJECT_KEYS = (*SOURCE_KEYS, "surface_h")
-EXAMPLE_KEYS = (*SOURCE_KEYS, "deform", "mode", "rest", "correspondences", "set")
+OBJECT_KEYS = (*SOURCE_KEYS, "surface_h", "tet_h", "tet_quality", "mesher")
+EXAMPLE_KEYS = (*SOURCE_KEYS, "deform", "pose", "mode", "rest", "correspondences", "set")
 REST_KEYS = (*SOURCE_KEYS, "deform")
 #: The forms of a region (exactly one is given); correspondences also take an indicator.
 REGION_KINDS = ("box", "vertices")

@@ -176,11 +176,19 @@ def _source(t: Table, *, volume: bool, deformable: bool) -> MeshSource:
             "needs exactly one of 'mesh' or 'generator'" + (" (both given)" if has else "")
         )
     if has[0] == "mesh":
-        for key in ("params", "deform"):
-            if key in t:
-                raise t.error(f"'{key}' needs a 'generator' (not a mesh file)")
+        if "params" in t:
+            raise t.error("'params' needs a 'generator' (not a mesh file)")
         suffixes = OBJECT_MESH_SUFFIXES if volume else EXAMPLE_MESH_SUFFIXES
-        return MeshSource(path=t.resolve("mesh", t.str_("mesh"), suffixes))
+        path = t.resolve("mesh", t.str_("mesh"), suffixes)
+        pose = None
+        if "pose" in t:
+            if "deform" in t:
+                raise t.error("give either 'pose' (a posed mesh file) or 'deform', not both")
+            pose = t.resolve("pose", t.str_("pose"), EXAMPLE_MESH_SUFFIXES)
+        deform = _deform(t) if deformable and "deform" in t else None
+        return MeshSource(path=path, deform=deform, pose=pose)
+    if "pose" in t:
+        raise t.error("'pose' needs a 'mesh' (the rest shape with the same vertices)")
     name = t.str_("generator")
     if name not in GENERATORS:
         raise t.error(
@@ -199,7 +207,10 @@ def _object(ctx: Context, data: Any) -> ObjectSpec:
     surface_h = t.field(ObjectSpec, "surface_h")
     if surface_h is not None and src.generator is None:
         raise t.error("surface_h needs a 'generator' (a mesh file cannot be remeshed)")
-    return ObjectSpec(src, surface_h)
+    tet = {k: t.field(ObjectSpec, k) for k in ("tet_h", "tet_quality", "mesher") if k in t}
+    if tet and src.generator is not None:
+        raise t.error(f"{', '.join(tet)} need a surface 'mesh' file (a generator is meshed)")
+    return ObjectSpec(src, surface_h, **tet)
 
 
 def _material(ctx: Context, data: Any) -> Material:

@@ -193,6 +193,14 @@ def _source(
     )
 
 
+def _mesh_only(keys: tuple[str, ...]) -> dict[str, Any]:
+    """Keys a generator source refuses."""
+    return {
+        "if": {"required": [SOURCE_KEYS[1]]},
+        "then": {"not": {"anyOf": _each_required(keys)}},
+    }
+
+
 def _deform() -> dict[str, Any]:
     angle = {"type": "number", "description": "angle in degrees"}
     factor = {
@@ -223,7 +231,7 @@ def _deform() -> dict[str, Any]:
         "required": ["type"],
         "properties": {"type": {"enum": list(DEFORMS)}},
         "oneOf": variants,
-        "description": "analytic deformation of the generated shape (generators only)",
+        "description": "analytic deformation of the shape (a mesh file's: in its bounding box)",
     }
 
 
@@ -251,9 +259,7 @@ def _region(kinds: tuple[str, ...]) -> dict[str, Any]:
 
 def _example() -> dict[str, Any]:
     deform = {"$ref": "#/definitions/deform"}
-    rest = _source(
-        {"deform": deform}, EXAMPLE_MESH_SUFFIXES, volume=False, generator_only=("deform",)
-    )
+    rest = _source({"deform": deform}, EXAMPLE_MESH_SUFFIXES, volume=False, generator_only=())
     rest["description"] = "rest shape of a relative example"
     corr = _table(
         {
@@ -269,7 +275,14 @@ def _example() -> dict[str, Any]:
         "correspondences": {"type": "array", "items": corr},
         "set": {**_key(Example, "set"), "minLength": 1},
     }
-    out = _source(extra, EXAMPLE_MESH_SUFFIXES, volume=False, generator_only=("deform",))
+    extra["pose"] = {
+        "type": "string",
+        "pattern": _suffix_pattern(EXAMPLE_MESH_SUFFIXES),
+        "description": "the posed shape: a file with the vertices and triangles of 'mesh'",
+    }
+    out = _source(extra, EXAMPLE_MESH_SUFFIXES, volume=False, generator_only=())
+    out["allOf"].append(_mesh_only(("pose",)))
+    out["allOf"].append({"not": {"required": ["pose", "deform"]}})
     relative = {"properties": {"mode": {"const": "relative"}}, "required": ["mode"]}
     rule = {"if": relative, "then": {"required": ["rest"]}, "else": {"not": {"required": ["rest"]}}}
     out["allOf"].append(rule)
@@ -374,12 +387,14 @@ def json_schema() -> dict[str, Any]:
     Returns:
         The schema, a JSON-ready dict (the same on every call).
     """
+    tet_keys = ("tet_h", "tet_quality", "mesher")
     obj = _source(
-        {"surface_h": _key(ObjectSpec, "surface_h")},
+        {"surface_h": _key(ObjectSpec, "surface_h"), **{k: _key(ObjectSpec, k) for k in tet_keys}},
         OBJECT_MESH_SUFFIXES,
         volume=True,
         generator_only=("surface_h",),
     )
+    obj["allOf"].append(_mesh_only(tet_keys))
     shape_space = _flat(ShapeSpace)
     shape_space["if"] = {
         "properties": {"transfer": {"not": {"const": "kernel"}}},

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from fem_lb.geometry import MESHERS, QUALITIES
 from fem_lb.interpolation import DEFAULT_SET
 from fem_lb.registration import check_indicator_values
 from fem_lb.scene.constants import (
@@ -48,7 +49,8 @@ class Deform:
     The geometry of each type: ``docs/design/scene.md``.
 
     Attributes:
-        type: ``"twist"``, ``"bend"``, ``"twist_bend"`` or ``"scale"``.
+        type: ``"twist"``, ``"bend"``, ``"twist_bend"``, ``"scale"``, ``"s_shape"`` or
+            ``"wave"``.
         angle: Twist / bend angle in degrees (``None`` for scale; the twist of
             ``"twist_bend"``).
         axis: Twist axis (``"x"``) or bend axis (``"y"``, ``"z"``); ``None`` for scale.
@@ -75,6 +77,8 @@ class Deform:
         p = np.array(points, dtype=np.float64, copy=True)
         if self.type == "scale":
             return p * np.asarray(self.factor)
+        if self.type in ("s_shape", "wave"):
+            return _curve(p, length, self.type, math.radians(float(self.angle)), self.axis)
         if self.type == "twist_bend":
             p = Deform("twist", angle=self.angle, axis="x").apply(p, length)
             return Deform("bend", angle=self.bend, axis=self.axis).apply(p, length)
@@ -114,6 +118,33 @@ class Deform:
         return f"{self.type} {self.angle:g} deg about {self.axis}"
 
 
+def _curve(p: np.ndarray, length: float, kind: str, theta: float, axis: str) -> np.ndarray:
+    """The bar's axis laid along a planar curve of tangent angle ``phi(x)`` (towards the
+    bend direction ``n`` of ``axis``, as :meth:`Deform.apply`'s bend), cross-sections kept
+    normal to it: ``s_shape`` turns by ``theta`` over the first half and back over the
+    second, ``wave`` has ``phi = theta sin(4 pi x / L)`` (two periods)."""
+    if theta == 0.0:
+        return p
+    s = np.linspace(0.0, length, 4097)
+    if kind == "s_shape":
+        phi = 2.0 * theta * np.minimum(s, length - s) / length
+    else:
+        phi = theta * np.sin(4.0 * np.pi * s / length)
+    ds = np.diff(s)
+    cx = np.concatenate([[0.0], np.cumsum(0.5 * ds * (np.cos(phi[1:]) + np.cos(phi[:-1])))])
+    cn = np.concatenate([[0.0], np.cumsum(0.5 * ds * (np.sin(phi[1:]) + np.sin(phi[:-1])))])
+    k, sign = (2, -1.0) if axis == "y" else (1, 1.0)
+    x = np.clip(p[:, 0], 0.0, length)
+    beyond = p[:, 0] - x  # points past the ends continue straight
+    ph, px, pn = (np.interp(x, s, v) for v in (phi, cx, cn))
+    c, sn = np.cos(ph), np.sin(ph)
+    px, pn = px + beyond * c, pn + beyond * sn
+    offset = sign * p[:, k]
+    p[:, 0] = px - offset * sn
+    p[:, k] = sign * (pn + offset * c)
+    return p
+
+
 @dataclass(frozen=True)
 class MeshSource:
     """Where a mesh comes from: a file or a whitelisted generator (never called here).
@@ -122,13 +153,17 @@ class MeshSource:
         path: Resolved mesh file, or ``None`` for a generator.
         generator: Key of :data:`GENERATORS`, or ``None`` for a file.
         params: Generator parameters as given in the scene (defaults not filled in).
-        deform: Deformation of the generated shape (generators only).
+        deform: Deformation of the shape (of a mesh file: in its bounding box's frame, the
+            bar axis along x from its smallest x, through the centre of y and z).
+        pose: Resolved file of the posed shape with the mesh file's vertices and
+            triangles (an artist's export), or ``None``.
     """
 
     path: Path | None = None
     generator: str | None = None
     params: FrozenMap = field(default_factory=FrozenMap)
     deform: Deform | None = None
+    pose: Path | None = None
 
     @property
     def function(self) -> Callable[..., Any] | None:
@@ -150,8 +185,11 @@ class MeshSource:
     def to_dict(self) -> dict[str, Any]:
         """The source keys (``mesh`` or ``generator``/``params``/``deform``)."""
         if self.path is not None:
-            return {"mesh": self.path.as_posix()}
-        out: dict[str, Any] = {"generator": self.generator, "params": dict(self.params)}
+            out: dict[str, Any] = {"mesh": self.path.as_posix()}
+        else:
+            out = {"generator": self.generator, "params": dict(self.params)}
+        if self.pose is not None:
+            out["pose"] = self.pose.as_posix()
         if self.deform is not None:
             out["deform"] = self.deform.to_dict()
         return out
@@ -159,10 +197,13 @@ class MeshSource:
     def describe(self) -> str:
         """Short text, e.g. ``cuboid_bar(length=4, h=0.25) + twist 90 deg about x``."""
         if self.path is not None:
-            return str(self.path)
-        params = self.params.items()
-        args = ", ".join(f"{k}={v:g}" if is_number(v) else f"{k}={v}" for k, v in params)
-        text = f"{self.generator}({args})"
+            text = str(self.path)
+            if self.pose is not None:
+                text = f"{text} posed as {self.pose}"
+        else:
+            params = self.params.items()
+            args = ", ".join(f"{k}={v:g}" if is_number(v) else f"{k}={v}" for k, v in params)
+            text = f"{self.generator}({args})"
         return text if self.deform is None else f"{text} + {self.deform.describe()}"
 
 
@@ -171,18 +212,32 @@ class ObjectSpec:
     """The simulated body (``[object]``).
 
     Attributes:
-        source: Tetrahedral mesh file or generator (built with ``volume=True``).
+        source: Tetrahedral mesh file, triangle surface file (tetrahedralized; its own
+            surface is the eigen-surface) or generator (built with ``volume=True``).
         surface_h: Mesh size of a separate eigenfunction surface (``None``: tet boundary).
+        tet_h: Target tet edge length of a surface file (``None``: its mean edge length).
+        tet_quality: Tet quality of a surface file (``fast``, ``default``, ``high``).
+        mesher: Mesher of a surface file: ``auto`` (gmsh for a clean closed manifold,
+            else fTetWild), ``gmsh`` or ``tetwild``.
     """
 
     source: MeshSource
     surface_h: float | None = key_field(None, gt=0.0)
+    tet_h: float | None = key_field(None, gt=0.0)
+    tet_quality: str = key_field("default", choices=tuple(QUALITIES))
+    mesher: str = key_field("auto", choices=MESHERS)
 
     def to_dict(self) -> dict[str, Any]:
         """The ``[object]`` table."""
         out = self.source.to_dict()
         if self.surface_h is not None:
             out["surface_h"] = self.surface_h
+        if self.tet_h is not None:
+            out["tet_h"] = self.tet_h
+        if self.tet_quality != "default":
+            out["tet_quality"] = self.tet_quality
+        if self.mesher != "auto":
+            out["mesher"] = self.mesher
         return out
 
 
