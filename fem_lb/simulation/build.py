@@ -181,6 +181,7 @@ def build_shape_space(
     boundary: SurfaceMesh,
     *,
     cache_dir: CacheDir = None,
+    user_surface: SurfaceMesh | None = None,
 ) -> ShapeSpaceSetup:
     """The object's eigenpairs, basis, examples and interpolator. Collective.
 
@@ -191,6 +192,9 @@ def build_shape_space(
         tets: ``(C, 4)`` its tetrahedra.
         boundary: The tet boundary (:attr:`~fem_lb.body.SoftBody.surface`).
         cache_dir: Registration cache (:data:`CacheDir`).
+        user_surface: The user's own surface of a surface-file object
+            (:attr:`~fem_lb.simulation.mesh_sources.ObjectMesh.surface`): the eigen-surface,
+            coupled to the tets by the barycentric map (as ``surface_h``).
 
     Raises:
         ValueError: Meshes too coarse for ``m``, bad regions or correspondences.
@@ -199,7 +203,7 @@ def build_shape_space(
         return ShapeSpaceSetup()
     if scene.shape_space.transfer == "volumetric":
         return _volume_space(scene, comm, points, tets, boundary, cache_dir)
-    return _surface_space(scene, comm, points, tets, boundary, cache_dir)
+    return _surface_space(scene, comm, points, tets, boundary, cache_dir, user_surface)
 
 
 def _volume_space(
@@ -240,12 +244,14 @@ def _surface_space(
     tets: np.ndarray,
     boundary: SurfaceMesh,
     cache_dir: CacheDir,
+    user_surface: SurfaceMesh | None = None,
 ) -> ShapeSpaceSetup:
-    """:func:`build_shape_space` on the eigen-surface (the tet boundary, or the ``surface_h``
-    mesh of the object's generator), global or local (``[[regions]]``) examples."""
+    """:func:`build_shape_space` on the eigen-surface (the tet boundary, the user's surface
+    of a surface-file object, or the ``surface_h`` mesh of the object's generator), global
+    or local (``[[regions]]``) examples."""
     sc, ss = scene, scene.shape_space
     src = sc.object.source
-    surface = boundary
+    surface = boundary if user_surface is None else user_surface
     if sc.object.surface_h is not None:
         kw = dict(src.kwargs(), h=sc.object.surface_h)
         surface = from_meshio(src.function(**kw), name=f"{sc.name} eigen-surface")

@@ -30,7 +30,8 @@ from fem_lb.registration import Registration
 from fem_lb.scene import Scene
 from fem_lb.shape_space import Example, LocalRegion, MaskedRegion, ShapeBasis, VolumeBasis
 from fem_lb.simulation.build import build_body, build_shape_space, check_scene
-from fem_lb.simulation.examples import CacheDir, object_mesh
+from fem_lb.simulation.examples import CacheDir
+from fem_lb.simulation.mesh_sources import read_object
 from fem_lb.simulation.output import RunSummary, StepRecord, _Output, _Progress
 from fem_lb.spectra import Spectrum
 
@@ -84,6 +85,8 @@ class Simulation:
         comm: The communicator.
         progress: The ``progress`` argument.
         volumetric: Whether the scene's examples use ``transfer = "volumetric"``.
+        object_mesh: The object's :class:`~fem_lb.simulation.mesh_sources.ObjectMesh`
+            (tet mesh, and a surface file's user surface).
         points: ``(N, 3)`` rest positions of the object's tet mesh (input order).
         tets: ``(C, 4)`` its tetrahedra.
         size: Largest extent of the rest mesh.
@@ -111,7 +114,8 @@ class Simulation:
         self.comm = comm or MPI.COMM_WORLD
         self.progress = progress
         self.volumetric = bool(scene.examples) and scene.shape_space.transfer == "volumetric"
-        self.points, self.tets = object_mesh(scene.object.source)
+        self.object_mesh = read_object(scene.object, self.comm, cache_dir)  # surface file: tets
+        self.points, self.tets = self.object_mesh.points, self.object_mesh.tets
         self.body = build_body(scene, self.comm, self.points, self.tets, body_options)
         self.size = float(np.ptp(self.points, axis=0).max())
         vol = np.abs(tet_volumes(self.points, self.tets))
@@ -119,7 +123,13 @@ class Simulation:
             self.tets.ravel(), weights=np.repeat(vol / 4.0, 4), minlength=len(self.points)
         )
         self.space = build_shape_space(
-            scene, self.comm, self.points, self.tets, self.body.surface, cache_dir=cache_dir
+            scene,
+            self.comm,
+            self.points,
+            self.tets,
+            self.body.surface,
+            cache_dir=cache_dir,
+            user_surface=self.object_mesh.surface,
         )
         self.control: ExampleControl | None = None
         if self.space.interpolator is not None:

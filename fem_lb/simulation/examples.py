@@ -17,13 +17,12 @@ import os
 from dataclasses import dataclass
 from typing import Any
 
-import meshio
 import numpy as np
 from mpi4py import MPI
 
 from fem_lb.geometry import SurfaceMesh, TetMesh, from_meshio, read_surface
 from fem_lb.registration import Registration, register, register_region
-from fem_lb.scene import Deform, MeshSource, Scene
+from fem_lb.scene import Deform, MeshSource, ObjectSpec, Scene
 from fem_lb.scene import Example as SceneExample
 from fem_lb.scene import LocalRegion as SceneRegion
 from fem_lb.shape_space import (
@@ -41,6 +40,7 @@ from fem_lb.simulation.correspondences import (
     surface_correspondences,
     volume_correspondences,
 )
+from fem_lb.simulation.mesh_sources import deformed, read_mesh_arrays, read_object, read_pose
 from fem_lb.spectra import Spectrum, eigenpairs, volume_eigenpairs
 
 __all__ = [
@@ -62,32 +62,39 @@ CacheDir = str | os.PathLike | bool | None
 # ---------------------------------------------------------------------------------------
 # meshes
 # ---------------------------------------------------------------------------------------
-def object_mesh(source: MeshSource) -> tuple[np.ndarray, np.ndarray]:
+def object_mesh(
+    source: MeshSource | ObjectSpec, comm: MPI.Intracomm | None = None, cache_dir: CacheDir = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Rest points ``(N, 3)`` and tetrahedra ``(C, 4)`` of the object (unused points dropped).
 
     Args:
-        source: A generator (built with ``volume=True``) or a ``.msh``/``.vtu`` tet mesh.
+        source: A generator (built with ``volume=True``), a ``.msh``/``.vtu`` tet mesh, or
+            a triangle surface file (tetrahedralized, :func:`read_object`); or ``[object]``.
+        comm: Communicator of the tetrahedralization (``None``: this process).
+        cache_dir: The tet-mesh cache (:func:`~fem_lb.simulation.mesh_sources.tet_cache_dir`).
 
     Raises:
-        ValueError: A file without tetrahedra.
+        ValueError: A file without tetrahedra or triangles, a surface that cannot be meshed.
     """
-    points, tets, _, _ = _tet_mesh(source)
-    return points, tets
+    obj = read_object(source, comm, cache_dir)
+    return obj.points, obj.tets
 
 
-def _tet_mesh(source: MeshSource) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, int]:
+def _tet_mesh(
+    source: MeshSource, comm: MPI.Intracomm | None = None, cache_dir: CacheDir = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, int]:
     """:func:`object_mesh`, with the file's vertex number of every point (``None`` when no
-    point was dropped) and the file's number of points."""
+    point was dropped) and the file's number of points (of a surface file: its tets')."""
     if source.generator is not None:
         mesh = source.function(**source.kwargs(), volume=True)
-        name = source.describe()
     else:
-        mesh = meshio.read(source.path)
-        name = str(source.path)
-    tets = [np.asarray(c.data, dtype=np.int64) for c in mesh.cells if c.type == "tetra"]
-    if not tets:
-        raise ValueError(f"{name}: the object needs a tetrahedral mesh (no 'tetra' cells)")
-    tets = np.concatenate(tets)
+        mesh = read_mesh_arrays(source.path)
+    if not any(c.type == "tetra" for c in mesh.cells):  # a surface: tetrahedralized
+        obj = read_object(source, comm, cache_dir)
+        return obj.points, obj.tets, None, len(obj.points)
+    tets = np.concatenate(
+        [np.asarray(c.data, dtype=np.int64) for c in mesh.cells if c.type == "tetra"]
+    )
     points = np.asarray(mesh.points, dtype=np.float64)[:, :3]
     n_file = points.shape[0]
     used = np.unique(tets)
@@ -107,11 +114,14 @@ def _source_surface(source: MeshSource, name: str) -> SurfaceMesh:
     return read_surface(source.path)
 
 
-def _posed(surface: SurfaceMesh, deform: Deform | None, length: float | None, name: str):
-    """``surface`` with every node moved by ``deform`` (``None``: unchanged)."""
+def _posed(surface: SurfaceMesh, source: MeshSource, name: str, deform: Deform | None = None):
+    """``surface`` with every node moved by ``deform`` (default ``source.deform``; ``None``:
+    unchanged), in the frame of ``source`` (:func:`~fem_lb.simulation.mesh_sources.deformed`)."""
+    deform = source.deform if deform is None else deform
     if deform is None:
         return surface
-    return dataclasses.replace(surface, points=deform.apply(surface.points, length), name=name)
+    pts = deformed(surface.points, deform, source, _length(source))
+    return dataclasses.replace(surface, points=pts, name=name)
 
 
 def _is_scale(deform: Deform | None) -> bool:
@@ -144,10 +154,13 @@ def _example_poses(
                 f"{where}: a relative example needs the same mesh for the pose and its rest "
                 f"({src_base.n_vertices} and {base.n_vertices} vertices)"
             )
-    pose = _posed(src_base, ex.source.deform, _length(ex.source), name).vertices
+    if ex.source.pose is not None:
+        pose = read_pose(ex.source, src_base, where)
+    else:
+        pose = _posed(src_base, ex.source, name).vertices
     rest = None
     if ex.mode == "relative":
-        rest = _posed(base, rest_src.deform, _length(rest_src), name).vertices
+        rest = _posed(base, rest_src, name).vertices
     return pose, rest
 
 
@@ -236,6 +249,7 @@ class ExampleFactory:
         else:
             self._register_kw = {"cache_dir": cache_dir}
         self._geometry: dict[int, ExampleGeometry] = {}
+        self._tet_cache = cache_dir
 
     def _register(self, *args: Any) -> Registration:
         ss = self.scene.shape_space
@@ -262,7 +276,7 @@ class ExampleFactory:
         )
         geo = ExampleGeometry(
             base,
-            _posed(base, scale, _length(rest_src), name),
+            _posed(base, rest_src, name, scale) if scale is not None else base,
             pose,
             rest_pose,
             rest_src,
@@ -322,11 +336,11 @@ class ExampleFactory:
         where = f"{sc.path}: [examples[{i}]]"
         name = f"example {i} ({ex.source.describe()})"
         rest_src = ex.rest if ex.mode == "relative" else ex.source
-        base_pts, base_tets, used, n_file = _tet_mesh(rest_src)
+        base_pts, base_tets, used, n_file = _tet_mesh(rest_src, self.comm, self._tet_cache)
         scale = rest_src.deform if _is_scale(rest_src.deform) else None
         src_pts = base_pts
         if ex.mode == "relative" and _mesh_key(ex.source) != _mesh_key(rest_src):
-            src_pts, _ = object_mesh(ex.source)
+            src_pts, _ = object_mesh(ex.source, self.comm, self._tet_cache)
             if len(src_pts) != len(base_pts):
                 raise ValueError(
                     f"{where}: a relative example needs the same mesh for the pose and its rest "
@@ -334,7 +348,7 @@ class ExampleFactory:
                 )
 
         def posed(pts, deform, source):
-            return pts if deform is None else deform.apply(pts, _length(source))
+            return deformed(pts, deform, source, _length(source))
 
         pose = posed(src_pts, ex.source.deform, ex.source)
         rest_pose = posed(base_pts, rest_src.deform, rest_src) if ex.mode == "relative" else None
