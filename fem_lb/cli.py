@@ -1,4 +1,4 @@
-"""Command line: ``fem-lb eigs | run | demo | bench``.
+"""Command line: ``fem-lb eigs | run | demo | mesh | bench``.
 
 Arguments that the parser does not know and that start with ``-`` are handed to PETSc
 as command-line options (e.g. ``-fem_lb_eps_eps_view``); they beat library defaults.
@@ -15,6 +15,7 @@ import sys
 import time
 from pathlib import Path
 
+import meshio
 import numpy as np
 from mpi4py import MPI
 from petsc4py import PETSc
@@ -67,6 +68,16 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--out", metavar="DIR", default="out/demo")
     d.add_argument("-k", type=int, default=6)
     d.add_argument("--steps", type=int, default=None, help=argparse.SUPPRESS)
+
+    m = sub.add_parser("mesh", help="tetrahedralize a triangle surface (as [object] mesh does)")
+    m.add_argument("input", help="surface (OBJ, STL, PLY, OFF, VTK/VTU, MSH)")
+    m.add_argument("output", help="tet mesh to write (.msh or .vtu)")
+    m.add_argument("--h", type=float, default=None, help="target edge length")
+    m.add_argument("--quality", default="default", choices=("fast", "default", "high"))
+    m.add_argument("--mesher", default="auto", choices=("auto", "gmsh", "tetwild"))
+    m.add_argument("--cache", metavar="DIR", help="tet cache (default ~/.cache/fem-lb/tets)")
+    m.add_argument("--no-cache", action="store_true", help="mesh again, store nothing")
+    m.add_argument("--json", metavar="PATH", help="write the report as JSON ('-' = stdout)")
 
     b = sub.add_parser("bench", help="benchmarks")
     b.add_argument("which", choices=KERNELS)
@@ -193,6 +204,55 @@ def cmd_demo(args) -> int:
     return 0
 
 
+def cmd_mesh(args) -> int:
+    """``fem-lb mesh IN OUT``: the tet mesh of a surface and its report (volume,
+    components, genus, minimum dihedral angle, time)."""
+    import contextlib
+    import io as _io
+
+    from fem_lb.geometry import cached_tetrahedralize
+    from fem_lb.simulation.mesh_sources import read_mesh_arrays
+
+    comm = MPI.COMM_WORLD
+    if Path(args.output).suffix.lower() not in (".msh", ".vtu"):
+        raise ValueError(f"{args.output}: the tet mesh is written as .msh or .vtu")
+    mesh = read_mesh_arrays(args.input)
+    tris = [np.asarray(c.data) for c in mesh.cells if c.type == "triangle"]
+    if not tris:
+        raise ValueError(f"{args.input}: no triangles (fem-lb mesh takes a triangle surface)")
+    cache = False if args.no_cache else (args.cache or None)
+    result = cached_tetrahedralize(
+        np.asarray(mesh.points, dtype=np.float64)[:, :3],
+        np.concatenate(tris),
+        h=args.h,
+        quality=args.quality,
+        mesher=args.mesher,
+        name=str(args.input),
+        cache_dir=cache,
+        comm=comm,
+    )
+    error = None
+    if comm.rank == 0:
+        try:
+            io_mesh = meshio.Mesh(result.points, [("tetra", result.tets)])
+            fmt = "gmsh22" if args.output.lower().endswith(".msh") else None
+            with contextlib.redirect_stdout(sys.stderr if args.verbose else _io.StringIO()):
+                meshio.write(args.output, io_mesh, file_format=fmt)  # quiet gmsh22 tag notes
+        except OSError as exc:
+            error = f"{args.output}: cannot write ({exc})"
+    error = comm.bcast(error, root=0)
+    if error:
+        raise OSError(error)
+    if comm.rank == 0:
+        if args.json:
+            io.write_json(
+                {"input": args.input, "output": args.output, **result.report.to_json()}, args.json
+            )
+        else:
+            print("\n".join(result.report.lines()))
+    return 0
+
+
 def cmd_bench(args) -> int:
     """``fem-lb bench NAME`` (a name of :data:`fem_lb.bench.kernels.KERNELS`): rows as JSON."""
 
@@ -213,9 +273,13 @@ def main(argv: list[str] | None = None) -> int:
     try:
         _check_unknown(extra, parser)
         _insert_petsc_options(extra)
-        handler = {"eigs": cmd_eigs, "run": cmd_run, "demo": cmd_demo, "bench": cmd_bench}[
-            args.command
-        ]
+        handler = {
+            "eigs": cmd_eigs,
+            "run": cmd_run,
+            "demo": cmd_demo,
+            "bench": cmd_bench,
+            "mesh": cmd_mesh,
+        }[args.command]
         return handler(args)
     except (ValueError, OSError, RuntimeError, SystemError) as exc:
         # petsc4py raises some PETSc errors (e.g. a bad option value) as a SystemError

@@ -30,10 +30,20 @@ from fem_lb.simulation.examples import (
     ExampleGeometry,
     object_mesh,
 )
+from fem_lb.simulation.mesh_sources import (
+    ObjectMesh,
+    read_object,
+    tet_cache_dir,
+)
 from fem_lb.simulation.output import (
     CSV_COLUMNS,
     RunSummary,
     StepRecord,
+)
+from fem_lb.simulation.surface_output import (
+    SURFACE_PATTERN,
+    SurfaceFrames,
+    tet_point_map,
 )
 
 __all__ = [
@@ -42,11 +52,14 @@ __all__ = [
     "EXAMPLE_EXTRA_MODES",
     "ExampleFactory",
     "ExampleGeometry",
+    "ObjectMesh",
     "RunSummary",
     "STRIP_PANELS",
+    "SURFACE_PATTERN",
     "ShapeSpaceSetup",
     "Simulation",
     "StepRecord",
+    "SurfaceFrames",
     "VOLUME_BAR_GROUPS",
     "bar_correspondences",
     "bar_regions",
@@ -56,8 +69,11 @@ __all__ = [
     "check_scene",
     "demo_scene",
     "object_mesh",
+    "read_object",
     "render_strip",
     "surface_correspondences",
+    "tet_cache_dir",
+    "tet_point_map",
     "twist_angle",
     "volume_correspondences",
 ]

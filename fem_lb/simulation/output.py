@@ -23,6 +23,7 @@ from mpi4py import MPI
 from fem_lb import io
 from fem_lb.parallel import log
 from fem_lb.simulation.demo import STRIP_PANELS, render_strip
+from fem_lb.simulation.surface_output import SurfaceFrames
 
 if TYPE_CHECKING:
     from fem_lb.simulation.core import Simulation
@@ -160,6 +161,8 @@ class _Output:
         self.frames: list[tuple[float, np.ndarray]] = []
         self.n_steps = 0
         self._strip_at: set[int] = {0}
+        # the user surface of a surface-file object at every frame (rank 0; surface_output.py)
+        self.surfaces = SurfaceFrames.of(sim, out) if self.comm.rank == 0 else None
 
     def start(self) -> None:
         sim, opt = self.sim, self.opt
@@ -185,6 +188,8 @@ class _Output:
         self._strip_at = {int(round(x)) for x in np.linspace(0, n, STRIP_PANELS)}
 
     def _frame(self, k: int) -> None:
+        if self.surfaces is not None and k % self.opt.every == 0:
+            self.files.append(self.surfaces.write(k, self.sim.positions()))
         if self.opt.png and self.comm.rank == 0 and k in self._strip_at:
             self.frames.append((self.sim.body.t, self.sim.positions().copy()))
 
