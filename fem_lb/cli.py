@@ -207,9 +207,6 @@ def cmd_demo(args) -> int:
 def cmd_mesh(args) -> int:
     """``fem-lb mesh IN OUT``: the tet mesh of a surface and its report (volume,
     components, genus, minimum dihedral angle, time)."""
-    import contextlib
-    import io as _io
-
     from fem_lb.geometry import cached_tetrahedralize
     from fem_lb.simulation.mesh_sources import read_mesh_arrays
 
@@ -234,10 +231,11 @@ def cmd_mesh(args) -> int:
     error = None
     if comm.rank == 0:
         try:
-            io_mesh = meshio.Mesh(result.points, [("tetra", result.tets)])
+            tags = np.ones(len(result.tets), dtype=np.int32)  # one physical volume
+            data = {"gmsh:physical": [tags], "gmsh:geometrical": [tags]}
+            io_mesh = meshio.Mesh(result.points, [("tetra", result.tets)], cell_data=data)
             fmt = "gmsh22" if args.output.lower().endswith(".msh") else None
-            with contextlib.redirect_stdout(sys.stderr if args.verbose else _io.StringIO()):
-                meshio.write(args.output, io_mesh, file_format=fmt)  # quiet gmsh22 tag notes
+            meshio.write(args.output, io_mesh, file_format=fmt)
         except OSError as exc:
             error = f"{args.output}: cannot write ({exc})"
     error = comm.bcast(error, root=0)
