@@ -49,11 +49,12 @@ __all__ = [
 
 #: ``mesher`` values.
 MESHERS = ("auto", "gmsh", "tetwild")
-#: ``quality`` -> (fTetWild stop energy, fTetWild optimisation passes, gmsh Netgen pass).
-QUALITIES: dict[str, tuple[float, int, bool]] = {
-    "fast": (40.0, 20, False),
-    "default": (10.0, 80, False),
-    "high": (5.0, 200, True),
+#: ``quality`` -> (fTetWild stop energy, optimisation passes, envelope (of the bounding-box
+#: diagonal), gmsh Netgen pass).
+QUALITIES: dict[str, tuple[float, int, float, bool]] = {
+    "fast": (40.0, 20, 4e-3, False),
+    "default": (10.0, 80, 1e-3, False),
+    "high": (5.0, 200, 5e-4, True),
 }
 #: Bumped when the meshers' output for the same input changes (cache key).
 CACHE_VERSION = 1
@@ -229,13 +230,14 @@ def _tetwild(
     with contextlib.redirect_stdout(io.StringIO()):
         import pytetwild
 
-        stop, passes, _ = QUALITIES[quality]
+        stop, passes, epsilon, _ = QUALITIES[quality]
         pts, tets = pytetwild.tetrahedralize(
             surface.points,
             surface.triangles.astype(np.int32),
             edge_length_abs=float(h),
             stop_energy=stop,
             num_opt_iter=passes,
+            epsilon=epsilon,
             num_threads=1,
             quiet=True,
         )
@@ -293,7 +295,7 @@ def tetrahedralize(
     if use == "gmsh":
         h_used = mean if h is None else float(h)
         try:
-            pts, tets = _gmsh(clean, h_used, QUALITIES[quality][2], name)
+            pts, tets = _gmsh(clean, h_used, QUALITIES[quality][3], name)
         except Exception as exc:  # gmsh gives up on self-intersecting input: fTetWild
             if mesher == "gmsh":
                 raise MeshError(f"{name}: gmsh failed ({str(exc).splitlines()[0]})") from None

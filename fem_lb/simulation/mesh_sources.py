@@ -48,7 +48,7 @@ __all__ = [
 
 #: A user vertex farther than this times the bounding-box diagonal from the tet boundary
 #: is not on it (the user surface is then not the eigen-surface).
-ON_BOUNDARY_RTOL = 5e-3
+ON_BOUNDARY_RTOL = 1e-2
 
 
 @dataclass(frozen=True)
