@@ -87,7 +87,7 @@ def test_surface_object_twists_towards_a_file_example_of_another_size(folder):
     write_obj(folder / "bar.obj", p, t)
     q, s = bar_arrays(2.0, 0.5, 0.12)
     if COMM.rank == 0:  # an STL: every triangle repeats its vertices
-        meshio.write(folder / "small.stl", meshio.Mesh(q, [("triangle", s)]))
+        meshio.write(folder / "small.stl", meshio.Mesh(q, [("triangle", s)]), binary=True)
     COMM.barrier()
     pairs = zip(_slab_boxes(4.0, 0.51), _slab_boxes(2.0, 0.26), strict=True)
     corr = ",\n".join(f"{{object = {_box(a)}, example = {_box(b)}}}" for a, b in pairs)
