@@ -10,6 +10,8 @@ from typing import Any
 from fem_lb.bench.fig14 import fig14_rows
 from fem_lb.bench.interp import REPEAT as INTERP_REPEAT
 from fem_lb.bench.interp import interp_rows
+from fem_lb.bench.mesh import REPEAT as MESH_REPEAT
+from fem_lb.bench.mesh import mesh_rows
 from fem_lb.bench.rates import rates_rows
 from fem_lb.bench.spectra import REPEAT as SPECTRA_REPEAT
 from fem_lb.bench.spectra import spectra_rows
@@ -21,7 +23,7 @@ __all__ = [
 ]
 
 #: names of the kernels, in the order ``make bench`` runs their scripts
-KERNELS = ("spectra", "rates", "interp", "step", "fig14")
+KERNELS = ("spectra", "rates", "interp", "step", "fig14", "mesh")
 
 
 def run_kernel(name: str, *, quick: bool = False, repeat: int | None = None) -> dict[str, Any]:
@@ -47,4 +49,6 @@ def run_kernel(name: str, *, quick: bool = False, repeat: int | None = None) -> 
         return rates_rows()
     if name == "fig14":
         return fig14_rows(quick=quick)
+    if name == "mesh":
+        return mesh_rows(quick=quick, repeat=MESH_REPEAT if repeat is None else repeat)
     raise ValueError(f"unknown benchmark {name!r}; known: {', '.join(KERNELS)}")

@@ -56,6 +56,8 @@ QUALITIES: dict[str, tuple[float, int, float, bool]] = {
     "default": (10.0, 80, 1e-3, False),
     "high": (5.0, 200, 5e-4, True),
 }
+#: gmsh's 3D algorithm (10: HXT, much faster than 1: Delaunay; see BENCHMARKS.md).
+GMSH_ALGORITHM_3D = 10
 #: Bumped when the meshers' output for the same input changes (cache key).
 CACHE_VERSION = 1
 
@@ -179,7 +181,7 @@ def _gmsh(
         "General.Terminal": 0,
         "General.Verbosity": 1,
         "General.NumThreads": 1,
-        "Mesh.Algorithm3D": 1,
+        "Mesh.Algorithm3D": GMSH_ALGORITHM_3D,
         "Mesh.RandomSeed": 1,
         "Mesh.MeshSizeMax": float(h),
         "Mesh.Optimize": 1,

@@ -1,0 +1,66 @@
+"""Tetrahedralization: time and quality against surface size, and the precompute of a
+surface-file object with three examples of other meshes.
+
+Run: ``.venv/bin/python bench/mesh.py [--quick] [--repeat N]`` (or ``fem-lb bench mesh``).
+Writes the ``mesh`` section of BENCHMARKS.md and bench/mesh.json.
+"""
+
+import fem_lb  # noqa: F401  (dolfinx_solver first; one BLAS thread)
+from fem_lb.bench.common import Report, markdown_table
+from fem_lb.bench.mesh import PRECOMPUTE_EXAMPLES, REPEAT, mesh_rows
+
+
+def table(rows):
+    return markdown_table(
+        ["surface vertices", "mesher", "used", "h", "tets", "tet vertices", "volume rel. error",
+         "min dihedral (deg)", "mean s", "median s"],
+        [[r["surface_vertices"], r["mesher"], r["used"], f"{r['h']:.4f}", r["tets"],
+          r["tet_vertices"], f"{r['volume_rel_error']:.2e}", f"{r['min_dihedral_deg']:.1f}",
+          f"{r['mean_seconds']:.3f}", f"{r['median_seconds']:.3f}"] for r in rows],
+        "rlrrrrrrrr",
+    )  # fmt: skip
+
+
+def precompute_table(p):
+    stages = [
+        ("surface -> tets (diagnose, gmsh)", p["tets_seconds"]),
+        ("object spectrum (m = 14)", p["object_spectrum_seconds"]),
+        ("registration (3 examples)", p["registration_seconds"]),
+        ("example spectra + projection", p["examples_spectra_projection_seconds"]),
+        ("total", p["total_seconds"]),
+    ]
+    return markdown_table(["stage", "seconds"], [[s, f"{t:.2f}"] for s, t in stages], "lr")
+
+
+def main(argv=None):
+    rep = Report(__file__, argv, description=__doc__, quick="the smallest sphere, a 2.7k object",
+                 repeat=REPEAT, repeat_help="timed runs of each mesher")  # fmt: skip
+    res = mesh_rows(quick=rep.quick, repeat=rep.repeat)
+    rep.save(res)
+    p = res["precompute"]
+    exs = ", ".join(f"{h:g}/{length:g}" for h, length, _ in PRECOMPUTE_EXAMPLES)
+    head = rep.header("Tetrahedralization", f" ({rep.repeat} runs each, one process)")
+    corr = ", ".join(f"{c:.2f}" for c in p["min_correlation"])
+    rep.write_section(f"""{head}
+
+`fem_lb.geometry.tetrahedralize` on unit spheres (gmsh surfaces): gmsh (HXT, the surface
+kept), fTetWild (`pytetwild`, quality `default`) forced, and `auto` on the sphere with
+one triangle removed (a hole: fTetWild). Time from the arrays to the checked tets
+(diagnosis included); the volume error is against 4/3 pi (the polygonal surface's own
+error included).
+
+{table(res["rows"])}
+
+Precompute of a surface-file object: a {p["surface_vertices"]}-vertex OBJ bar 4 x 1 x 1 ->
+{p["tets"]} tets ({p["tet_vertices"]} vertices, {p["mesher"]}) -> its LB spectrum on its own
+surface -> three OBJ examples of other meshes and sizes (h/length {exs}; twist, bend,
+s_shape; {", ".join(str(v) for v in p["example_vertices"])} vertices) registered
+(`coupled`, 16 box correspondences; minimum per-mode correlation {corr}) -> projection.
+One process, no cache (target: 10 s).
+
+{precompute_table(p)}
+""")
+
+
+if __name__ == "__main__":
+    main()
