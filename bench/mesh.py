@@ -23,12 +23,14 @@ def table(rows):
 
 def precompute_table(p):
     stages = [
-        ("surface -> tets (diagnose, gmsh)", p["tets_seconds"]),
-        ("object spectrum (m = 14)", p["object_spectrum_seconds"]),
+        ("surface -> tets (read, diagnose, gmsh, boundary check)", p["tets_seconds"]),
+        ("object spectrum (m = 14, on the user surface)", p["object_spectrum_seconds"]),
         ("registration (3 examples)", p["registration_seconds"]),
-        ("example spectra + projection", p["examples_spectra_projection_seconds"]),
-        ("total", p["total_seconds"]),
-    ]
+        ("example spectra (m + 8), projection, interpolator",
+         p["examples_spectra_projection_seconds"]),
+        ("**total**", p["total_seconds"]),
+        ("(apart) surface-volume coupling: kernel transfer", p["coupling_seconds"]),
+    ]  # fmt: skip
     return markdown_table(["stage", "seconds"], [[s, f"{t:.2f}"] for s, t in stages], "lr")
 
 
@@ -40,7 +42,10 @@ def main(argv=None):
     p = res["precompute"]
     exs = ", ".join(f"{h:g}/{length:g}" for h, length, _ in PRECOMPUTE_EXAMPLES)
     head = rep.header("Tetrahedralization", f" ({rep.repeat} runs each, one process)")
-    corr = ", ".join(f"{c:.2f}" for c in p["min_correlation"])
+    corr = ", ".join(
+        f"{a:.2f}/{b:.2f}"
+        for a, b in zip(p["median_correlation"], p["min_correlation"], strict=True)
+    )
     rep.write_section(f"""{head}
 
 `fem_lb.geometry.tetrahedralize` on unit spheres (gmsh surfaces): gmsh (HXT, the surface
@@ -55,8 +60,11 @@ Precompute of a surface-file object: a {p["surface_vertices"]}-vertex OBJ bar 4 
 {p["tets"]} tets ({p["tet_vertices"]} vertices, {p["mesher"]}) -> its LB spectrum on its own
 surface -> three OBJ examples of other meshes and sizes (h/length {exs}; twist, bend,
 s_shape; {", ".join(str(v) for v in p["example_vertices"])} vertices) registered
-(`coupled`, 16 box correspondences; minimum per-mode correlation {corr}) -> projection.
-One process, no cache (target: 10 s).
+(`coupled`, 16 box correspondences; per-mode correlation median/min {corr}) -> projection.
+One process, no cache (target: 10 s). The coupling of the user surface to the tets (the
+kernel transfer of Sec. 5.3, `fem_lb/control/transfer.py`, built by every simulation with
+kernel transfer) is timed apart: it grows with interior vertices times surface vertices
+within its radius.
 
 {precompute_table(p)}
 """)

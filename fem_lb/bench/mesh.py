@@ -16,18 +16,23 @@ import meshio
 import numpy as np
 from mpi4py import MPI
 
+from fem_lb.control import SurfaceCoupling
 from fem_lb.geometry import boundary_of_tetrahedra, tetrahedralize
+from fem_lb.interpolation import ExampleInterpolator
 from fem_lb.meshes import BENCH_SPHERE_SIZES, sphere
 from fem_lb.meshes.bars import cuboid_bar
 from fem_lb.scene import parse_scene
-from fem_lb.simulation.build import build_shape_space
+from fem_lb.shape_space import ShapeBasis
+from fem_lb.simulation.examples import ExampleFactory
 from fem_lb.simulation.mesh_sources import read_object
+from fem_lb.spectra import eigenpairs
 
 __all__ = [
     "MESHERS_RUN",
     "PRECOMPUTE_EXAMPLES",
     "PRECOMPUTE_H",
     "REPEAT",
+    "TETWILD_MAX",
     "mesh_rows",
     "precompute_row",
     "tetrahedralize_rows",
@@ -37,6 +42,8 @@ __all__ = [
 REPEAT = 3
 #: meshers timed on every sphere (``auto`` on a sphere with one hole: fTetWild)
 MESHERS_RUN = ("gmsh", "tetwild", "auto (hole)")
+#: largest sphere (vertices) fTetWild runs on (its time grows fastest)
+TETWILD_MAX = 2700
 #: mesh size of the precompute object's 4 x 1 x 1 bar surface (about 10k vertices)
 PRECOMPUTE_H = 0.047
 #: the examples of the precompute: (mesh size, length, deform) of a cuboid bar surface
@@ -52,13 +59,16 @@ def _arrays(mesh: meshio.Mesh) -> tuple[np.ndarray, np.ndarray]:
 
 
 def tetrahedralize_rows(*, quick: bool = False, repeat: int = REPEAT) -> list[dict[str, Any]]:
-    """Time (median of ``repeat``, after no warm-up: nothing is cached) and quality of
-    :func:`~fem_lb.geometry.tetrahedralize` on unit spheres of increasing size."""
+    """Time (mean and median of ``repeat`` runs, no warm-up: nothing is cached) and
+    quality of :func:`~fem_lb.geometry.tetrahedralize` on unit spheres of increasing size
+    (fTetWild up to :data:`TETWILD_MAX` vertices)."""
     rows = []
-    sizes = list(BENCH_SPHERE_SIZES.items())[: 1 if quick else 3]
+    sizes = list(BENCH_SPHERE_SIZES.items())[: 1 if quick else 4]
     for n, h in sizes:
         points, tri = _arrays(sphere(h=h))
         for label in MESHERS_RUN:
+            if label != "gmsh" and n > TETWILD_MAX:
+                continue
             t = tri[1:] if label.startswith("auto") else tri
             mesher = "auto" if label.startswith("auto") else label
             times, res = [], None
@@ -107,7 +117,9 @@ def _corr(length: float) -> str:
 
 def precompute_row(*, quick: bool = False) -> dict[str, Any]:
     """Wall times of the precompute of a ~10k-vertex OBJ bar (``quick``: ~2.7k) with three
-    examples of other meshes and sizes (box correspondences), on one process, no cache."""
+    examples of other meshes and sizes (box correspondences), on one process, no cache:
+    tets, the object's spectrum, the examples (their spectra, registration, projection,
+    the interpolator); the surface-volume coupling (kernel transfer) is timed apart."""
     comm = MPI.COMM_SELF
     h = PRECOMPUTE_H * (1.9 if quick else 1.0)
     with tempfile.TemporaryDirectory() as tmp:
@@ -131,18 +143,28 @@ def precompute_row(*, quick: bool = False) -> dict[str, Any]:
             )
         text = '[object]\nmesh = "object.obj"\n[shape_space]\nm = 14\n' + "".join(examples)
         scene = parse_scene(tomllib.loads(text), d / "scene.toml")
+        ss = scene.shape_space
         t0 = time.perf_counter()
         obj = read_object(scene.object, comm, cache_dir=False)
         t_tets = time.perf_counter() - t0
-        boundary = boundary_of_tetrahedra(obj.points, obj.tets, check=False)
-        t1 = time.perf_counter()
-        space = build_shape_space(
-            scene, comm, obj.points, obj.tets, boundary, cache_dir=False, user_surface=obj.surface
+        t0 = time.perf_counter()
+        spectrum = eigenpairs(obj.surface, ss.m, comm=comm, complete_clusters=True)
+        basis = ShapeBasis(obj.surface, spectrum, ss.m)
+        t_spec = time.perf_counter() - t0
+        factory = ExampleFactory(
+            scene, comm, obj.points, obj.tets, obj.surface, spectrum, basis, None, False
         )
-        t_space = time.perf_counter() - t1
-    regs = [r for r in space.registrations if r is not None]
+        t0 = time.perf_counter()
+        pairs = [factory.example(i) for i in range(len(scene.examples))]
+        interp = ExampleInterpolator(basis, {"default": [e for e, _ in pairs]})
+        t_examples = time.perf_counter() - t0
+        del interp
+        boundary = boundary_of_tetrahedra(obj.points, obj.tets, check=False)
+        t0 = time.perf_counter()
+        SurfaceCoupling(obj.points, boundary, obj.surface)
+        t_coupling = time.perf_counter() - t0
+    regs = [r for _, r in pairs]
     t_reg = float(sum(r.seconds for r in regs))
-    t_obj = float(space.spectrum.seconds)
     return {
         "surface_vertices": int(pts.shape[0]),
         "tet_vertices": int(obj.points.shape[0]),
@@ -151,12 +173,13 @@ def precompute_row(*, quick: bool = False) -> dict[str, Any]:
         "examples": len(regs),
         "example_vertices": [int(r.spectrum.n_vertices) for r in regs],
         "min_correlation": [float(np.min(r.correlation)) for r in regs],
+        "median_correlation": [float(np.median(r.correlation)) for r in regs],
         "tets_seconds": t_tets,
-        "object_spectrum_seconds": t_obj,
+        "object_spectrum_seconds": t_spec,
         "registration_seconds": t_reg,
-        "examples_spectra_projection_seconds": t_space - t_obj - t_reg,
-        "shape_space_seconds": t_space,
-        "total_seconds": t_tets + t_space,
+        "examples_spectra_projection_seconds": t_examples - t_reg,
+        "total_seconds": t_tets + t_spec + t_examples,
+        "coupling_seconds": t_coupling,
     }
 
 

@@ -9,12 +9,12 @@ overlapping, touching) and the genus of each. Numpy only, local.
 
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.sparse.csgraph import breadth_first_order
 from scipy.sparse.csgraph import connected_components as _graph_components
 
 from fem_lb.geometry.simplices import triangle_areas
@@ -203,14 +203,18 @@ def _triangle_graph(tri: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray
     """Half-edges: ``(edge id per half-edge (3T,), edges (E, 2), triangles per edge (E,))``."""
     half = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
     key = np.sort(half, axis=1)
-    edges, eid, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    n = int(tri.max()) + 1
+    code, eid, counts = np.unique(
+        key[:, 0] * n + key[:, 1], return_inverse=True, return_counts=True
+    )
+    edges = np.column_stack([code // n, code % n])
     return eid.reshape(-1), edges, counts
 
 
 def _orient(
     tri: np.ndarray, eid: np.ndarray, counts: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, int]:
-    """Consistent orientation over manifold edges by a breadth-first walk.
+    """Consistent orientation over manifold edges: the parity of a breadth-first tree.
 
     Returns:
         ``(flip flag per triangle, component per triangle, non-orientable components)``.
@@ -222,35 +226,40 @@ def _orient(
     order = np.argsort(eid[manifold], kind="stable")
     owners = half_tri[manifold][order].reshape(-1, 2)
     starts = half_start[manifold][order].reshape(-1, 2)
-    # both half-edges of an edge start at the same vertex: opposite orientations (kind 2)
-    kind = (starts[:, 0] == starts[:, 1]).astype(np.int8) + 1
+    # both half-edges of an edge start at the same vertex: the two need opposite flips
+    odd = starts[:, 0] == starts[:, 1]
     adj = sp.coo_matrix(
-        (np.concatenate([kind, kind]),
+        (np.ones(2 * len(owners)),
          (np.concatenate([owners[:, 0], owners[:, 1]]),
           np.concatenate([owners[:, 1], owners[:, 0]]))),
         shape=(n_tri, n_tri),
     ).tocsr()  # fmt: skip
-    flip = np.zeros(n_tri, dtype=np.int8)
-    comp = np.full(n_tri, -1, dtype=np.int64)
-    bad, n_comp = 0, 0
-    for seed in range(n_tri):
-        if comp[seed] >= 0:
-            continue
-        comp[seed] = n_comp
-        queue, conflict = deque([seed]), False
-        while queue:
-            t = queue.popleft()
-            lo, hi = adj.indptr[t], adj.indptr[t + 1]
-            for nb, k in zip(adj.indices[lo:hi], adj.data[lo:hi], strict=True):
-                want = flip[t] ^ (1 if k == 2 else 0)
-                if comp[nb] < 0:
-                    comp[nb], flip[nb] = n_comp, want
-                    queue.append(nb)
-                elif flip[nb] != want:
-                    conflict = True
-        bad += int(conflict)
-        n_comp += 1
-    return flip.astype(bool), comp, bad
+    n_comp, comp = _graph_components(adj, directed=False)
+    # a spanning forest: every triangle's parent, from each component's first triangle
+    parent = np.arange(n_tri)
+    roots = np.unique(comp, return_index=True)[1]
+    for r in roots:
+        order_c, pred = breadth_first_order(adj, int(r), directed=False)
+        parent[order_c[1:]] = pred[order_c[1:]]
+    # parity of the edge to the parent: look the pair up among the manifold edges
+    lo, hi = np.minimum(owners[:, 0], owners[:, 1]), np.maximum(owners[:, 0], owners[:, 1])
+    key = lo * n_tri + hi
+    sort = np.argsort(key)
+    child = np.arange(n_tri)
+    pk = np.minimum(child, parent) * n_tri + np.maximum(child, parent)
+    pos = np.clip(np.searchsorted(key[sort], pk), 0, max(len(key) - 1, 0))
+    has = parent != child
+    par = np.zeros(n_tri, dtype=bool)
+    if len(key):
+        par[has] = odd[sort][pos[has]]
+    anc = parent.copy()
+    for _ in range(int(np.ceil(np.log2(max(n_tri, 2)))) + 1):  # pointer jumping to the roots
+        par = par ^ par[anc]
+        anc = anc[anc]
+    flip = par
+    bad_edge = (flip[owners[:, 0]] ^ flip[owners[:, 1]]) != odd
+    bad = int(np.unique(comp[owners[bad_edge, 0]]).size)
+    return flip, comp, bad
 
 
 def _signed_volume(points: np.ndarray, tri: np.ndarray) -> float:

@@ -159,7 +159,7 @@ def read_object(
         )
     except MeshError as exc:
         note = f"not a manifold surface ({str(exc).split(': ', 1)[-1]})"
-    if surface is not None:
+    if surface is not None and result.report.mesher != "gmsh":  # gmsh keeps the surface
         bpts, btri = _tet_boundary(result.points, result.tets)
         dist = _distance(surface.vertices, bpts, btri)
         diag = float(np.linalg.norm(np.ptp(surface.vertices, axis=0)))
@@ -191,8 +191,11 @@ def _used(points: np.ndarray, tets: np.ndarray) -> tuple[np.ndarray, np.ndarray]
 
 def _tet_boundary(points: np.ndarray, tets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     faces = np.sort(tets[:, [[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]]].reshape(-1, 3), axis=1)
-    uniq, counts = np.unique(faces, axis=0, return_counts=True)
-    return points, uniq[counts == 1]
+    n = len(points)
+    code, first, counts = np.unique(
+        (faces[:, 0] * n + faces[:, 1]) * n + faces[:, 2], return_index=True, return_counts=True
+    )
+    return points, faces[first[counts == 1]]
 
 
 def _distance(query: np.ndarray, points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
