@@ -391,6 +391,15 @@ def test_a_pose_file_must_have_the_mesh_s_vertices_and_triangles(folder):
     ):  # fmt: skip
         with pytest.raises(SceneError, match=msg):
             scene_from(text, folder)
+    ok = scene_from(
+        '[object]\nmesh = "rest.obj"\ntet_h = 0.2\nmesher = "tetwild"\n'
+        '[[examples]]\nmesh = "rest.obj"\npose = "posed.obj"\n'
+        '[[examples]]\nmesh = "rest.obj"\ndeform = {type = "wave", angle = 10, axis = "z"}\n',
+        folder,
+    )
+    assert ok.object.tet_h == 0.2 and ok.object.mesher == "tetwild"
+    assert ok.examples[0].source.pose == good.resolve()
+    assert ok.examples[1].source.deform == Deform("wave", 10.0, "z")
 
 
 def test_output_surface_sequence_in_the_input_vertex_order(folder):

@@ -63,7 +63,7 @@ def tetrahedralize_rows(*, quick: bool = False, repeat: int = REPEAT) -> list[di
     quality of :func:`~fem_lb.geometry.tetrahedralize` on unit spheres of increasing size
     (fTetWild up to :data:`TETWILD_MAX` vertices)."""
     rows = []
-    sizes = list(BENCH_SPHERE_SIZES.items())[: 1 if quick else 4]
+    sizes = list(BENCH_SPHERE_SIZES.items())[: 1 if quick else 3]
     for n, h in sizes:
         points, tri = _arrays(sphere(h=h))
         for label in MESHERS_RUN:
