@@ -229,7 +229,12 @@ def _tetwild(
     surface: CleanSurface, h: float, quality: str, name: str
 ) -> tuple[np.ndarray, np.ndarray]:
     """fTetWild's mesh of the region the surface's winding number encloses."""
-    with contextlib.redirect_stdout(io.StringIO()):
+    # fTetWild writes a '_tracked_surface.stl' into the working directory: a private one
+    with (
+        tempfile.TemporaryDirectory(prefix="fem_lb_tetwild_") as tmp,
+        contextlib.chdir(tmp),
+        contextlib.redirect_stdout(io.StringIO()),
+    ):
         import pytetwild
 
         stop, passes, epsilon, _ = QUALITIES[quality]
