@@ -43,7 +43,7 @@ REPEAT = 3
 #: meshers timed on every sphere (``auto`` on a sphere with one hole: fTetWild)
 MESHERS_RUN = ("gmsh", "tetwild", "auto (hole)")
 #: largest sphere (vertices) fTetWild runs on (its time grows fastest)
-TETWILD_MAX = 2700
+TETWILD_MAX = 700
 #: mesh size of the precompute object's 4 x 1 x 1 bar surface (about 10k vertices)
 PRECOMPUTE_H = 0.047
 #: the examples of the precompute: (mesh size, length, deform) of a cuboid bar surface
