@@ -40,10 +40,20 @@ from fem_lb.simulation.examples import (
     ExampleGeometry,
     object_mesh,
 )
+from fem_lb.simulation.mesh_sources import (
+    ObjectMesh,
+    read_object,
+    tet_cache_dir,
+)
 from fem_lb.simulation.output import (
     CSV_COLUMNS,
     RunSummary,
     StepRecord,
+)
+from fem_lb.simulation.surface_output import (
+    SURFACE_PATTERN,
+    SurfaceFrames,
+    tet_point_map,
 )
 
 __all__ = [
@@ -53,11 +63,14 @@ __all__ = [
     "ExampleFactory",
     "ExampleGeometry",
     "ObjectNumbering",
+    "ObjectMesh",
     "RunSummary",
     "STRIP_PANELS",
+    "SURFACE_PATTERN",
     "ShapeSpaceSetup",
     "Simulation",
     "StepRecord",
+    "SurfaceFrames",
     "VOLUME_BAR_GROUPS",
     "bar_correspondences",
     "bar_regions",
@@ -74,8 +87,11 @@ __all__ = [
     "object_numbering",
     "pose_order_spread",
     "region_vertices",
+    "read_object",
     "render_strip",
     "surface_correspondences",
+    "tet_cache_dir",
+    "tet_point_map",
     "twist_angle",
     "volume_correspondences",
 ]
