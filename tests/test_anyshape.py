@@ -60,28 +60,10 @@ def folder(tmp_path_factory):
 # ---------------------------------------------------------------------------------------
 # a surface file simulated, guided by a file example of another resolution and size
 # ---------------------------------------------------------------------------------------
-def _slab_boxes(length: float, half: float, n: int = 8) -> list[tuple]:
-    """Slabs along x and quadrant boxes of each half: the same regions on any such bar."""
-    e = np.linspace(0.0, length, n + 1)
-    e[0], e[-1] = -1e-6, length + 1e-6
-    out = [((a, -half, -half), (b, half, half)) for a, b in zip(e[:-1], e[1:], strict=True)]
-    for a, b in ((e[0], length / 2), (length / 2, e[-1])):
-        for sy in (-1, 1):
-            for sz in (-1, 1):
-                y, z = sorted((0.0, sy * half)), sorted((0.0, sz * half))
-                out.append(((a, y[0], z[0]), (b, y[1], z[1])))
-    return out
-
-
-def _box(b) -> str:
-    lo, hi = (", ".join(f"{v:g}" for v in c) for c in b)
-    return f"{{box = [[{lo}], [{hi}]]}}"
-
-
 def test_surface_object_twists_towards_a_file_example_of_another_size(folder):
     """An OBJ bar (4 x 1 x 1, h = 0.35) guided by an STL bar of half its size at h = 0.12,
-    twisted by 90 degrees with ``deform`` on the mesh source, registered with box
-    correspondences (the automatic ones are issue 9 item 3): after 200 steps of 0.01 s at
+    twisted by 90 degrees with ``deform`` on the mesh source, registered with the automatic
+    correspondences (no user input): after 200 steps of 0.01 s at
     alpha = 10 the free end is twisted 65..95 degrees (the generator pair reaches 80..95)."""
     p, t = bar_arrays(4.0, 1.0, 0.35)
     write_obj(folder / "bar.obj", p, t)
@@ -89,14 +71,11 @@ def test_surface_object_twists_towards_a_file_example_of_another_size(folder):
     if COMM.rank == 0:  # an STL: every triangle repeats its vertices
         meshio.write(folder / "small.stl", meshio.Mesh(q, [("triangle", s)]), binary=True)
     COMM.barrier()
-    pairs = zip(_slab_boxes(4.0, 0.51), _slab_boxes(2.0, 0.26), strict=True)
-    corr = ",\n".join(f"{{object = {_box(a)}, example = {_box(b)}}}" for a, b in pairs)
     text = (
         '[object]\nmesh = "bar.obj"\n'
         '[material]\nmodel = "stable_neo_hookean"\nE = 1.0e6\n'
         "[shape_space]\nm = 14\nalpha = 10.0\n"
         '[[examples]]\nmesh = "small.stl"\ndeform = { type = "twist", angle = 90.0 }\n'
-        f"correspondences = [\n{corr}\n]\n"
         "[time]\nh = 0.01\nsteps = 200\n"
         "[[dirichlet]]\nregion = { box = [[-0.01, -1.0, -1.0], [0.01, 1.0, 1.0]] }\n"
     )
@@ -273,7 +252,7 @@ def test_unusable_input_is_refused_in_one_line(folder, capsys):
     path = write_obj(folder / "nan.obj", nan, t)
     assert main(["mesh", str(path), str(folder / "nan.msh")]) == EXIT_BAD_INPUT
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "nan.obj: vertex 3 has a non-finite coordinate" in err[0], err
+    assert len(err) == 1 and "nan.obj: point 3 has a non-finite coordinate" in err[0], err
     assert not (folder / "nan.msh").exists()
     with pytest.raises(MeshError, match="sheet: no triangle with a nonzero area"):
         diagnose_surface(np.zeros((3, 3)), np.array([[0, 1, 2]]), name="sheet")
