@@ -25,9 +25,11 @@ from fem_lb.forms import laplace_beltrami as lb_forms
 from fem_lb.geometry import MeshError, SurfaceMesh, TetMesh, connected_components
 from fem_lb.geometry.dolfinx_mesh import VertexOrder, to_dolfinx
 from fem_lb.parallel import allreduce, default_comm, info, petsc_options
+from fem_lb.spectra.p1 import RangeOrder, p1_matrices
 from fem_lb.spectra.spectrum import CLUSTER_RTOL, Spectrum, SpectrumError, clusters_of
 
 __all__ = [
+    "ASSEMBLY",
     "EPS_PREFIX",
     "INERTIA_PREFIX",
     "LaplaceBeltrami",
@@ -39,6 +41,10 @@ __all__ = [
 
 EPS_PREFIX = "fem_lb_eps_"
 INERTIA_PREFIX = "fem_lb_inertia_"
+#: how :class:`LaplaceBeltrami` assembles: ``"auto"`` (``"arrays"`` for P1 on flat
+#: triangles, else ``"dolfinx"``), ``"arrays"`` (:func:`~fem_lb.spectra.p1.p1_matrices`, no
+#: DOLFINx mesh) or ``"dolfinx"`` (the UFL forms of :mod:`fem_lb.forms.laplace_beltrami`)
+ASSEMBLY = ("auto", "arrays", "dolfinx")
 #: caller options that a retry overrides (the subspace is what it enlarges)
 RETRY_KEYS = ("eps_nev", "eps_ncv", "eps_mpd")
 
@@ -58,18 +64,20 @@ class LaplaceBeltrami:
         comm: MPI communicator.
         degree: Lagrange degree (1, 2 or 3).
         lumped: Use the lumped (nodal-quadrature) mass; refused for degree 2.
+        assembly: One of :data:`ASSEMBLY`; ``"arrays"`` needs degree 1 on flat triangles.
 
     Attributes:
         surface: The mesh (a :class:`~fem_lb.geometry.TetMesh` for :class:`VolumeLaplacian`).
         degree: Lagrange degree.
         lumped: Whether the mass is lumped.
-        mesh: The distributed DOLFINx mesh.
-        V: The Lagrange space.
+        assembly: ``"arrays"`` or ``"dolfinx"`` (what ``"auto"`` chose).
         K: Stiffness matrix.
         M: Mass matrix (lumped or consistent).
         components: Number of connected components (zero modes).
-        vertex_order: Owned vertex nodes in input vertex order.
-        vectors: Owned-dof arrays of the last :meth:`solve`'s eigenvectors (empty before).
+        vertex_order: Owned rows of ``K`` and ``M`` in input vertex order
+            (:class:`~fem_lb.geometry.dolfinx_mesh.VertexOrder` or
+            :class:`~fem_lb.spectra.p1.RangeOrder`).
+        vectors: Owned-row arrays of the last :meth:`solve`'s eigenvectors (empty before).
     """
 
     def __init__(
@@ -79,6 +87,7 @@ class LaplaceBeltrami:
         *,
         degree: int = 1,
         lumped: bool = False,
+        assembly: str = "auto",
     ):
         if degree not in (1, 2, 3):
             raise ValueError(f"degree must be 1, 2 or 3, got {degree}")
@@ -87,8 +96,47 @@ class LaplaceBeltrami:
                 "lumped mass is singular for degree 2 (the nodal weights at the vertices "
                 "vanish); use the consistent mass or degree 1 or 3"
             )
+        if assembly not in ASSEMBLY:
+            raise ValueError(f"assembly must be one of {ASSEMBLY}, got {assembly!r}")
+        flat_p1 = degree == 1 and surface.order == 1
+        if assembly == "arrays" and not flat_p1:
+            raise ValueError(
+                f"assembly='arrays' is P1 on flat triangles; got degree {degree} on "
+                f"geometry order {surface.order}"
+            )
         components = connected_components(surface.n_vertices, surface.triangles)[0]
-        self._setup(surface, to_dolfinx(surface, comm), degree, lumped, components, 3)
+        if assembly == "dolfinx" or not flat_p1:
+            self._setup(surface, to_dolfinx(surface, comm), degree, lumped, components, 3)
+            return
+        self._init_common(surface, None, degree, lumped, components)
+        self.assembly = "arrays"
+        self.K, self.M, (lo, hi) = p1_matrices(
+            surface.vertices, surface.corner_triangles, comm, lumped=lumped
+        )
+        self._flag_symmetric()
+        self.vertex_order = RangeOrder(comm, lo, hi, surface.n_vertices)
+        self._comm = comm
+
+    def _init_common(
+        self,
+        surface: SurfaceMesh | TetMesh,
+        mesh: dolfinx.mesh.Mesh | None,
+        degree: int,
+        lumped: bool,
+        components: int,
+    ) -> None:
+        """Set the attributes both assemblies share."""
+        self.surface = surface
+        self.degree = degree
+        self.lumped = lumped
+        self.assembly = "dolfinx"
+        self.components = int(components)
+        self.vectors: list[np.ndarray] = []
+        self._mesh = mesh
+        self._V: dolfinx.fem.FunctionSpace | None = None
+        self._comm: MPI.Intracomm = mesh.comm if mesh is not None else MPI.COMM_SELF
+        #: the shift-and-invert factorisation of the last solve (reused by the inertia count)
+        self._factor: tuple[PETSc.KSP, PETSc.Mat, float] | None = None
 
     def _setup(
         self,
@@ -103,12 +151,9 @@ class LaplaceBeltrami:
         ``K`` and mass ``M`` (lumped or consistent) of :mod:`fem_lb.forms.laplace_beltrami` on
         it (any cell type: the forms are written for manifold and volume meshes alike), the
         vertex order of the cells' ``corners`` vertices. Collective."""
-        self.surface = surface
-        self.degree = degree
-        self.lumped = lumped
-        self.mesh = mesh
-        self.V = dolfinx.fem.functionspace(mesh, ("Lagrange", degree))
-        u, v = ufl.TrialFunction(self.V), ufl.TestFunction(self.V)
+        self._init_common(surface, mesh, degree, lumped, components)
+        self._V = dolfinx.fem.functionspace(mesh, ("Lagrange", degree))
+        u, v = ufl.TrialFunction(self._V), ufl.TestFunction(self._V)
         mform = lb_forms.lumped_mass(u, v) if lumped else lb_forms.mass(u, v)
         self.K: PETSc.Mat = dolfinx.fem.petsc.assemble_matrix(
             dolfinx.fem.form(lb_forms.stiffness(u, v))
@@ -116,23 +161,60 @@ class LaplaceBeltrami:
         self.K.assemble()
         self.M: PETSc.Mat = dolfinx.fem.petsc.assemble_matrix(dolfinx.fem.form(mform))
         self.M.assemble()
+        self._flag_symmetric()
+        self.vertex_order: VertexOrder | RangeOrder = VertexOrder(
+            self._V, corners, surface.n_vertices
+        )
+
+    def _flag_symmetric(self) -> None:
         self.K.setOption(PETSc.Mat.Option.SYMMETRIC, True)
         self.M.setOption(PETSc.Mat.Option.SYMMETRIC, True)
         self.M.setOption(PETSc.Mat.Option.SPD, True)
-        self.components = int(components)
-        self.vertex_order = VertexOrder(self.V, corners, surface.n_vertices)
-        self.vectors: list[np.ndarray] = []
+
+    @property
+    def mesh(self) -> dolfinx.mesh.Mesh:
+        """The distributed DOLFINx mesh (made on first use for ``assembly="arrays"``)."""
+        if self._mesh is None:
+            self._mesh = to_dolfinx(self.surface, self._comm)
+        return self._mesh
+
+    @property
+    def V(self) -> dolfinx.fem.FunctionSpace:
+        """The Lagrange space (made on first use for ``assembly="arrays"``; its dof layout
+        is then not that of ``K``: use :meth:`eigenfunctions`)."""
+        if self._V is None:
+            self._V = dolfinx.fem.functionspace(self.mesh, ("Lagrange", self.degree))
+        return self._V
+
+    def eigenfunctions(self, prefix: str = "phi_") -> list[dolfinx.fem.Function]:
+        """The last :meth:`solve`'s eigenvectors as functions of :attr:`V`. Collective.
+
+        Args:
+            prefix: Function names are ``prefix`` + 1-based index.
+        """
+        funcs = []
+        if self.assembly == "arrays":
+            values = self.vertex_values(self.vectors)
+            nodes = VertexOrder(self.V, 3, self.surface.n_vertices).node_vertex
+        for i, vec in enumerate(self.vectors):
+            f = dolfinx.fem.Function(self.V, name=f"{prefix}{i + 1}")
+            if self.assembly == "arrays":
+                f.x.array[:] = values[nodes, i]
+            else:
+                f.x.array[: vec.size] = vec
+                f.x.scatter_forward()
+            funcs.append(f)
+        return funcs
 
     @property
     def comm(self) -> MPI.Intracomm:
         """The mesh communicator."""
-        return self.mesh.comm
+        return self._comm
 
     @property
     def n_dofs(self) -> int:
         """Global number of degrees of freedom."""
-        im = self.V.dofmap.index_map
-        return im.size_global * self.V.dofmap.index_map_bs
+        return int(self.K.getSize()[0])
 
     def vertex_values(self, arrays: list[np.ndarray]) -> np.ndarray:
         """Gather owned dof values to ``(n_vertices, len(arrays))`` on every rank. Collective.
@@ -147,9 +229,43 @@ class LaplaceBeltrami:
     def count_below(self, theta: float) -> int:
         """Number of eigenvalues below ``theta`` by Sylvester's inertia. Collective.
 
-        Factorises :math:`K - \\theta M = LDL^T` with MUMPS (prefix ``fem_lb_inertia_``).
+        Factorises :math:`K - \\theta M = LDL^T`. Right after a :meth:`solve` attempt, the
+        numeric factorisation reuses the ordering and symbolic factorisation of that
+        attempt's shift-and-invert; otherwise (or if that factorisation meets a zero pivot)
+        a fresh MUMPS :math:`LDL^T` with pivoting (prefix ``fem_lb_inertia_``).
         """
+        count = self._reused_inertia(theta)
+        if count is not None:
+            return count
         return _inertia_count(self.K, self.M, theta)
+
+    def _reused_inertia(self, theta: float) -> int | None:
+        """The count from the kept shift-and-invert factorisation, refactorised numerically
+        at ``theta`` (same pattern); None if there is none or it failed. Collective."""
+        if self._factor is None:
+            return None
+        ksp, T, shift = self._factor
+        T.axpy(shift - theta, self.M, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+        self._factor = (ksp, T, theta)
+        pc = ksp.getPC()
+        try:
+            pc.setUp()
+            failed = int(pc.getFailedReason()) != 0
+            if not failed:
+                nneg, nzero, _ = pc.getFactorMatrix().getInertia()
+        except PETSc.Error:
+            failed = True
+        if allreduce(self.comm, int(failed), op="max"):
+            self._release_factor()
+            return None
+        return int(nneg + nzero)
+
+    def _release_factor(self) -> None:
+        if self._factor is not None:
+            ksp, T, _ = self._factor
+            ksp.destroy()
+            T.destroy()
+        self._factor = None
 
     def solve(
         self,
@@ -267,6 +383,7 @@ class LaplaceBeltrami:
                 )
             nev = min(max(nev, count + 4), ndofs - 1)
             ncv_attempt = min(max(2 * ncv_use, 4 * nev), ndofs)
+        self._release_factor()
         zero = lam[:ncomp]
         if ncomp and np.max(np.abs(zero)) > 1e-6 * lam[ncomp]:
             raise SpectrumError(
@@ -360,10 +477,25 @@ class LaplaceBeltrami:
                 vecs.append(xr.array.copy())
             its = eps.getIterationNumber()
             xr.destroy()
+            self._keep_factor(eps, sigma)
         finally:
             eps.destroy()
         vecs = self._m_orthonormalise(vecs, lam[:n_out])
         return lam, vecs, res, its
+
+    def _keep_factor(self, eps: SLEPc.EPS, sigma: float) -> None:
+        """Keep the factorised :math:`K - \\sigma M` of ``eps``'s shift-and-invert for
+        :meth:`count_below` (where its factor reports an inertia: PETSc's own or MUMPS)."""
+        self._release_factor()
+        ksp = eps.getST().getKSP()
+        pc = ksp.getPC()
+        if pc.getType() != PETSc.PC.Type.CHOLESKY or pc.getFactorSolverType() not in (
+            "petsc",
+            "mumps",
+        ):
+            return
+        T = ksp.getOperators()[0]  # the Python references keep both alive after eps
+        self._factor = (ksp, T, sigma)
 
     def gram(self, vecs: list[np.ndarray]) -> np.ndarray:
         """The global M-Gram matrix :math:`X^TMX` of owned-dof arrays. Collective.
@@ -458,6 +590,9 @@ def _shift_invert_eps(
         # (docs/design/spectra.md); MUMPS is the parallel one
         "st_pc_factor_mat_solver_type": "petsc" if K.getComm().getSize() == 1 else "mumps",
         "st_pc_factor_mat_ordering_type": "nd",
+        # MUMPS: what the inertia count on the same factorisation needs (count_below)
+        "st_mat_mumps_icntl_13": 1,
+        "st_mat_mumps_icntl_24": 1,
     }
     try:
         with petsc_options(EPS_PREFIX, defaults, options):
