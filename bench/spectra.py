@@ -4,11 +4,20 @@ Run: ``make bench`` or ``.venv/bin/python bench/spectra.py [--quick] [--repeat N
 Writes the ``spectra`` section of BENCHMARKS.md, bench/spectra.png and bench/spectra.json.
 """
 
+import os
 import sys
 
 import fem_lb  # noqa: F401  (dolfinx_solver first; one BLAS thread)
 from fem_lb.bench.common import Report, markdown_table, new_figure, save_figure
-from fem_lb.bench.spectra import N_EIGS, REPEAT, spectra_rows
+from fem_lb.bench.spectra import (
+    LARGE_K,
+    N_EIGS,
+    REPEAT,
+    large_rows,
+    phase_rows,
+    spectra_rows,
+    versus_rows,
+)
 
 
 def plot(res, path):
@@ -30,21 +39,86 @@ def plot(res, path):
 
 def table(rows):
     return markdown_table(
-        ["method", "vertices", "P", "geom. order", "max rel. error", "seconds (total)",
-         "seconds (solve only)"],
+        ["method", "vertices", "P", "geom. order", "max rel. error",
+         "seconds total (median / mean)", "seconds solve only (median / mean)"],
         [[r["method"], r["n_vertices"], r["degree"], r["geometry_order"],
-          f"{r['max_rel_error']:.3e}", f"{r['seconds']:.3f}", f"{r['solve_seconds']:.3f}"]
+          f"{r['max_rel_error']:.3e}", f"{r['seconds']:.3f} / {r['seconds_mean']:.3f}",
+          f"{r['solve_seconds']:.3f} / {r['solve_seconds_mean']:.3f}"]
          for r in sorted(rows, key=lambda r: (r["n_vertices"], r["method"]))],
         "lrrrrrr",
+    )  # fmt: skip
+
+
+def versus_table(rows):
+    return markdown_table(
+        ["vertices", "fem-lb P1 s (median / mean)", "LaPy+CHOLMOD s (median / mean)",
+         "ratio (median / mean)", "fem-lb error", "LaPy error", "target ratio <= 1"],
+        [[r["n_vertices"], f"{r['seconds']:.3f} / {r['seconds_mean']:.3f}",
+          f"{r['peer_seconds']:.3f} / {r['peer_seconds_mean']:.3f}",
+          f"{r['ratio']:.2f} / {r['ratio_mean']:.2f}", f"{r['max_rel_error']:.3e}",
+          f"{r['peer_max_rel_error']:.3e}",
+          "**met**" if r["ratio"] <= 1.0 and r["ratio_mean"] <= 1.0 else "**missed**"]
+         for r in rows],
+        "rrrrrrl",
+    )  # fmt: skip
+
+
+PHASES = ("dolfinx_mesh", "dolfinx_assembly", "arrays_assembly", "factorisation", "eps",
+          "inertia_reused", "inertia_mumps", "total")  # fmt: skip
+
+
+def phase_table(rows):
+    return markdown_table(
+        ["vertices", *PHASES],
+        [[r["n_vertices"], *(f"{r[p]:.3f}" for p in PHASES)] for r in rows],
+        "r" * (len(PHASES) + 1),
+    )
+
+
+def large_table(rows):
+    def cell(v, fmt):
+        return "" if v is None else format(v, fmt)
+
+    return markdown_table(
+        ["method", "vertices", "k", "seconds", "peak memory (MB)", "max rel. error",
+         "verified", "failure"],
+        [[r["method"], r["n_vertices"], r["k"], cell(r["seconds"], ".2f"),
+          cell(r["peak_mb"], ".0f"), cell(r["max_rel_error"], ".3e"),
+          "yes" if r["verified"] else "no", r["failure"] or ""] for r in rows],
+        "lrrrrrll",
     )  # fmt: skip
 
 
 def main(argv=None):
     rep = Report(__file__, argv, description=__doc__, quick="the smallest spheres only",
                  repeat=REPEAT, repeat_help="timed runs of each method (median)")  # fmt: skip
+    load = [os.getloadavg()]
     rows = spectra_rows(quick=rep.quick, repeat=rep.repeat)
-    rep.save({"rows": rows}, {"spectra.png": plot})
-    head = rep.header("Laplace–Beltrami spectra", f" (median of {rep.repeat} runs, one process)")
+    versus = versus_rows(rows)
+    phases = phase_rows((10700,) if rep.quick else (10700, 42600))
+    large = [] if rep.quick else large_rows()
+    load.append(os.getloadavg())
+    rep.save({"rows": rows, "versus": versus, "phases": phases, "large": large,
+              "load_average": load}, {"spectra.png": plot})  # fmt: skip
+    head = rep.header(
+        "Laplace–Beltrami spectra",
+        f" (round robin, {rep.repeat} timed runs of each method after a warm-up, one process;"
+        f" 1-minute load average {load[0][0]:.1f} at the start, {load[1][0]:.1f} at the end)",
+    )
+    large_text = (
+        f"""
+### A 200k-vertex sphere, k = {LARGE_K}
+
+Each method in its own process from the mesh arrays (fem-lb: `from_arrays` validation,
+assembly, solve, inertia check; LaPy: `TriaMesh`, `Solver`, `eigs`), one run; peak memory
+is the process's maximum resident set (Python, libraries and mesh included); error
+against l(l+1) over the first {LARGE_K} nonzero eigenvalues.
+
+{large_table(large)}
+"""
+        if large
+        else ""
+    )
     rep.write_section(f"""{head}
 
 Error: max relative error of the first {N_EIGS} nonzero eigenvalues against l(l+1).
@@ -52,12 +126,30 @@ Error: max relative error of the first {N_EIGS} nonzero eigenvalues against l(l+
 "solve only" starts from assembled matrices. Peers: LaPy (FEM, CHOLMOD through
 cholespy), robust_laplacian (intrinsic Delaunay, lumped mass) with scipy `eigsh`.
 "fem-lb P1" includes the inertia count that proves no eigenvalue was skipped; "no inertia
-check" is the like-for-like comparison with the peers, which do not check.
+check" is the like-for-like comparison with the peers, which do not check. fem-lb P1 on
+flat triangles is assembled from the arrays (cotangent formula straight into PETSc AIJ,
+no DOLFINx mesh) and its inertia count refactorises the shift-and-invert's Cholesky
+numerically at the count's shift (docs/design/spectra.md).
 
+### fem-lb P1 (verified) against LaPy+CHOLMOD, total time
+
+{versus_table(versus)}
+
+### Where the time goes (fem-lb P1, medians of 3, seconds)
+
+`dolfinx_mesh` + `dolfinx_assembly` is the set-up the arrays assembly replaced;
+`inertia_mumps` the fresh MUMPS count the reused factorisation replaced.
+
+{phase_table(phases)}
+{large_text}
 ![error vs time](bench/spectra.png)
 
 {table(rows)}
 """)
+    print(versus_table(versus))
+    print(phase_table(phases))
+    if large:
+        print(large_table(large))
     print(table(rows))
 
 
