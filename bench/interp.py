@@ -112,6 +112,24 @@ def targets_table(res):
             f"{_met(k12 / k1 <= TARGETS['examples_ratio_12_1'])}",
         ],
     ]
+    n1, n12 = res["by_examples_newton"]["1"], res["by_examples_newton"]["12"]
+    e1, e12n = res["by_examples_error"]["1"], res["by_examples_newton_error"]["12"]
+    e12 = res["by_examples_error"]["12"]
+    rows.append(
+        [
+            "Table 2, 12 examples (Newton mode) against 1 example (Gauss-Newton): energy "
+            "excess left after the 5-iteration budget, and time",
+            f"error ratio {e12n / max(e1, 1e-300):.2g} ({e12n:.1e} / {e1:.1e}; Gauss-Newton "
+            f"with 12: {e12:.1e}); time ratio {n12 / k1:.2f} ({n12:.3f} / {k1:.3f} ms per "
+            f"iteration; Newton 12 / Newton 1: {n12 / n1:.2f})",
+            "",
+            "",
+            f"error <= {TARGETS['examples_error_ratio_12_1']:g}x: "
+            f"{_met(e12n <= TARGETS['examples_error_ratio_12_1'] * e1)}; time <= "
+            f"{TARGETS['examples_ratio_12_1']}x: "
+            f"{_met(n12 / k1 <= TARGETS['examples_ratio_12_1'])}",
+        ]
+    )
     if n10 is not None:
         rows.append(
             [
@@ -155,8 +173,10 @@ def table2(res):
     ks = sorted(res["by_examples"], key=int)
     return markdown_table(
         ["k", *ks],
-        [_row("fem-lb", (res["by_examples"][k] for k in ks), "{:.3f}"),
+        [_row("fem-lb GN", (res["by_examples"][k] for k in ks), "{:.3f}"),
          _row("error", (res["by_examples_error"][k] for k in ks), "{:.1e}"),
+         _row("fem-lb Newton", (res["by_examples_newton"][k] for k in ks), "{:.3f}"),
+         _row("error", (res["by_examples_newton_error"][k] for k in ks), "{:.1e}"),
          _row("paper", (PAPER["by_examples"][int(k)] for k in ks))],
         "l" * (len(ks) + 1),
     )  # fmt: skip
@@ -202,8 +222,10 @@ def tables(res):
     out = [
         targets_table(res),
         table1_text(res["bar"]),
-        "Table 2 (ms per Gauss-Newton iteration; error: fraction of the energy excess of the "
-        f"start c_rest left after 5 iterations):\n\n{table2(res)}",
+        "Table 2 (ms per iteration, Gauss-Newton and the Newton mode `solve(second_order="
+        "True)`: exact Hessian J^T J + S, the better of the Newton and the Gauss-Newton step; "
+        "error: fraction of the energy excess of the start c_rest left after 5 iterations):"
+        f"\n\n{table2(res)}",
         "Table 3 (ms per iteration, k = 3; GN: J^T J every iteration, QN: the interpolator's "
         f"quasi-Newton, J^T J at the first of the 5; error as in Table 2):\n\n{table3(res)}",
     ]

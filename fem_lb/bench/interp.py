@@ -62,7 +62,13 @@ PAPER = {
 #: default number of timed passes (``--repeat``)
 REPEAT = 20
 #: targets of this implementation
-TARGETS = {"bar_t_interp_ms": 2.0, "examples_ratio_12_1": 1.3, "ms_per_iteration_10000": 10.0}
+TARGETS = {
+    "bar_t_interp_ms": 2.0,
+    "examples_ratio_12_1": 1.3,
+    "ms_per_iteration_10000": 8.0,
+    # energy excess left after the budget, 12 examples / 1 example (issue 12)
+    "examples_error_ratio_12_1": 10.0,
+}
 LENGTH = 4.0
 #: object bar of Table 1 (close to the paper's vertex count; the exact count is in the rows)
 OBJECT_H = 0.1822
@@ -283,17 +289,20 @@ def per_iteration(
     repeat: int,
     iters: int = 5,
     quasi_newton: bool = False,
+    second_order: bool = False,
 ) -> tuple[float, float]:
     """ms per iteration (``iters`` iterations from ``start``, setup and first residual
     included) and the error after them: the fraction of the start's energy excess that is
     left, :math:`(E_{iters} - E_{ref}) / (E_0 - E_{ref})` (reference: a solve to 1e-12).
     ``quasi_newton``: the solver's quasi-Newton mode (:math:`J^TJ` at the first iteration
-    only), else Gauss--Newton (:math:`J^TJ` every iteration)."""
+    only), ``second_order`` the Newton mode (exact Hessian, the better of the Newton and the
+    Gauss--Newton step), else Gauss--Newton (:math:`J^TJ` every iteration)."""
     tol, max_iter = solver.tol, solver.max_iter
     m3 = 3 * solver.m
 
     def run():
-        return solver.solve(w, start, curvature=np.zeros((m3, m3)) if quasi_newton else None)
+        curvature = np.zeros((m3, m3)) if quasi_newton else None
+        return solver.solve(w, start, curvature=curvature, second_order=second_order)
 
     try:
         solver.tol, solver.max_iter = 1e-12, 500
@@ -355,8 +364,9 @@ def _solver(basis: ShapeBasis, examples: np.ndarray) -> TargetSolver:
     )
 
 
-def table2(obj: ShapeBasis, repeat: int) -> tuple[dict[int, float], dict[int, float]]:
-    """Table 2: ms per Gauss-Newton iteration and the error left, against the example count."""
+def table2(obj: ShapeBasis, repeat: int) -> tuple[dict[int, float], ...]:
+    """Table 2 against the example count: ms per Gauss-Newton iteration and the error left,
+    then the same for the Newton mode (``second_order``)."""
     basis = obj.truncate(14)
     eb = registered_example_basis(basis, EXAMPLE_H[0], 14)
     pool = example_matrix(
@@ -365,15 +375,20 @@ def table2(obj: ShapeBasis, repeat: int) -> tuple[dict[int, float], dict[int, fl
     ks = (1, 2, 3, 4, 8, 12)
     solvers = {k: _solver(basis, pool[:k]) for k in ks}
     ms = dict.fromkeys(ks, np.inf)
-    err = {}
+    ms_n = dict.fromkeys(ks, np.inf)
+    err, err_n = {}, {}
     for _ in range(3):  # round robin: load changes hit all k alike
         for k in ks:
-            t, e = per_iteration(
-                solvers[k], np.full(k, 1.0 / k), basis.rest_coefficients, max(repeat // 3, 3)
-            )
+            w = np.full(k, 1.0 / k)
+            t, e = per_iteration(solvers[k], w, basis.rest_coefficients, max(repeat // 3, 3))
             ms[k] = min(ms[k], t)
             err[k] = e
-    return ms, err
+            t, e = per_iteration(
+                solvers[k], w, basis.rest_coefficients, max(repeat // 3, 3), second_order=True
+            )
+            ms_n[k] = min(ms_n[k], t)
+            err_n[k] = e
+    return ms, err, ms_n, err_n
 
 
 def table3(repeat: int, quick: bool = False) -> tuple[dict[int, Any], ...]:
@@ -457,7 +472,8 @@ def interp_rows(*, quick: bool = False, repeat: int = REPEAT) -> dict[str, Any]:
     Keys: ``bar_t_interp_ms`` (Table 1 scene, median ms per step), ``iterations`` (mean
     per step), ``final_energy``, ``target_rel_error``, ``energy_rel_error``,
     ``reconstruction_error``, ``by_examples`` ``{k: ms per iteration}`` with
-    ``by_examples_error``, ``by_vertices`` ``{n: ms per iteration}`` with
+    ``by_examples_error`` (and ``by_examples_newton``, ``by_examples_newton_error``: the
+    Newton mode), ``by_vertices`` ``{n: ms per iteration}`` with
     ``by_vertices_error`` and ``by_vertices_n`` (exact vertex counts), ``by_vertices_qn``
     (ms per quasi-Newton iteration, the interpolator's default) with its error, ``by_m`` and
     ``by_iterations`` (speed vs error rows), ``bar`` (all of the Table 1 row), ``paper``,
@@ -466,7 +482,7 @@ def interp_rows(*, quick: bool = False, repeat: int = REPEAT) -> dict[str, Any]:
     repeat = max(int(repeat), 2)
     load = list(os.getloadavg())
     bar, obj, examples30, path = table1(repeat)
-    by_k, by_k_err = table2(obj, repeat)
+    by_k, by_k_err, by_k_n, by_k_n_err = table2(obj, repeat)
     by_n, by_n_err, by_n_nv, by_n_qn, by_n_qn_err = table3(repeat, quick=quick)
     rows_m = speed_vs_m(obj, examples30, path, repeat) if not quick else []
     rows_it = speed_vs_iterations(obj, examples30, path, repeat)
@@ -479,6 +495,8 @@ def interp_rows(*, quick: bool = False, repeat: int = REPEAT) -> dict[str, Any]:
         "reconstruction_error": bar["reconstruction_error"],
         "by_examples": {str(k): v for k, v in by_k.items()},
         "by_examples_error": {str(k): v for k, v in by_k_err.items()},
+        "by_examples_newton": {str(k): v for k, v in by_k_n.items()},
+        "by_examples_newton_error": {str(k): v for k, v in by_k_n_err.items()},
         "by_vertices": {str(k): v for k, v in by_n.items()},
         "by_vertices_error": {str(k): v for k, v in by_n_err.items()},
         "by_vertices_n": {str(k): v for k, v in by_n_nv.items()},

@@ -30,6 +30,7 @@ from fem_lb.interpolation.newton import (
     LeastSquaresProblem,
     LeastSquaresResult,
     levenberg_marquardt,
+    newton_or_gauss_newton,
 )
 from fem_lb.interpolation.reduced import (
     ReducedGeometry,
@@ -43,6 +44,10 @@ from fem_lb.interpolation.references import (
 from fem_lb.interpolation.regional import (
     RegionalInterpolator,
     RegionalResult,
+)
+from fem_lb.interpolation.second_order import (
+    SecondOrderTerm,
+    dihedral_gradient,
 )
 from fem_lb.interpolation.shells import (
     DiscreteShells,
@@ -72,6 +77,7 @@ __all__ = [
     "LeastSquaresResult",
     "ReducedGeometry",
     "ReducedJacobian",
+    "SecondOrderTerm",
     "RegionalInterpolator",
     "RegionalResult",
     "ResidualWeights",
@@ -84,9 +90,11 @@ __all__ = [
     "WeightsInfo",
     "align_to_examples",
     "best_single_fit",
+    "dihedral_gradient",
     "face_newton",
     "kabsch",
     "levenberg_marquardt",
+    "newton_or_gauss_newton",
     "rigid_weights",
     "rotate_back",
     "simplex_weights",

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -12,6 +13,7 @@ __all__ = [
     "LeastSquaresProblem",
     "LeastSquaresResult",
     "levenberg_marquardt",
+    "newton_or_gauss_newton",
 ]
 
 
@@ -152,6 +154,77 @@ def levenberg_marquardt(
             mu = max(mu * nu, 1e-4)
             nu *= 2.0
     return LeastSquaresResult(t, it, f, converged, smat, hess if secant else None)
+
+
+def newton_or_gauss_newton(
+    problem: LeastSquaresProblem,
+    starts: np.ndarray,
+    second_order: Callable[[np.ndarray, Any, np.ndarray], np.ndarray],
+    *,
+    tol: float,
+    max_iter: int,
+) -> LeastSquaresResult:
+    r"""Minimise :math:`\|r(t)\|^2` with the better of a Newton and a Gauss--Newton step.
+
+    At every iteration both :math:`-(J^TJ + S)^{-1}g` (exact Hessian, ``second_order(t,
+    state, r)`` :math:`= S = \sum_j r_j\nabla^2 r_j`; skipped where :math:`J^TJ + S` is not
+    positive definite) and :math:`-(J^TJ)^{-1}g` are tried (one residual each) and the one of
+    the lower objective is taken, so that the iteration is never slower than Gauss--Newton
+    where the residual vanishes at the minimum and quadratic where it does not. If neither
+    decreases the objective, Marquardt damping (``diag(J^TJ)``) as in
+    :func:`levenberg_marquardt`. Stopping rules as there.
+
+    Args:
+        problem: The residual, gradient and Gauss--Newton matrix.
+        starts: ``(j, m, 3)`` candidates; the one of the lowest objective is used.
+        second_order: :math:`S` at ``(t, state, r)`` (``(3m, 3m)``).
+        tol: Relative tolerance of the step and of the objective's decrease.
+        max_iter: Bound on Jacobian (and :math:`S`) evaluations.
+    """
+    m = starts.shape[1]
+    t, r, state, f = _best_start(problem, starts)
+    tiny = 1e-28 * problem.n_residuals
+    it = 0
+    converged = f <= tiny
+    mu = 0.0
+    while not converged and it < max_iter:
+        it += 1
+        grad = problem.gradient(state, r, True)
+        hess = problem.gauss_newton_matrix()
+        smat = second_order(t, state, r)
+        diag = np.diag(hess).copy()
+        np.maximum(diag, 1e-12 * diag.max(), out=diag)
+        accepted = False
+        for _ in range(60):
+            best = None
+            for model in (hess + smat, hess):
+                lhs = model
+                if mu > 0.0:
+                    lhs = model.copy()
+                    lhs.flat[:: 3 * m + 1] += mu * diag
+                delta, info = _spd_solve(lhs, -grad)
+                if info != 0:
+                    continue
+                t_new = t + delta.reshape(3, m).T
+                r_new, state_new = problem.residual(t_new)
+                f_new = float(r_new @ r_new)
+                if best is None or f_new < best[0]:
+                    best = (f_new, delta, t_new, r_new, state_new)
+            if best is not None and best[0] <= f:
+                f_new, delta, t_new, r_new, state_new = best
+                small_step = float(np.linalg.norm(delta)) <= tol * (
+                    float(np.linalg.norm(t)) + tol
+                )
+                rel = (f - f_new) / f
+                t, r, state, f = t_new, r_new, state_new, f_new
+                converged = small_step or rel <= tol or f <= tiny
+                mu /= 3.0
+                accepted = True
+                break
+            mu = max(2.0 * mu, 1e-4)
+        if not accepted:
+            break
+    return LeastSquaresResult(t, it, f, converged, None, None)
 
 
 def _secant_state(

@@ -7,9 +7,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from fem_lb.interpolation.jacobian import ReducedJacobian
-from fem_lb.interpolation.newton import levenberg_marquardt
+from fem_lb.interpolation.newton import levenberg_marquardt, newton_or_gauss_newton
 from fem_lb.interpolation.reduced import ReducedGeometry, ResidualWeights, ShellGeometry
 from fem_lb.interpolation.references import CombinedReference, ExampleReferences
+from fem_lb.interpolation.second_order import SecondOrderTerm
 from fem_lb.interpolation.shells import DiscreteShells
 
 __all__ = [
@@ -45,11 +46,16 @@ class _WeightedResidual:
     """The least-squares problem of one solve: the residual for fixed combined weights."""
 
     def __init__(
-        self, geometry: ReducedGeometry, jacobian: ReducedJacobian, weights: ResidualWeights
+        self,
+        geometry: ReducedGeometry,
+        jacobian: ReducedJacobian,
+        weights: ResidualWeights,
+        second: SecondOrderTerm | None = None,
     ) -> None:
         self.geometry = geometry
         self.jacobian = jacobian
         self.weights = weights
+        self.second = second
         self.n_residuals = geometry.n_residuals
 
     def residual(self, t: np.ndarray) -> tuple[np.ndarray, ShellGeometry]:
@@ -60,6 +66,9 @@ class _WeightedResidual:
 
     def gauss_newton_matrix(self) -> np.ndarray:
         return self.jacobian.gauss_newton_matrix()
+
+    def second_order_matrix(self, t: np.ndarray, state: ShellGeometry, r: np.ndarray):
+        return self.second.matrix(t, state, r, self.weights)
 
 
 class TargetSolver:
@@ -101,6 +110,7 @@ class TargetSolver:
         geometry: The :class:`ReducedGeometry` of :math:`x(t)`.
         references: The examples' :class:`ExampleReferences`.
         jacobian: The :class:`ReducedJacobian` kernels.
+        second_order: The :class:`SecondOrderTerm` of ``solve(second_order=True)``.
         tol: See above (may be changed between solves).
         max_iter: See above (may be changed between solves).
         examples: ``(k, m, 3)``.
@@ -154,6 +164,7 @@ class TargetSolver:
         self.jacobian = ReducedJacobian(self.geometry, r_mat, jacobian_dtype)
         self.jacobian_dtype = self.jacobian.dtype
         self.references = ExampleReferences(self.geometry, examples, c_rest)
+        self.second_order = SecondOrderTerm(self.geometry, r_mat)
 
     @property
     def n_examples(self) -> int:
@@ -247,6 +258,7 @@ class TargetSolver:
         *,
         curvature: np.ndarray | None = None,
         gauss_newton: np.ndarray | None = None,
+        second_order: bool = False,
     ) -> TargetResult:
         r"""Find the target configuration for weights ``w`` starting from ``c_init``.
 
@@ -278,6 +290,11 @@ class TargetSolver:
                 the column order ``d*m + i`` of the Jacobian).
             gauss_newton: With ``curvature``: a ``(3m, 3m)`` :math:`H_0` to use instead of
                 evaluating :math:`J^TJ` (``None``: evaluated at the first iteration).
+            second_order: Newton with the exact second-order term :math:`S`
+                (:class:`SecondOrderTerm`, every iteration), the better of the Newton and the
+                Gauss--Newton step each time
+                (:func:`~fem_lb.interpolation.newton.newton_or_gauss_newton`); quadratic
+                where the examples disagree; ``curvature`` is then ignored.
 
         Returns:
             The :class:`TargetResult`.
@@ -291,7 +308,15 @@ class TargetSolver:
             cand = cand[None]
         if cand.ndim != 3 or cand.shape[1:] != (self.m, 3) or cand.shape[0] == 0:
             raise ValueError(f"c_init must have shape ({self.m}, 3) or (j, {self.m}, 3)")
-        problem = _WeightedResidual(self.geometry, self.jacobian, ref.residual_weights())
+        problem = _WeightedResidual(
+            self.geometry, self.jacobian, ref.residual_weights(), self.second_order
+        )
+        if second_order:
+            res = newton_or_gauss_newton(
+                problem, cand, problem.second_order_matrix, tol=self.tol, max_iter=self.max_iter
+            )
+            energy = max(res.objective + ref.const, 0.0)
+            return TargetResult(res.t, res.iterations, energy, res.converged)
         res = levenberg_marquardt(
             problem,
             cand,
