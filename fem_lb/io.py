@@ -68,12 +68,7 @@ def write_eigenfunctions(
     if comm.rank == 0:
         out.mkdir(parents=True, exist_ok=True)
     comm.barrier()
-    funcs = []
-    for i, vec in enumerate(lb.vectors):
-        f = dolfinx.fem.Function(lb.V, name=f"phi_{i + 1}")
-        f.x.array[: vec.size] = vec
-        f.x.scatter_forward()
-        funcs.append(f)
+    funcs = lb.eigenfunctions("phi_")  # in lb.V's layout, whichever assembly solved
     bp = out / f"{stem}.bp"
     with dolfinx.io.VTXWriter(comm, str(bp), funcs, engine="BP4") as w:
         w.write(0.0)

@@ -12,7 +12,9 @@ from mpi4py import MPI
 from fem_lb.geometry import from_arrays, from_meshio
 from fem_lb.meshes import hard, primitives
 from fem_lb.meshes.exact import rectangle_eigenvalues, sphere_eigenvalues
+from fem_lb.parallel import allreduce
 from fem_lb.spectra import LaplaceBeltrami, clusters_of, eigenpairs
+from fem_lb.spectra.p1 import p1_element_matrices
 
 from _lb_reference import cotan_laplacian
 
@@ -274,3 +276,83 @@ def test_non_delaunay_rectangle_converges():
         assert np.all(np.isfinite(spec.eigenvalues))
         errors.append(max_rel_error(spec.eigenvalues, exact))
     assert fitted_rate(sizes, errors) >= 1.8, errors
+
+
+# --- the P1 assembly from the arrays and the reused factorisation ------------------------
+
+
+def test_p1_element_matrices_hand_computed():
+    """Right isosceles triangle of legs 1: cotangent stiffness and (lumped) mass by hand."""
+    pts = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    ke, me = p1_element_matrices(pts, np.array([[0, 1, 2]]))
+    k_hand = np.array([[1.0, -0.5, -0.5], [-0.5, 0.5, 0.0], [-0.5, 0.0, 0.5]])
+    np.testing.assert_allclose(ke[0], k_hand, atol=1e-15)
+    np.testing.assert_allclose(me[0], (0.5 / 12) * (np.ones((3, 3)) + np.eye(3)), atol=1e-16)
+    _, ml = p1_element_matrices(pts, np.array([[0, 1, 2]]), lumped=True)
+    np.testing.assert_allclose(ml[0], np.eye(3) / 6, atol=1e-16)
+
+
+def _apply(lb, values):
+    """K and M of ``lb`` applied to vertex values, gathered at the input vertices."""
+    order = lb.vertex_order
+    x = lb.K.createVecRight()
+    out = []
+    for A in (lb.K, lb.M):
+        x.array[:] = values[order.node_vertex[: order.n_owned]]
+        y = A.createVecLeft()
+        A.mult(x, y)
+        out.append(order.gather(y.array))
+    return out
+
+
+@pytest.mark.parametrize("lumped", [False, True])
+@pytest.mark.parametrize("mesh", ["sphere", "rectangle"])
+def test_arrays_assembly_equals_dolfinx(mesh, lumped):
+    """The cotangent assembly from the arrays is the DOLFINx assembly of the UFL forms, to
+    round-off, on every rank (rows split differently), closed and open surfaces."""
+    surface = (
+        from_meshio(primitives.sphere(h=0.4), name="sphere")
+        if mesh == "sphere"
+        else from_meshio(hard.non_delaunay_rectangle(h=0.3), name="rectangle")
+    )
+    fast = LaplaceBeltrami(surface, COMM, lumped=lumped)
+    ref = LaplaceBeltrami(surface, COMM, lumped=lumped, assembly="dolfinx")
+    assert (fast.assembly, ref.assembly) == ("arrays", "dolfinx")
+    assert fast.n_dofs == ref.n_dofs == surface.n_vertices
+    values = np.random.default_rng(3).standard_normal((surface.n_vertices, 1))[:, 0]
+    for a, b in zip(_apply(fast, values), _apply(ref, values), strict=True):
+        assert np.max(np.abs(a - b)) < 1e-13 * np.max(np.abs(b))
+    # the patterns agree too (explicit zeros of right angles kept)
+    nnz = [allreduce(COMM, A.getInfo()["nz_used"]) for A in (fast.K, ref.K)]
+    assert nnz[0] == nnz[1]
+    with pytest.raises(ValueError, match="P1 on flat triangles"):
+        LaplaceBeltrami(surface, COMM, degree=2, assembly="arrays")
+
+
+def test_reused_factorisation_counts_like_dense_reference():
+    """The inertia from the shift-and-invert's own factorisation, refactorised at each theta,
+    counts exactly (serially PETSc's Cholesky, under MPI MUMPS)."""
+    surface = from_meshio(primitives.icosphere(subdivisions=2), name="icosphere")
+    exact, _, _ = _dense_reference(surface)
+    lb = LaplaceBeltrami(surface, COMM)
+    lb.krylov_schur(12, 34, -0.1, 1e-10, None, want=12)  # keeps its factorisation
+    gaps = [i for i in range(60) if exact[i + 1] - exact[i] > 1e-6 * exact[i + 1]]
+    for i in gaps[:: max(1, len(gaps) // 8)]:
+        assert lb.count_below(0.5 * (exact[i] + exact[i + 1])) == i + 1
+
+
+def test_eigenfunctions_of_both_assemblies_agree():
+    """``eigenfunctions()`` (DOLFINx functions, as fem_lb.io writes them) hold the same values
+    whichever assembly solved (a 2.5 x 1 rectangle: simple eigenvalues, signs fixed)."""
+    rect = hard.non_delaunay_rectangle(2.5, 1.0, h=0.1, anisotropy=1.0)
+    surface = from_meshio(rect, name="rectangle")
+    fast = LaplaceBeltrami(surface, COMM)
+    ref = LaplaceBeltrami(surface, COMM, assembly="dolfinx")
+    sf, sr = fast.solve(3), ref.solve(3)
+    np.testing.assert_allclose(sf.eigenvalues, np.pi**2 * np.array([0.16, 0.64, 1.0]), rtol=0.05)
+    assert np.max(np.abs(sf.eigenvalues - sr.eigenvalues) / sr.eigenvalues) < 1e-10
+    assert np.max(np.abs(sf.eigenvectors - sr.eigenvectors)) < 1e-8
+    for f, g in zip(fast.eigenfunctions(), ref.eigenfunctions(), strict=True):
+        assert f.name == g.name
+        diff = allreduce(COMM, float(np.max(np.abs(f.x.array - g.x.array))), op="max")
+        assert diff < 1e-8

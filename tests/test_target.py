@@ -514,3 +514,71 @@ def test_fig4_interpolation_preserves_lengths(tube):
                 assert e_ours <= e_lin / 3
         print(f"  {name:12s} vs l_w:  " + " | ".join(row))
         print(f"  {name:12s} vs rest: " + " | ".join(row2))
+
+
+# ------------------------------------------------------------------------------------------------
+# 6. Newton mode: the exact second-order term, and 12 examples converged within the budget
+# ------------------------------------------------------------------------------------------------
+
+
+def _twelve_examples(x, phi, lam, mass):
+    """The six of :func:`_examples` and six more (bends, twists and their compositions)."""
+    poses = [bend(x, np.pi / 4), twist(x, np.pi / 2), bend(twist(x, -np.pi / 4), np.pi / 3)]
+    poses += [twist(bend(x, np.pi / 5), np.pi / 3), bend(x, -np.pi / 6), twist(x, -np.pi / 3)]
+    more = np.stack([project(p, phi, lam, mass) for p in poses])
+    return np.concatenate([_examples(x, phi, lam, mass), more])
+
+
+def test_second_order_term_is_the_exact_hessian(bar):
+    """J^T J + S equals the central-difference Hessian of |r|^2 / 2 (no volume term)."""
+    x, tri, lam, phi, mass, c_rest = _basis(bar, 6)
+    ex = _examples(x, phi, lam, mass)[:3]
+    solver = TargetSolver(x, tri, lam, phi, c_rest, ex, k_volume=0.0, jacobian_dtype=np.float64)
+    w = np.array([0.3, 0.5, 0.2])
+    t = solver.linear_interpolation(w) + 0.02 * np.random.default_rng(7).standard_normal(
+        c_rest.shape
+    )
+    weights = solver.combined_reference(w).residual_weights()
+    r, geo = solver.geometry.residual(t, weights)
+    _, jac = solver.residual_jacobian(t, w)
+    m = t.shape[0]
+    jflat = jac.transpose(0, 2, 1).reshape(jac.shape[0], 3 * m)  # columns d*m + i
+    model = jflat.T @ jflat + solver.second_order.matrix(t, geo, r, weights)
+    h = 1e-6
+    fd = np.empty((3 * m, 3 * m))
+    for d in range(3):
+        for i in range(m):
+            tp, tm = t.copy(), t.copy()
+            tp[i, d] += h
+            tm[i, d] -= h
+            fd[:, d * m + i] = (solver.gradient(tp, w) - solver.gradient(tm, w)).T.ravel() / (2 * h)
+    assert np.abs(model - model.T).max() < 1e-12 * np.abs(model).max()
+    assert np.abs(model - fd).max() < 1e-6 * np.abs(fd).max()
+    # the second-order term is not small here: Gauss-Newton alone is off by much more
+    assert np.abs(jflat.T @ jflat - fd).max() > 1e-2 * np.abs(fd).max()
+
+
+def test_newton_mode_converges_within_the_budget_with_twelve_examples(bar):
+    """With 12 disagreeing examples Gauss-Newton converges linearly; the Newton mode reaches
+    the long-budget target within a few iterations (counts, not times)."""
+    x, tri, lam, phi, mass, c_rest = _basis(bar, 14)
+    ex = _twelve_examples(x, phi, lam, mass)
+    solver = TargetSolver(x, tri, lam, phi, c_rest, ex, tol=1e-13, max_iter=500)
+    w = np.full(12, 1.0 / 12)
+    ref = solver.solve(w, c_rest)
+    assert ref.converged and ref.iterations > 10  # Gauss-Newton: linear convergence
+    scale = np.linalg.norm(ref.t - c_rest)
+    solver.max_iter = 6
+    newton = solver.solve(w, c_rest, second_order=True)
+    gn = solver.solve(w, c_rest)
+    assert newton.iterations <= 6
+    excess = newton.energy - ref.energy
+    assert excess <= 1e-12 * ref.energy
+    assert gn.energy - ref.energy > 1e3 * max(excess, 1e-14 * ref.energy)
+    # (the energy is flat at the minimum: t agrees to about the root of its round-off)
+    assert np.linalg.norm(newton.t - ref.t) < 1e-5 * scale
+    # one example: the Newton mode keeps the exact fixed point
+    one = TargetSolver(x, tri, lam, phi, c_rest, ex[:1], tol=1e-13, max_iter=20)
+    res = one.solve(np.ones(1), c_rest, second_order=True)
+    assert res.converged
+    assert np.linalg.norm(res.t - ex[0]) <= 1e-8 * np.linalg.norm(ex[0])
