@@ -89,11 +89,18 @@ def large_table(rows):
     )  # fmt: skip
 
 
+#: ``--p1-vs-lapy``: only the P1 rows and the peers (the fem-lb P2/P3 variants skipped)
+P1_VS_LAPY = ["fem-lb P1", "fem-lb P1 (no inertia check)", "LaPy+CHOLMOD"]
+
+
 def main(argv=None):
+    argv = list(sys.argv[1:] if argv is None else argv)
+    p1_only = "--p1-vs-lapy" in argv
+    argv = [a for a in argv if a != "--p1-vs-lapy"]
     rep = Report(__file__, argv, description=__doc__, quick="the smallest spheres only",
                  repeat=REPEAT, repeat_help="timed runs of each method (median)")  # fmt: skip
     load = [os.getloadavg()]
-    rows = spectra_rows(quick=rep.quick, repeat=rep.repeat)
+    rows = spectra_rows(quick=rep.quick, repeat=rep.repeat, methods=P1_VS_LAPY if p1_only else None)
     versus = versus_rows(rows)
     phases = phase_rows((10700,) if rep.quick else (10700, 42600))
     large = [] if rep.quick else large_rows()
@@ -102,7 +109,8 @@ def main(argv=None):
               "load_average": load}, {"spectra.png": plot})  # fmt: skip
     head = rep.header(
         "Laplace–Beltrami spectra",
-        f" (round robin, {rep.repeat} timed runs of each method after a warm-up, one process;"
+        (" `--p1-vs-lapy` (only the P1 rows and the peers)" if p1_only else "")
+        + f" (round robin, {rep.repeat} timed runs of each method after a warm-up, one process;"
         f" 1-minute load average {load[0][0]:.1f} at the start, {load[1][0]:.1f} at the end)",
     )
     large_text = (
