@@ -4,6 +4,7 @@ Run: ``make bench`` or ``.venv/bin/python bench/spectra.py [--quick] [--repeat N
 Writes the ``spectra`` section of BENCHMARKS.md, bench/spectra.png and bench/spectra.json.
 """
 
+import json
 import os
 import sys
 
@@ -96,17 +97,33 @@ P1_VS_LAPY = ["fem-lb P1", "fem-lb P1 (no inertia check)", "LaPy+CHOLMOD"]
 def main(argv=None):
     argv = list(sys.argv[1:] if argv is None else argv)
     p1_only = "--p1-vs-lapy" in argv
-    argv = [a for a in argv if a != "--p1-vs-lapy"]
+    large_only = "--large-only" in argv
+    argv = [a for a in argv if a not in ("--p1-vs-lapy", "--large-only")]
     rep = Report(__file__, argv, description=__doc__, quick="the smallest spheres only",
                  repeat=REPEAT, repeat_help="timed runs of each method (median)")  # fmt: skip
+    if large_only:  # rerun only the 200k sphere into the last run's JSON
+        with open(rep.root / "bench" / "spectra.json") as f:
+            last = json.load(f)
+        last.pop("machine", None)
+        last["large"] = large_rows()
+        last["large_load_average"] = os.getloadavg()
+        return _write(rep, last, p1_only=last.get("p1_only", False), large_rerun=True)
     load = [os.getloadavg()]
     rows = spectra_rows(quick=rep.quick, repeat=rep.repeat, methods=P1_VS_LAPY if p1_only else None)
     versus = versus_rows(rows)
     phases = phase_rows((10700,) if rep.quick else (10700, 42600))
     large = [] if rep.quick else large_rows()
     load.append(os.getloadavg())
-    rep.save({"rows": rows, "versus": versus, "phases": phases, "large": large,
-              "load_average": load}, {"spectra.png": plot})  # fmt: skip
+    res = {"rows": rows, "versus": versus, "phases": phases, "large": large,
+           "load_average": load, "p1_only": p1_only}  # fmt: skip
+    return _write(rep, res, p1_only=p1_only)
+
+
+def _write(rep, res, *, p1_only, large_rerun=False):
+    rows, versus, phases, large, load = (
+        res[k] for k in ("rows", "versus", "phases", "large", "load_average")
+    )
+    rep.save(res, {"spectra.png": plot})
     head = rep.header(
         "Laplace–Beltrami spectra",
         (" `--p1-vs-lapy` (only the P1 rows and the peers)" if p1_only else "")

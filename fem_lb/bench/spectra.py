@@ -297,7 +297,10 @@ try:
 except Exception as exc:
     out = {"seconds": time.perf_counter() - t0, "eigenvalues": [], "verified": False,
            "failure": f"{type(exc).__name__}: {exc}"[:200]}
-out["peak_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+with open("/proc/self/status") as f:  # VmHWM: this process's peak (ru_maxrss is the parent's)
+    hwm = [ln for ln in f if ln.startswith("VmHWM:")]
+out["peak_mb"] = (int(hwm[0].split()[1]) if hwm else
+                  resource.getrusage(resource.RUSAGE_SELF).ru_maxrss) / 1024.0
 print("RESULT " + json.dumps(out))
 """
 
