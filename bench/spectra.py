@@ -130,11 +130,17 @@ def _write(rep, res, *, p1_only, large_rerun=False):
         + f" (round robin, {rep.repeat} timed runs of each method after a warm-up, one process;"
         f" 1-minute load average {load[0][0]:.1f} at the start, {load[1][0]:.1f} at the end)",
     )
+    rerun = (
+        f"Rerun alone (`--large-only`; 1-minute load average {res['large_load_average'][0]:.1f}"
+        " at its end). "
+        if large_rerun
+        else ""
+    )
     large_text = (
         f"""
 ### A 200k-vertex sphere, k = {LARGE_K}
 
-Each method in its own process from the mesh arrays (fem-lb: `from_arrays` validation,
+{rerun}Each method in its own process from the mesh arrays (fem-lb: `from_arrays` validation,
 assembly, solve, inertia check; LaPy: `TriaMesh`, `Solver`, `eigs`), one run; peak memory
 is the process's maximum resident set (Python, libraries and mesh included); error
 against l(l+1) over the first {LARGE_K} nonzero eigenvalues.
