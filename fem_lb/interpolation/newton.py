@@ -212,9 +212,7 @@ def newton_or_gauss_newton(
                     best = (f_new, delta, t_new, r_new, state_new)
             if best is not None and best[0] <= f:
                 f_new, delta, t_new, r_new, state_new = best
-                small_step = float(np.linalg.norm(delta)) <= tol * (
-                    float(np.linalg.norm(t)) + tol
-                )
+                small_step = float(np.linalg.norm(delta)) <= tol * (float(np.linalg.norm(t)) + tol)
                 rel = (f - f_new) / f
                 t, r, state, f = t_new, r_new, state_new, f_new
                 converged = small_step or rel <= tol or f <= tiny
