@@ -32,8 +32,7 @@ CREATURE_PARTS = ("torso", "head", "left_arm", "right_arm", "left_leg", "right_l
 def _build(name: str, parts: list[Ellipsoid], names: tuple[str, ...], h: float, volume: bool,
            params: dict) -> meshio.Mesh:  # fmt: skip
     with gmsh_model(name, h) as gmsh:
-        tags = [e.add(gmsh) for e in parts]
-        return solid_mesh(gmsh, tags, h=h, volume=volume, generator=name, params=params,
+        return solid_mesh(gmsh, lambda g: [e.add(g) for e in parts], h=h, volume=volume, generator=name, params=params,
                           names=names, label=ellipsoid_labels(parts, names))  # fmt: skip
 
 
@@ -167,8 +166,9 @@ def gorilla(
     parts = [
         Ellipsoid("torso", (0, 0, 0.75 * s), (0.32 * s, 0.25 * s, 0.38 * s)),
         Ellipsoid("head", (0, -0.08 * s, 1.22 * s), (0.16 * s, 0.16 * s, 0.16 * s)),
-        *_limbs(s, (0.3, 0.95), (0.09, 0.09, 0.45), 0.16, (0.11, 0.11, 0.22), arm_raise,
-                leg_spread),  # fmt: skip
+        *_limbs(
+            s, (0.3, 0.95), (0.09, 0.09, 0.45), 0.16, (0.11, 0.11, 0.22), arm_raise, leg_spread
+        ),  # fmt: skip
     ]
     return _build("gorilla", parts, CREATURE_PARTS[:-1], h, volume, params)
 
@@ -202,9 +202,15 @@ def armadillo(
         Ellipsoid("head", (0, -0.1 * s, 1.25 * s), (0.13 * s, 0.15 * s, 0.13 * s)),
         Ellipsoid("head", (0.08 * s, -0.05 * s, 1.42 * s), (0.035 * s, 0.03 * s, 0.12 * s)),
         Ellipsoid("head", (-0.08 * s, -0.05 * s, 1.42 * s), (0.035 * s, 0.03 * s, 0.12 * s)),
-        Ellipsoid("tail", (0, 0.3 * s, 0.35 * s), (0.05 * s, 0.32 * s, 0.05 * s),
-                  axis=(1, 0, 0), angle=-38.0),  # fmt: skip
-        *_limbs(s, (0.2, 1.0), (0.065, 0.065, 0.28), 0.12, (0.09, 0.09, 0.3), arm_raise,
-                leg_spread),  # fmt: skip
+        Ellipsoid(
+            "tail",
+            (0, 0.3 * s, 0.35 * s),
+            (0.05 * s, 0.32 * s, 0.05 * s),
+            axis=(1, 0, 0),
+            angle=-38.0,
+        ),  # fmt: skip
+        *_limbs(
+            s, (0.2, 1.0), (0.065, 0.065, 0.28), 0.12, (0.09, 0.09, 0.3), arm_raise, leg_spread
+        ),  # fmt: skip
     ]
     return _build("armadillo", parts, CREATURE_PARTS, h, volume, params)

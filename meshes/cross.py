@@ -54,11 +54,13 @@ def cross(
         x = points[:, 0]
         return np.where(x < -w / 2 - 1e-9, 1, np.where(x > w / 2 + 1e-9, 2, 0))
 
-    with gmsh_model("cross", h) as gmsh:
+    def build(gmsh) -> list[int]:
         occ = gmsh.model.occ
-        tags = [
+        return [
             occ.addBox(-arm, -depth / 2, -w / 2, 2 * arm, depth, w),
             occ.addBox(-w / 2, -depth / 2, -arm, w, depth, 2 * arm),
         ]
-        return solid_mesh(gmsh, tags, h=h, volume=volume, generator="cross", params=params,
+
+    with gmsh_model("cross", h) as gmsh:
+        return solid_mesh(gmsh, build, h=h, volume=volume, generator="cross", params=params,
                           names=CROSS_PARTS, label=label)  # fmt: skip

@@ -39,11 +39,11 @@ LETTER_PARTS = ("bottom", "middle", "top")
 
 
 def _bar(occ: Any, a: tuple[float, float], b: tuple[float, float], t: float) -> int:
-    """A stroke of width ``t`` from ``a`` to ``b`` (extended by ``t/2`` at both ends)."""
+    """A stroke of width ``t`` from ``a`` to ``b``."""
     a_, b_ = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
     d = b_ - a_
     length = float(np.linalg.norm(d))
-    s = occ.addRectangle(-t / 2, -t / 2, 0, length + t, t)
+    s = occ.addRectangle(0, -t / 2, 0, length, t)
     occ.rotate([(2, s)], 0, 0, 0, 0, 0, 1, float(np.arctan2(d[1], d[0])))
     occ.translate([(2, s)], float(a_[0]), float(a_[1]), 0)
     return s
@@ -136,18 +136,24 @@ def letter(
         z = points[:, 2] / height
         return np.where(z < 1 / 3, 0, np.where(z < 2 / 3, 1, 2))
 
-    with gmsh_model(f"letter_{glyph}", h) as gmsh:
+    def build(gmsh) -> list[int]:
         occ = gmsh.model.occ
         surfs = _outline(occ, glyph, width, height, stroke)
         if len(surfs) > 1:
             out, _ = occ.fuse([(2, surfs[0])], [(2, s) for s in surfs[1:]])
             surfs = [t for d, t in out if d == 2]
+        box = occ.addRectangle(0, 0, 0, width, height)  # clip the strokes' corners
+        out, _ = occ.intersect([(2, s) for s in surfs], [(2, box)])
+        surfs = [t for d, t in out if d == 2]
         ext = occ.extrude([(2, s) for s in surfs], 0, 0, depth)
         vols = [t for d, t in ext if d == 3]
         # stand the glyph up: (x, y, z) -> (x, -z, y), then centre the depth on y = 0
         occ.rotate([(3, v) for v in vols], 0, 0, 0, 1, 0, 0, np.pi / 2)
         occ.translate([(3, v) for v in vols], 0, depth / 2, 0)
-        return solid_mesh(gmsh, vols, h=h, volume=volume, generator=f"letter_{glyph}",
+        return vols
+
+    with gmsh_model(f"letter_{glyph}", h) as gmsh:
+        return solid_mesh(gmsh, build, h=h, volume=volume, generator=f"letter_{glyph}",
                           params=params, names=LETTER_PARTS, label=label)  # fmt: skip
 
 

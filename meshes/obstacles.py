@@ -43,12 +43,15 @@ def torus_hoop(
         raise ValueError(f"torus_hoop: need 0 < tube < radius, got {tube}, {radius}")
     params = {"radius": radius, "tube": tube, "center_x": center_x, "center_y": center_y,
               "center_z": center_z, "h": h, "volume": volume}  # fmt: skip
-    with gmsh_model("torus_hoop", h) as gmsh:
+    def build(gmsh) -> list[int]:
         occ = gmsh.model.occ
         tag = occ.addTorus(0, 0, 0, radius, tube)
         occ.rotate([(3, tag)], 0, 0, 0, 0, 1, 0, np.pi / 2)
         occ.translate([(3, tag)], center_x, center_y, center_z)
-        return solid_mesh(gmsh, [tag], h=h, volume=volume, generator="torus_hoop",
+        return [tag]
+
+    with gmsh_model("torus_hoop", h) as gmsh:
+        return solid_mesh(gmsh, build, h=h, volume=volume, generator="torus_hoop",
                           params=params)  # fmt: skip
 
 
@@ -80,7 +83,9 @@ def plate(
     """
     params = {"width": width, "length": length, "thickness": thickness, "center_x": center_x,
               "center_y": center_y, "center_z": center_z, "h": h, "volume": volume}  # fmt: skip
+    def build(gmsh) -> list[int]:
+        return [gmsh.model.occ.addBox(center_x - width / 2, center_y - length / 2,
+                                      center_z - thickness / 2, width, length, thickness)]  # fmt: skip
+
     with gmsh_model("plate", h) as gmsh:
-        tag = gmsh.model.occ.addBox(center_x - width / 2, center_y - length / 2,
-                                    center_z - thickness / 2, width, length, thickness)  # fmt: skip
-        return solid_mesh(gmsh, [tag], h=h, volume=volume, generator="plate", params=params)
+        return solid_mesh(gmsh, build, h=h, volume=volume, generator="plate", params=params)

@@ -7,6 +7,10 @@ oriented ``triangle`` surface (``volume=False``) or the positively oriented ``te
 the solid (``volume=True``, gmsh's own 3D mesher); for the same parameters the surface is
 the boundary of the tet mesh with the same numbering (its points come first).
 
+OCC booleans of ellipsoids (B-spline surfaces) are slow, so the fused solid is kept as a BREP
+file per process and shape (not per mesh size): the surface and the tet mesh of one shape, and
+meshes at other sizes, are meshed from the same imported geometry.
+
 Part labels: ``mesh.point_data["part"]`` holds an integer label per point,
 ``mesh.field_data[name] = [label, 0]`` names it (meshio's convention) and
 :func:`part_vertices` returns ``name -> vertex indices``.
@@ -14,6 +18,11 @@ Part labels: ``mesh.point_data["part"]`` holds an integer label per point,
 
 from __future__ import annotations
 
+import atexit
+import hashlib
+import os
+import shutil
+import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -35,6 +44,8 @@ __all__ = [
 
 #: ``points (N, 3) -> labels (N,)``: the part of every point, an index into the part names.
 Labeller = Callable[[np.ndarray], np.ndarray]
+#: ``gmsh -> OCC volume tags`` of a solid's pieces.
+Builder = Callable[[Any], Sequence[int]]
 #: ``points (N, 3) -> points (N, 3)``: an orientation-preserving map applied after meshing.
 Warp = Callable[[np.ndarray], np.ndarray]
 
@@ -134,17 +145,40 @@ def part_vertices(mesh: meshio.Mesh) -> dict[str, np.ndarray]:
     }
 
 
-def _fused(gmsh: Any, tags: Sequence[int]) -> list[int]:
+_CACHE: dict[str, str] = {}
+_CACHE_DIR: list[str] = []
+
+
+def _cache_dir() -> str:
+    if not _CACHE_DIR:
+        _CACHE_DIR.append(tempfile.mkdtemp(prefix="fem_lb_solids_"))
+        atexit.register(shutil.rmtree, _CACHE_DIR[0], True)
+    return _CACHE_DIR[0]
+
+
+def _fused(gmsh: Any, build: Builder, key: str) -> list[int]:
+    """Volumes of the fused solid, imported from its cached BREP (built on a miss)."""
     occ = gmsh.model.occ
-    if len(tags) > 1:
-        occ.fuse([(3, tags[0])], [(3, t) for t in tags[1:]])
+    path = _CACHE.get(key)
+    if path is None or not os.path.exists(path):
+        tags = list(build(gmsh))
+        if len(tags) > 1:
+            occ.fuse([(3, tags[0])], [(3, t) for t in tags[1:]])
+        occ.synchronize()
+        digest = hashlib.sha1(key.encode()).hexdigest()[:16]
+        path = os.path.join(_cache_dir(), f"{digest}.brep")
+        gmsh.write(path)
+        _CACHE[key] = path
+        occ.remove(gmsh.model.getEntities(3), recursive=True)
+        occ.synchronize()
+    occ.importShapes(path)
     occ.synchronize()
     return [t for _, t in gmsh.model.getEntities(3)]
 
 
 def solid_mesh(
     gmsh: Any,
-    tags: Sequence[int],
+    build: Builder,
     *,
     h: float,
     volume: bool,
@@ -157,8 +191,10 @@ def solid_mesh(
     """Fuse OCC volumes, mesh them and return the surface or the tet mesh with parts.
 
     Args:
-        gmsh: The gmsh module (inside :func:`~.primitives.gmsh_model`).
-        tags: OCC volume tags of the solid's pieces.
+        gmsh: The gmsh module (inside :func:`~.primitives.gmsh_model`, empty model).
+        build: Adds the solid's pieces to the OCC model, returns their volume tags; called
+            once per process for a shape (``generator`` and ``params`` but ``h`` and
+            ``volume``).
         h: Target element size (checked).
         volume: Tet mesh of the solid instead of its boundary surface.
         generator: Name stored as ``mesh.generator``.
@@ -171,7 +207,8 @@ def solid_mesh(
         The mesh, with ``point_data["part"]`` and ``field_data`` when ``label`` is given.
     """
     _check_h(h)
-    vols = _fused(gmsh, tags)
+    shape = {k: v for k, v in params.items() if k not in ("h", "volume")}
+    vols = _fused(gmsh, build, f"{generator}{sorted(shape.items())}")
     surfs = [t for _, t in gmsh.model.getBoundary([(3, v) for v in vols], oriented=False)]
     if volume:
         gmsh.model.mesh.generate(3)

@@ -59,13 +59,16 @@ def round_stool(
     params = {"seat_radius": seat_radius, "seat_thickness": seat_thickness,
               "leg_length": leg_length, "leg_radius": leg_radius, "leg_offset": leg_offset,
               "h": h, "volume": volume}  # fmt: skip
-    with gmsh_model("round_stool", h) as gmsh:
+    def build(gmsh) -> list[int]:
         occ = gmsh.model.occ
         tags = [occ.addCylinder(0, 0, leg_length, 0, 0, seat_thickness, seat_radius)]
         for d in LEG_DIRECTIONS * leg_offset:
             tags.append(occ.addCylinder(d[0], d[1], 0, 0, 0, leg_length + 0.5 * seat_thickness,
                                         leg_radius))  # fmt: skip
-        return solid_mesh(gmsh, tags, h=h, volume=volume, generator="round_stool",
+        return tags
+
+    with gmsh_model("round_stool", h) as gmsh:
+        return solid_mesh(gmsh, build, h=h, volume=volume, generator="round_stool",
                           params=params, names=STOOL_PARTS,
                           label=_stool_labels(leg_length))  # fmt: skip
 
@@ -130,13 +133,16 @@ def square_stool(
               "leg_length": leg_length, "leg_width": leg_width, "leg_offset": leg_offset,
               "leg_bend": leg_bend, "h": h, "volume": volume}  # fmt: skip
     a, w = seat_width, leg_width
-    with gmsh_model("square_stool", h) as gmsh:
+    def build(gmsh) -> list[int]:
         occ = gmsh.model.occ
         tags = [occ.addBox(-a / 2, -a / 2, leg_length, a, a, seat_thickness)]
         for d in LEG_DIRECTIONS * leg_offset:
             tags.append(occ.addBox(d[0] - w / 2, d[1] - w / 2, 0, w, w,
                                    leg_length + 0.5 * seat_thickness))  # fmt: skip
-        warp = _bend_legs(leg_length, leg_offset, leg_bend) if leg_bend else None
-        return solid_mesh(gmsh, tags, h=h, volume=volume, generator="square_stool",
+        return tags
+
+    warp = _bend_legs(leg_length, leg_offset, leg_bend) if leg_bend else None
+    with gmsh_model("square_stool", h) as gmsh:
+        return solid_mesh(gmsh, build, h=h, volume=volume, generator="square_stool",
                           params=params, names=STOOL_PARTS, label=_stool_labels(leg_length),
                           warp=warp)  # fmt: skip

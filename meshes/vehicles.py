@@ -66,7 +66,7 @@ def sports_car(length: float = 2.0, *, h: float = 0.08, volume: bool = False) ->
 
     params = {"length": length, "h": h, "volume": volume}
     with gmsh_model("sports_car", h) as gmsh:
-        return solid_mesh(gmsh, _car(gmsh, L, True), h=h, volume=volume, generator="sports_car",
+        return solid_mesh(gmsh, lambda g: _car(g, L, True), h=h, volume=volume, generator="sports_car",
                           params=params, names=CAR_PARTS, label=label)  # fmt: skip
 
 
@@ -83,15 +83,14 @@ def car_body(length: float = 2.0, *, h: float = 0.08, volume: bool = False) -> m
     """
     params = {"length": length, "h": h, "volume": volume}
     with gmsh_model("car_body", h) as gmsh:
-        return solid_mesh(gmsh, _car(gmsh, length, False), h=h, volume=volume,
+        return solid_mesh(gmsh, lambda g: _car(g, length, False), h=h, volume=volume,
                           generator="car_body", params=params)  # fmt: skip
 
 
 def _ellipsoids(name: str, parts: list[Ellipsoid], names: tuple[str, ...], h: float,
                 volume: bool, params: dict, warp=None) -> meshio.Mesh:  # fmt: skip
     with gmsh_model(name, h) as gmsh:
-        tags = [e.add(gmsh) for e in parts]
-        return solid_mesh(gmsh, tags, h=h, volume=volume, generator=name, params=params,
+        return solid_mesh(gmsh, lambda g: [e.add(g) for e in parts], h=h, volume=volume, generator=name, params=params,
                           names=names, label=ellipsoid_labels(parts, names),
                           warp=warp)  # fmt: skip
 
