@@ -32,8 +32,9 @@ CREATURE_PARTS = ("torso", "head", "left_arm", "right_arm", "left_leg", "right_l
 def _build(name: str, parts: list[Ellipsoid], names: tuple[str, ...], h: float, volume: bool,
            params: dict) -> meshio.Mesh:  # fmt: skip
     with gmsh_model(name, h) as gmsh:
-        return solid_mesh(gmsh, lambda g: [e.add(g) for e in parts], h=h, volume=volume, generator=name, params=params,
-                          names=names, label=ellipsoid_labels(parts, names))  # fmt: skip
+        return solid_mesh(gmsh, lambda g: [e.add(g) for e in parts], h=h, volume=volume,
+                          generator=name, params=params, names=names,
+                          label=ellipsoid_labels(parts, names))  # fmt: skip
 
 
 def _bear(size: float, arms_up: float, head_down: float, snout: bool) -> list[Ellipsoid]:

@@ -43,6 +43,7 @@ def torus_hoop(
         raise ValueError(f"torus_hoop: need 0 < tube < radius, got {tube}, {radius}")
     params = {"radius": radius, "tube": tube, "center_x": center_x, "center_y": center_y,
               "center_z": center_z, "h": h, "volume": volume}  # fmt: skip
+
     def build(gmsh) -> list[int]:
         occ = gmsh.model.occ
         tag = occ.addTorus(0, 0, 0, radius, tube)
@@ -83,9 +84,10 @@ def plate(
     """
     params = {"width": width, "length": length, "thickness": thickness, "center_x": center_x,
               "center_y": center_y, "center_z": center_z, "h": h, "volume": volume}  # fmt: skip
+
     def build(gmsh) -> list[int]:
-        return [gmsh.model.occ.addBox(center_x - width / 2, center_y - length / 2,
-                                      center_z - thickness / 2, width, length, thickness)]  # fmt: skip
+        x0, y0, z0 = center_x - width / 2, center_y - length / 2, center_z - thickness / 2
+        return [gmsh.model.occ.addBox(x0, y0, z0, width, length, thickness)]
 
     with gmsh_model("plate", h) as gmsh:
         return solid_mesh(gmsh, build, h=h, volume=volume, generator="plate", params=params)

@@ -59,6 +59,7 @@ def round_stool(
     params = {"seat_radius": seat_radius, "seat_thickness": seat_thickness,
               "leg_length": leg_length, "leg_radius": leg_radius, "leg_offset": leg_offset,
               "h": h, "volume": volume}  # fmt: skip
+
     def build(gmsh) -> list[int]:
         occ = gmsh.model.occ
         tags = [occ.addCylinder(0, 0, leg_length, 0, 0, seat_thickness, seat_radius)]
@@ -133,6 +134,7 @@ def square_stool(
               "leg_length": leg_length, "leg_width": leg_width, "leg_offset": leg_offset,
               "leg_bend": leg_bend, "h": h, "volume": volume}  # fmt: skip
     a, w = seat_width, leg_width
+
     def build(gmsh) -> list[int]:
         occ = gmsh.model.occ
         tags = [occ.addBox(-a / 2, -a / 2, leg_length, a, a, seat_thickness)]

@@ -66,8 +66,9 @@ def sports_car(length: float = 2.0, *, h: float = 0.08, volume: bool = False) ->
 
     params = {"length": length, "h": h, "volume": volume}
     with gmsh_model("sports_car", h) as gmsh:
-        return solid_mesh(gmsh, lambda g: _car(g, L, True), h=h, volume=volume, generator="sports_car",
-                          params=params, names=CAR_PARTS, label=label)  # fmt: skip
+        return solid_mesh(gmsh, lambda g: _car(g, L, True), h=h, volume=volume,
+                          generator="sports_car", params=params, names=CAR_PARTS,
+                          label=label)  # fmt: skip
 
 
 def car_body(length: float = 2.0, *, h: float = 0.08, volume: bool = False) -> meshio.Mesh:
@@ -90,9 +91,9 @@ def car_body(length: float = 2.0, *, h: float = 0.08, volume: bool = False) -> m
 def _ellipsoids(name: str, parts: list[Ellipsoid], names: tuple[str, ...], h: float,
                 volume: bool, params: dict, warp=None) -> meshio.Mesh:  # fmt: skip
     with gmsh_model(name, h) as gmsh:
-        return solid_mesh(gmsh, lambda g: [e.add(g) for e in parts], h=h, volume=volume, generator=name, params=params,
-                          names=names, label=ellipsoid_labels(parts, names),
-                          warp=warp)  # fmt: skip
+        return solid_mesh(gmsh, lambda g: [e.add(g) for e in parts], h=h, volume=volume,
+                          generator=name, params=params, names=names,
+                          label=ellipsoid_labels(parts, names), warp=warp)  # fmt: skip
 
 
 def toy_plane(length: float = 2.0, *, h: float = 0.05, volume: bool = False) -> meshio.Mesh:

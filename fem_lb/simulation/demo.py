@@ -20,6 +20,7 @@ if TYPE_CHECKING:
     from fem_lb.simulation.core import Simulation
 
 __all__ = [
+    "ANIMATION_FRAMES",
     "DEMO_SCENE",
     "STRIP_PANELS",
     "demo_scene",
@@ -29,6 +30,8 @@ __all__ = [
 
 #: Panels of the PNG strip.
 STRIP_PANELS = 6
+#: Frames a run keeps for its animation (``frames.gif``); the strip shows a few of them.
+ANIMATION_FRAMES = 60
 #: The demo scene (paper Fig. 6, middle), coarse enough for ``fem-lb demo`` to take seconds.
 DEMO_SCENE = """\
 # Paper Fig. 6 (middle): an elastic bar clamped at x = 0 sags under gravity while a twisted
@@ -92,41 +95,15 @@ def _thin(frames: Sequence[tuple[float, np.ndarray]], n: int) -> list[tuple[floa
 
 
 def render_strip(sim: Simulation, frames, path: str | os.PathLike, panels: int = STRIP_PANELS):
-    """A row of views of the body surface at a few times, coloured by |u| (headless PNG)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+    """A row of shaded views of the body surface at a few times, coloured by |u| (headless
+    PNG), and beside it an animated GIF of all ``frames`` (``path`` with suffix ``.gif``)."""
+    from fem_lb.render import render_animation, render_frames
 
     surf = sim.body.surface
     tri, vv = surf.corner_triangles, surf.volume_vertices
-    frames = _thin(frames, panels)
-    allx = np.concatenate([x[vv] for _, x in frames])
-    lo, hi = allx.min(0), allx.max(0)
-    centre, extent = 0.5 * (lo + hi), np.maximum(hi - lo, 1e-3 * float((hi - lo).max()))
-    umax = max(float(np.linalg.norm(x[vv] - sim.points[vv], axis=1).max()) for _, x in frames)
-    umax = umax or 1.0
-    cmap = plt.get_cmap("viridis")
-    n = len(frames)
-    fig = plt.figure(figsize=(3.2 * n, 3.2), dpi=100)
-    for i, (t, x) in enumerate(frames):
-        ax = fig.add_subplot(1, n, i + 1, projection="3d")
-        xs = x[vv]
-        mag = np.linalg.norm(xs - sim.points[vv], axis=1)[tri].mean(axis=1)
-        ax.add_collection3d(
-            Poly3DCollection(xs[tri], facecolors=cmap(mag / umax), edgecolors="k", linewidths=0.1)
-        )
-        for setter, c, e in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre, extent,
-                                strict=True):  # fmt: skip
-            setter(c - 0.5 * e, c + 0.5 * e)
-        ax.set_box_aspect(tuple(extent), zoom=0.95)
-        ax.view_init(elev=20.0, azim=-60.0)
-        ax.set_axis_off()
-        ax.set_title(f"t = {t:.3g} s", fontsize=10)
-    fig.suptitle(f"{sim.scene.name}: |u| (max {umax:.3g} m)", fontsize=10)
-    fig.tight_layout()
-    tmp = f"{os.fspath(path)}.part.png"
-    fig.savefig(tmp)
-    plt.close(fig)
-    os.replace(tmp, path)
+    rest = sim.points[vv]
+    strip = _thin(frames, panels)
+    render_frames([x[vv] for _, x in strip], tri, path, times=[t for t, _ in strip], rest=rest,
+                  title=f"{sim.scene.name}: |u|")  # fmt: skip
+    render_animation([x[vv] for _, x in _thin(frames, ANIMATION_FRAMES)], tri,
+                     Path(path).with_suffix(".gif"), rest=rest)  # fmt: skip

@@ -22,7 +22,7 @@ from mpi4py import MPI
 
 from fem_lb import io
 from fem_lb.parallel import log
-from fem_lb.simulation.demo import STRIP_PANELS, render_strip
+from fem_lb.simulation.demo import ANIMATION_FRAMES, render_strip
 
 if TYPE_CHECKING:
     from fem_lb.simulation.core import Simulation
@@ -182,7 +182,7 @@ class _Output:
 
     def plan(self, n: int) -> None:
         """The run will take ``n`` steps: choose the steps shown in the strip."""
-        self._strip_at = {int(round(x)) for x in np.linspace(0, n, STRIP_PANELS)}
+        self._strip_at = {int(round(x)) for x in np.linspace(0, n, ANIMATION_FRAMES)}
 
     def _frame(self, k: int) -> None:
         if self.opt.png and self.comm.rank == 0 and k in self._strip_at:

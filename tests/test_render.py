@@ -1,0 +1,107 @@
+"""Headless renders: every picture is a non-empty image with the object inside the frame,
+signed fields are hot where positive and cold where negative, strips and GIFs hold every
+frame.
+
+Every rank renders its own files (rendering has no communication).
+"""
+
+from __future__ import annotations
+
+import imageio.v2 as imageio
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from fem_lb import meshes as M
+from fem_lb import render as R
+
+MARGIN = 3  # pixels along every border that must stay background
+
+
+@pytest.fixture
+def out(tmp_path):
+    d = tmp_path / f"rank{MPI.COMM_WORLD.rank}"
+    d.mkdir()
+    return d
+
+
+@pytest.fixture(scope="module")
+def bar():
+    m = M.cuboid_bar(h=0.5)
+    return m.points, m.cells[0].data
+
+
+def foreground(img: np.ndarray) -> np.ndarray:
+    """Pixels that differ from the background colour."""
+    rgb = img[..., :3].astype(int)
+    return np.abs(rgb - np.array(R.BACKGROUND)).sum(axis=-1) > 30
+
+
+def assert_framed(img: np.ndarray, min_fraction: float = 0.02) -> None:
+    """Object present (enough foreground pixels) and clear of the border."""
+    fg = foreground(img)
+    assert fg.mean() > min_fraction
+    border = np.ones_like(fg)
+    border[MARGIN:-MARGIN, MARGIN:-MARGIN] = False
+    assert not fg[border].any()
+
+
+def test_backend_is_pyvista():
+    assert R.backend() == "pyvista"
+
+
+def test_panel_grid_every_panel_framed(bar, out):
+    pts, tri = bar
+    fields = [pts[:, 0] - 2.0, pts[:, 1], pts[:, 2], np.ones(len(pts))]
+    path = R.render_fields(pts, tri, fields, out / "f.png", ncols=2, panel_size=(200, 150))
+    img = imageio.imread(path)
+    assert img.shape[:2] == (300, 400)
+    for r in range(2):
+        for c in range(2):
+            assert_framed(img[150 * r : 150 * (r + 1), 200 * c : 200 * (c + 1)])
+
+
+def test_hot_positive_cold_negative(bar, out):
+    """f = x - 2 seen from the front (x to the right): red on the right, blue on the left."""
+    pts, tri = bar
+    panel = R.Panel(pts, tri, pts[:, 0] - 2.0)
+    img = imageio.imread(R.render_panels([panel], out / "x.png", elev=0.0, azim=-90.0))
+    rgb = img[..., :3].astype(int)
+    red = (rgb[..., 0] > rgb[..., 2] + 60) & foreground(img)
+    blue = (rgb[..., 2] > rgb[..., 0] + 60) & foreground(img)
+    cols = np.arange(img.shape[1])[None, :].repeat(img.shape[0], axis=0)
+    assert red.sum() > 100 and blue.sum() > 100
+    assert cols[red].mean() > img.shape[1] / 2 > cols[blue].mean()
+    # symmetric limits: the field is odd about the bar's middle, so are the colour areas
+    assert red.sum() == pytest.approx(blue.sum(), rel=0.2)
+
+
+def test_gallery_shape_framed(out):
+    m = M.digit_4(h=0.12)
+    img = imageio.imread(R.render_panels([R.Panel(m.points, m.cells[0].data, title="4")],
+                                         out / "g.png"))  # fmt: skip
+    assert_framed(img)
+
+
+def test_frame_strip_and_animation(bar, out):
+    pts, tri = bar
+    frames = [pts + np.array([0.0, 0.0, -0.3 * k]) * (pts[:, :1] / 4.0) for k in range(4)]
+    strip = imageio.imread(R.render_frames(frames, tri, out / "s.png", times=[0, 1, 2, 3],
+                                           rest=pts))  # fmt: skip
+    w = strip.shape[1] // 4
+    for k in range(4):
+        assert_framed(strip[:, k * w : (k + 1) * w], min_fraction=0.01)
+    gif = R.render_animation(frames, tri, out / "a.gif", rest=pts, size=(240, 180))
+    images = imageio.mimread(gif)
+    assert len(images) == 4
+    for im in images:
+        assert im.shape[:2] == (180, 240)
+        assert_framed(im)
+    # the bar sags: the foreground reaches lower in the last frame than in the first
+    rows = [np.nonzero(foreground(im).any(axis=1))[0].max() for im in (images[0], images[-1])]
+    assert rows[1] > rows[0]
+
+
+def test_no_panels_raises(out):
+    with pytest.raises(ValueError, match="no panels"):
+        R.render_panels([], out / "e.png")
