@@ -103,17 +103,44 @@ def _outline(occ: Any, glyph: str, w: float, hgt: float, t: float) -> list[int]:
     raise ValueError(f"letter: glyph must be one of {', '.join(GLYPHS)}, got {glyph!r}")
 
 
+def _pose(width: float, height: float, twist: float, lean: float):
+    """The twist-then-lean warp of :func:`letter` (``None`` for no pose)."""
+    if not (twist or lean):
+        return None
+    if not -180.0 <= twist <= 180.0 or not -120.0 <= lean <= 120.0:
+        raise ValueError(f"letter: twist in [-180, 180], lean in [-120, 120], got {twist}, {lean}")
+    cx = width / 2
+
+    def warp(points: np.ndarray) -> np.ndarray:
+        p = points.copy()
+        z = p[:, 2]
+        a = np.radians(twist) * z / height
+        x, y = p[:, 0] - cx, p[:, 1].copy()
+        p[:, 0], p[:, 1] = cx + np.cos(a) * x - np.sin(a) * y, np.sin(a) * x + np.cos(a) * y
+        if lean:
+            radius = height / np.radians(lean)
+            phi = z / radius
+            r = radius - (p[:, 0] - cx)
+            p[:, 0] = cx + radius - r * np.cos(phi)
+            p[:, 2] = r * np.sin(phi)
+        return p
+
+    return warp
+
+
 def letter(
     glyph: str,
     width: float = 0.8,
     height: float = 1.0,
     stroke: float = 0.2,
     depth: float = 0.3,
+    twist: float = 0.0,
+    lean: float = 0.0,
     *,
     h: float = 0.06,
     volume: bool = False,
 ) -> meshio.Mesh:
-    """One extruded glyph of :data:`GLYPHS`.
+    """One extruded glyph of :data:`GLYPHS`, optionally posed (an example).
 
     Args:
         glyph: ``"E"``, ``"G"``, ``"2"``, ``"0"``, ``"1"`` or ``"4"``.
@@ -121,6 +148,10 @@ def letter(
         height: Height along ``z``.
         stroke: Stroke width.
         depth: Extrusion along ``y``.
+        twist: Pose: turn about the vertical axis through the glyph's centre, growing
+            linearly from 0 at the bottom to ``twist`` degrees at the top.
+        lean: Pose: the vertical centre line bent into a circular arc (towards ``+x``)
+            whose tangent turns by ``lean`` degrees from bottom to top, lengths kept.
         h: Target element size.
         volume: Return the tet mesh of the solid instead of its surface.
 
@@ -130,7 +161,7 @@ def letter(
     if glyph not in GLYPHS:
         raise ValueError(f"letter: glyph must be one of {', '.join(GLYPHS)}, got {glyph!r}")
     params = {"glyph": glyph, "width": width, "height": height, "stroke": stroke,
-              "depth": depth, "h": h, "volume": volume}  # fmt: skip
+              "depth": depth, "twist": twist, "lean": lean, "h": h, "volume": volume}  # fmt: skip
 
     def label(points: np.ndarray) -> np.ndarray:
         z = points[:, 2] / height
@@ -154,40 +185,47 @@ def letter(
 
     with gmsh_model(f"letter_{glyph}", h) as gmsh:
         return solid_mesh(gmsh, build, h=h, volume=volume, generator=f"letter_{glyph}",
-                          params=params, names=LETTER_PARTS, label=label)  # fmt: skip
+                          params=params, names=LETTER_PARTS, label=label,
+                          warp=_pose(width, height, twist, lean))  # fmt: skip
 
 
 def letter_e(width: float = 0.8, height: float = 1.0, stroke: float = 0.2, depth: float = 0.3,
-             *, h: float = 0.06, volume: bool = False) -> meshio.Mesh:  # fmt: skip
+             twist: float = 0.0, lean: float = 0.0, *, h: float = 0.06,
+             volume: bool = False) -> meshio.Mesh:  # fmt: skip
     """The letter E (:func:`letter` ``("E", ...)``)."""
-    return letter("E", width, height, stroke, depth, h=h, volume=volume)
+    return letter("E", width, height, stroke, depth, twist, lean, h=h, volume=volume)
 
 
 def letter_g(width: float = 1.0, height: float = 1.0, stroke: float = 0.2, depth: float = 0.3,
-             *, h: float = 0.06, volume: bool = False) -> meshio.Mesh:  # fmt: skip
+             twist: float = 0.0, lean: float = 0.0, *, h: float = 0.06,
+             volume: bool = False) -> meshio.Mesh:  # fmt: skip
     """The letter G (:func:`letter` ``("G", ...)``)."""
-    return letter("G", width, height, stroke, depth, h=h, volume=volume)
+    return letter("G", width, height, stroke, depth, twist, lean, h=h, volume=volume)
 
 
 def digit_2(width: float = 0.8, height: float = 1.0, stroke: float = 0.2, depth: float = 0.3,
-            *, h: float = 0.06, volume: bool = False) -> meshio.Mesh:  # fmt: skip
+            twist: float = 0.0, lean: float = 0.0, *, h: float = 0.06,
+            volume: bool = False) -> meshio.Mesh:  # fmt: skip
     """The digit 2 (:func:`letter` ``("2", ...)``)."""
-    return letter("2", width, height, stroke, depth, h=h, volume=volume)
+    return letter("2", width, height, stroke, depth, twist, lean, h=h, volume=volume)
 
 
 def digit_0(width: float = 0.8, height: float = 1.0, stroke: float = 0.2, depth: float = 0.3,
-            *, h: float = 0.06, volume: bool = False) -> meshio.Mesh:  # fmt: skip
+            twist: float = 0.0, lean: float = 0.0, *, h: float = 0.06,
+            volume: bool = False) -> meshio.Mesh:  # fmt: skip
     """The digit 0 (:func:`letter` ``("0", ...)``)."""
-    return letter("0", width, height, stroke, depth, h=h, volume=volume)
+    return letter("0", width, height, stroke, depth, twist, lean, h=h, volume=volume)
 
 
 def digit_1(width: float = 0.8, height: float = 1.0, stroke: float = 0.2, depth: float = 0.3,
-            *, h: float = 0.06, volume: bool = False) -> meshio.Mesh:  # fmt: skip
+            twist: float = 0.0, lean: float = 0.0, *, h: float = 0.06,
+            volume: bool = False) -> meshio.Mesh:  # fmt: skip
     """The digit 1 (:func:`letter` ``("1", ...)``)."""
-    return letter("1", width, height, stroke, depth, h=h, volume=volume)
+    return letter("1", width, height, stroke, depth, twist, lean, h=h, volume=volume)
 
 
 def digit_4(width: float = 0.8, height: float = 1.0, stroke: float = 0.2, depth: float = 0.3,
-            *, h: float = 0.06, volume: bool = False) -> meshio.Mesh:  # fmt: skip
+            twist: float = 0.0, lean: float = 0.0, *, h: float = 0.06,
+            volume: bool = False) -> meshio.Mesh:  # fmt: skip
     """The digit 4 (:func:`letter` ``("4", ...)``)."""
-    return letter("4", width, height, stroke, depth, h=h, volume=volume)
+    return letter("4", width, height, stroke, depth, twist, lean, h=h, volume=volume)

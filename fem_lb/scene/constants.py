@@ -10,7 +10,7 @@ from typing import Any
 
 import fem_lb
 from fem_lb.body import SNES_PREFIX
-from fem_lb.meshes import bars
+from fem_lb.meshes import GALLERY_GENERATORS, bars
 from fem_lb.registration import METHODS
 
 __all__ = [
@@ -53,6 +53,7 @@ __all__ = [
 GENERATORS: dict[str, Callable[..., Any]] = {
     "cuboid_bar": bars.cuboid_bar,
     "cylinder_bar": bars.cylinder_bar,
+    **GALLERY_GENERATORS,  # stand-ins of the paper's gallery (fem_lb.meshes, docs/gallery)
 }
 #: Generator keywords chosen by the loader, not by the scene (object: tet volume,
 #: examples: surface).
