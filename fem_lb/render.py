@@ -177,7 +177,8 @@ def render_panels(
             _pv_add(pl, pv, panel)
             text = panel.title if i else " ".join(t for t in (title, panel.title) if t)
             if text:  # VTK's default font has no Greek letters
-                pl.add_text(text.replace("λ", "lambda"), position="upper_edge", font_size=9, color="black")
+                text = text.replace("λ", "lambda")
+                pl.add_text(text, position="upper_edge", font_size=9, color="black")
             _pv_camera(pl, frame)
         pl.screenshot(tmp)
         pl.close()

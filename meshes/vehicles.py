@@ -47,11 +47,15 @@ def _car(gmsh, length: float, wheels: bool) -> list[int]:
     return tags
 
 
-def sports_car(length: float = 2.0, *, h: float = 0.08, volume: bool = False) -> meshio.Mesh:
+def sports_car(
+    length: float = 2.0, arc: float = 0.0, *, h: float = 0.08, volume: bool = False
+) -> meshio.Mesh:
     """A toy sports car: a slab body, a cabin and two axles of wheels (genus 0).
 
     Args:
         length: Length of the body along ``x``.
+        arc: Pose: the car bent along its length into a circular arc whose tangent turns by
+            ``arc`` degrees (nose and tail up for positive values), lengths kept.
         h: Target element size.
         volume: Return the tet mesh of the solid instead of its surface.
 
@@ -64,11 +68,21 @@ def sports_car(length: float = 2.0, *, h: float = 0.08, volume: bool = False) ->
         wheel = (np.abs(points[:, 1]) > 0.225 * L + 1e-9) | (points[:, 2] < 0.08 * L - 1e-9)
         return np.where(wheel, np.where(points[:, 0] < 0, 1, 2), 0)
 
-    params = {"length": length, "h": h, "volume": volume}
+    if not -120.0 <= arc <= 120.0:
+        raise ValueError(f"sports_car: arc must be in [-120, 120] degrees, got {arc}")
+    params = {"length": length, "arc": arc, "h": h, "volume": volume}
+    warp = None
+    if arc:
+        bend = _bend_xy(arc, L)
+
+        def warp(points: np.ndarray) -> np.ndarray:  # the x-y bend turned into x-z
+            q = bend(points[:, [0, 2, 1]])
+            return q[:, [0, 2, 1]]
+
     with gmsh_model("sports_car", h) as gmsh:
         return solid_mesh(gmsh, lambda g: _car(g, L, True), h=h, volume=volume,
                           generator="sports_car", params=params, names=CAR_PARTS,
-                          label=label)  # fmt: skip
+                          label=label, warp=warp)  # fmt: skip
 
 
 def car_body(length: float = 2.0, *, h: float = 0.08, volume: bool = False) -> meshio.Mesh:

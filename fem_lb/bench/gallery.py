@@ -184,8 +184,9 @@ def fig15_truncation(out: Path, comm: MPI.Intracomm, ms: Sequence[int] = (2, 3, 
         b = basis.truncate(m)
         x = b.reconstruct_example(b.coefficients(pose))
         err = np.linalg.norm(x - pose, axis=1)
+        top = float(np.linalg.norm(pose - basis.x_rest, axis=1).max())
         panels.append(Panel(x, tri, err, title=f"m = {m} (colour: error)", diverging=False,
-                            vmax=float(np.linalg.norm(pose - basis.x_rest, axis=1).max())))  # fmt: skip
+                            vmax=top))  # fmt: skip
     return [render_panels(panels, out / "fig15_bar_truncation.png", ncols=len(panels),
                           elev=20.0, azim=-60.0, panel_size=(260, 240))]  # fmt: skip
 

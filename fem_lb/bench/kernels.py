@@ -14,6 +14,7 @@ from fem_lb.bench.rates import rates_rows
 from fem_lb.bench.spectra import REPEAT as SPECTRA_REPEAT
 from fem_lb.bench.spectra import spectra_rows
 from fem_lb.bench.step import step_rows
+from fem_lb.bench.table1 import table1_rows
 
 __all__ = [
     "KERNELS",
@@ -21,7 +22,7 @@ __all__ = [
 ]
 
 #: names of the kernels, in the order ``make bench`` runs their scripts
-KERNELS = ("spectra", "rates", "interp", "step", "fig14")
+KERNELS = ("spectra", "rates", "interp", "step", "fig14", "table1")
 
 
 def run_kernel(name: str, *, quick: bool = False, repeat: int | None = None) -> dict[str, Any]:
@@ -30,7 +31,8 @@ def run_kernel(name: str, *, quick: bool = False, repeat: int | None = None) -> 
     Args:
         name: The kernel.
         quick: Its short variant (ignored by ``rates``).
-        repeat: Its ``--repeat`` (default the kernel's; ignored by ``rates`` and ``fig14``).
+        repeat: Its ``--repeat`` (default the kernel's; ignored by ``rates``, ``fig14`` and
+            ``table1``).
 
     Returns:
         The JSON document of the rows (without the machine record).
@@ -47,4 +49,6 @@ def run_kernel(name: str, *, quick: bool = False, repeat: int | None = None) -> 
         return rates_rows()
     if name == "fig14":
         return fig14_rows(quick=quick)
+    if name == "table1":
+        return table1_rows(quick=quick)
     raise ValueError(f"unknown benchmark {name!r}; known: {', '.join(KERNELS)}")

@@ -119,8 +119,9 @@ def _is_scale(deform: Deform | None) -> bool:
 
 
 def _length(source: MeshSource) -> float | None:
-    """The bar length of a generator source (``None`` for a file)."""
-    return None if source.generator is None else _section_scale(source)[0]
+    """The bar length of a bar generator source (``None`` for a file or another generator)."""
+    bar = source.generator in ("cuboid_bar", "cylinder_bar")
+    return _section_scale(source)[0] if bar else None
 
 
 def _mesh_key(source: MeshSource) -> tuple:
