@@ -1,0 +1,84 @@
+"""Every scene file under scenes/ is loaded and runs a few steps at reduced resolution.
+
+The scenes are read as shipped; only their mesh sizes are coarsened (every generator's ``h``
+raised to a coarse floor, no separate eigen-surface), their step count cut to
+:data:`STEPS` and their output switched off. A gallery scene also checks a little of what its
+figure shows. Collective (the simulation runs on ``COMM_WORLD``).
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from fem_lb.scene import DEFORMS, parse_scene
+from fem_lb.simulation import Simulation
+
+SCENES = sorted((Path(__file__).parents[1] / "scenes").glob("*.toml"))
+STEPS = 3
+#: coarse mesh size per generator (the scene's own size where it is coarser)
+COARSE_H = {"cuboid_bar": 0.5, "cylinder_bar": 0.4, "cross": 0.2, "round_stool": 0.1,
+            "square_stool": 0.1, "sports_car": 0.25, "letter_e": 0.12, "letter_g": 0.12,
+            "digit_0": 0.12}  # fmt: skip
+
+
+def coarsen(source: dict) -> None:
+    if "generator" in source:
+        params = source.setdefault("params", {})
+        floor = COARSE_H[source["generator"]]
+        params["h"] = max(float(params.get("h", 0.0)), floor)
+    source.pop("surface_h", None)
+    if isinstance(source.get("rest"), dict):
+        coarsen(source["rest"])
+
+
+def reduced(path: Path) -> dict:
+    data = tomllib.loads(path.read_text())
+    coarsen(data["object"])
+    for ex in data.get("examples", []):
+        coarsen(ex)
+    dt = data.get("time", {}).get("h", 0.005)
+    data["time"] = {"h": dt, "steps": STEPS}
+    data["output"] = {"vtx": False, "png": False, "csv": False}
+    return data
+
+
+def test_every_scene_is_listed():
+    names = {p.stem for p in SCENES}
+    assert len(SCENES) >= 23  # the twelve bar scenes and the gallery's
+    assert {"fig05_cross", "fig06_bar_twist", "fig07_stool", "fig12_letter_G"} <= names
+    assert set(COARSE_H) >= {
+        tomllib.loads(p.read_text())["object"].get("generator", "cuboid_bar") for p in SCENES
+    }
+
+
+@pytest.mark.parametrize("path", SCENES, ids=[p.stem for p in SCENES])
+def test_scene_runs_a_few_steps(path):
+    data = reduced(path)
+    kinds = {ex.get("deform", {}).get("type") for ex in data.get("examples", [])} - {None}
+    if kinds - set(DEFORMS):  # the any-shape work (issue 9) adds s_shape and wave
+        pytest.skip(f"needs the deformations {sorted(kinds - set(DEFORMS))}")
+    sim = Simulation(parse_scene(data, path), MPI.COMM_WORLD, cache_dir=False, progress=False)
+    x0 = sim.positions().copy()
+    for _ in range(STEPS):
+        rec = sim.step()
+    assert sim.t == pytest.approx(STEPS * data["time"]["h"])
+    assert rec.step == STEPS and rec.t == pytest.approx(sim.t)
+    x = sim.positions()
+    assert np.all(np.isfinite(x))
+    size = float(np.ptp(x0, axis=0).max())
+    assert float(np.abs(x - x0).max()) < 0.2 * size  # a few steps move it a little
+    scene = sim.scene
+    if scene.ground is not None:  # nothing sinks through the ground (penalty: a little)
+        assert x[:, 2].min() > scene.ground.height - 0.02 * size
+    for d in scene.dirichlet:  # the clamps hold: u = value + velocity t on their region
+        if d.region.box is None:
+            continue
+        held = d.region.contains(x0)
+        u = np.asarray(d.value) + np.asarray(d.velocity) * sim.t
+        np.testing.assert_allclose(x[held] - x0[held], np.broadcast_to(u, x[held].shape),
+                                   atol=1e-9)  # fmt: skip
