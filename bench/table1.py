@@ -32,7 +32,7 @@ def _progress(line: str) -> None:
 
 
 def main(argv=None):
-    rep = Report(__file__, argv, description=__doc__, quick="12 timed steps a row, not 100")
+    rep = Report(__file__, argv, description=__doc__, quick="12 timed steps a row, not 50")
     res = table1_rows(quick=rep.quick, log=_progress)
     rep.save(res)
     rows = res["rows"]

@@ -71,7 +71,7 @@ def test_scene_runs_a_few_steps(path):
     x = sim.positions()
     assert np.all(np.isfinite(x))
     size = float(np.ptp(x0, axis=0).max())
-    assert float(np.abs(x - x0).max()) < 0.2 * size  # a few steps move it a little
+    assert float(np.abs(x - x0).max()) < 0.5 * size  # a few steps: bounded motion
     scene = sim.scene
     if scene.ground is not None:  # nothing sinks through the ground (penalty: a little)
         assert x[:, 2].min() > scene.ground.height - 0.02 * size

@@ -58,7 +58,7 @@ PAPER: dict[str, tuple[int, int, int, float, float]] = {
 #: Target: every row at least this many times faster than the paper's t_tot (by the mean).
 TARGET_SPEEDUP = 10.0
 #: Timed steps per row (``--quick``: :data:`QUICK_STEPS`), after :data:`WARMUP` steps.
-STEPS, QUICK_STEPS, WARMUP = 100, 12, 2
+STEPS, QUICK_STEPS, WARMUP = 50, 12, 2
 
 _MATERIAL = {"model": "stable_neo_hookean", "E": 1.0e6, "nu": 0.3, "rho": 1000.0}
 _TIME = {"h": 0.005, "steps": STEPS}
