@@ -15,15 +15,17 @@ from fem_lb.bench.table1 import TARGET_SPEEDUP, table1_rows
 def table(rows) -> str:
     return markdown_table(
         ["model", "#DOFs (paper)", "#V(obj) (paper)", "#Eigen", "t_interp mean / median",
-         "t_tot mean / median", "paper t_interp / t_tot", "paper / ours (mean)", "reg."],
+         "t_tot mean / median", "t_tot CPU mean", "paper t_interp / t_tot",
+         "paper / ours (mean)", "paper / ours (CPU)", "reg."],
         [[r["model"], f"{r['dofs']} ({r['paper_dofs']}, {r['dofs_rel']:+.0%})",
           f"{r['surface_vertices']} ({r['paper_surface_vertices']})", r["eigen"],
           f"{r['t_interp_mean_ms']:.2f} / {r['t_interp_median_ms']:.2f}",
           f"{r['t_tot_mean_ms']:.2f} / {r['t_tot_median_ms']:.2f}",
+          f"{r['t_tot_cpu_mean_ms']:.2f}",
           f"{r['paper_t_interp_ms']:g} / {r['paper_t_tot_ms']:g}",
           f"{r['speedup_mean']:.1f}x" + ("" if r["met"] else " **missed**"),
-          r["registration"]] for r in rows],
-        "lrrrrrrrl",
+          f"{r['speedup_cpu_mean']:.1f}x", r["registration"]] for r in rows],
+        "lrrrrrrrrrl",
     )  # fmt: skip
 
 
@@ -40,7 +42,9 @@ def main(argv=None):
     body = "\n\n".join([
         rep.header("Paper Table 1, every row", " (one process)"),
         f"Times in ms per step of h = 0.005 s over {res['steps']} steps after 2 warm-up steps "
-        "(`t_tot` includes `t_interp`), mean and median; the paper's on one core of a 2.8 GHz "
+        "(`t_tot` includes `t_interp`), mean and median of the wall time, and the mean CPU "
+        "time of the process per step (the machine is shared by other jobs: the wall times "
+        "include their load); the paper's on one core of a 2.8 GHz "
         f"Core i5. Target: every row at least {TARGET_SPEEDUP:g}x faster than the paper's "
         f"t_tot by the mean: **{met} of {len(rows)} rows met**. The bars are the `step` "
         "bench's scenes; every other model is a procedural stand-in of `fem_lb.meshes` "

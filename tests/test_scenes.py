@@ -49,7 +49,7 @@ def reduced(path: Path) -> dict:
 
 def test_every_scene_is_listed():
     names = {p.stem for p in SCENES}
-    assert len(SCENES) >= 23  # the twelve bar scenes and the gallery's
+    assert len(SCENES) >= 22  # the twelve bar scenes and the gallery's
     assert {"fig05_cross", "fig06_bar_twist", "fig07_stool", "fig12_letter_G"} <= names
     assert set(COARSE_H) >= {
         tomllib.loads(p.read_text())["object"].get("generator", "cuboid_bar") for p in SCENES

@@ -224,16 +224,22 @@ def run_row(model: str, steps: int = STEPS, warmup: int = WARMUP) -> dict[str, A
     Returns:
         The JSON row: ``model``, ``dofs``, ``surface_vertices``, ``eigen``,
         ``t_interp_mean_ms``, ``t_interp_median_ms``, ``t_tot_mean_ms``,
-        ``t_tot_median_ms``, ``paper_*``, ``speedup_mean`` (paper t_tot / mean t_tot), the
-        relative DOF difference, ``setup_s`` and the ``steps`` timed.
+        ``t_tot_median_ms`` (wall times of the step records), ``t_tot_cpu_mean_ms`` and
+        ``t_tot_cpu_median_ms`` (CPU time of this process per step), ``paper_*``,
+        ``speedup_mean`` (paper t_tot / mean t_tot) and ``speedup_cpu_mean``, the relative
+        DOF difference, ``setup_s`` and the ``steps`` timed.
     """
     t0 = time.perf_counter()
     sim = Simulation(table1_scene(model, steps + warmup), MPI.COMM_SELF, cache_dir=False,
                      progress=False)  # fmt: skip
     setup = time.perf_counter() - t0
+    cpu = []  # CPU seconds of this process per step: what the shared machine's load hides
     for _ in range(steps + warmup):
+        c0 = time.process_time()
         sim.step()
+        cpu.append(1e3 * (time.process_time() - c0))
     timed = sim.records[warmup:]
+    cpu = cpu[warmup:]
     dofs, nv, m, p_interp, p_tot = PAPER[model]
     t_tot = [r.t_tot_ms for r in timed]
     t_int = [r.t_interp_ms for r in timed]
@@ -246,6 +252,8 @@ def run_row(model: str, steps: int = STEPS, warmup: int = WARMUP) -> dict[str, A
         "t_interp_median_ms": statistics.median(t_int),
         "t_tot_mean_ms": statistics.fmean(t_tot),
         "t_tot_median_ms": statistics.median(t_tot),
+        "t_tot_cpu_mean_ms": statistics.fmean(cpu),
+        "t_tot_cpu_median_ms": statistics.median(cpu),
         "paper_dofs": dofs,
         "paper_surface_vertices": nv,
         "paper_eigen": m,
@@ -257,6 +265,7 @@ def run_row(model: str, steps: int = STEPS, warmup: int = WARMUP) -> dict[str, A
         "registration": sim.scene.shape_space.registration,
     }
     row["speedup_mean"] = p_tot / row["t_tot_mean_ms"]
+    row["speedup_cpu_mean"] = p_tot / row["t_tot_cpu_mean_ms"]
     row["met"] = row["speedup_mean"] >= TARGET_SPEEDUP
     return row
 
