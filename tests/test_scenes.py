@@ -82,3 +82,19 @@ def test_scene_runs_a_few_steps(path):
         u = np.asarray(d.value) + np.asarray(d.velocity) * sim.t
         np.testing.assert_allclose(x[held] - x0[held], np.broadcast_to(u, x[held].shape),
                                    atol=1e-9)  # fmt: skip
+
+
+def test_linear_interpolation_key():
+    """``interpolation = "linear"``: the target is the weighted blend (no target solve), the
+    default ``"energy"`` solves Eq. 6 (iterations); same weights rule (Eq. 7) for both."""
+    path = SCENES[0].parent / "fig04_linear.toml"
+    recs = {}
+    for kind in ("linear", "energy"):
+        data = reduced(path)
+        data["shape_space"]["interpolation"] = kind
+        sim = Simulation(parse_scene(data, path), MPI.COMM_WORLD, cache_dir=False,
+                         progress=False)  # fmt: skip
+        assert sim.interpolator.linear == (kind == "linear")
+        recs[kind] = sim.step()
+    assert recs["linear"].interp_its == 0 < recs["energy"].interp_its
+    np.testing.assert_allclose(np.sum(recs["linear"].weights), 1.0, rtol=1e-12)

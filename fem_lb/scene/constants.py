@@ -25,6 +25,7 @@ __all__ = [
     "EXAMPLE_MODES",
     "FULL_NEWTON",
     "GENERATORS",
+    "INTERPOLATIONS",
     "LOCAL_REGION_KEYS",
     "MESH_ORDERS",
     "NO_REGISTRATION",
@@ -73,6 +74,8 @@ DEFORM_AXES: dict[str, tuple[str, ...]] = {
 }
 #: ``[shape_space] transfer`` values: surface -> volume distribution of the control.
 TRANSFERS = ("kernel", "volumetric")
+#: ``[shape_space] interpolation`` values: weighted-energy target (Eq. 6) or linear blend.
+INTERPOLATIONS = ("energy", "linear")
 #: ``[shape_space] registration`` value that uses the examples' eigenfunctions unregistered.
 NO_REGISTRATION = "none"
 #: ``[shape_space] registration`` values: none, or one of the registration methods.

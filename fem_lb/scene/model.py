@@ -14,7 +14,7 @@ from typing import Any
 
 from fem_lb.body import DEFAULT_DT, MAX_HALVINGS
 from fem_lb.forms.elasticity import model_names
-from fem_lb.scene.constants import REGISTRATIONS, TRANSFERS
+from fem_lb.scene.constants import INTERPOLATIONS, REGISTRATIONS, TRANSFERS
 from fem_lb.scene.environment import (
     Dirichlet,
     Force,
@@ -77,6 +77,8 @@ class ShapeSpace:
         registration: ``"none"``, ``"signs"``, ``"procrustes"`` or ``"coupled"``.
         mu: Registration data-term weight.
         initial_set: Example set active at t = 0 (``None``: the first example's set).
+        interpolation: ``"energy"`` (the weighted-energy target, Eq. 6) or ``"linear"`` (the
+            linear blend of the examples' coefficients, the baseline of Fig. 4).
     """
 
     m: int = key_field(14, ge=1)
@@ -88,6 +90,7 @@ class ShapeSpace:
     registration: str = key_field("coupled", choices=REGISTRATIONS)
     mu: float = key_field(1.0, gt=0.0)
     initial_set: str | None = None
+    interpolation: str = key_field("energy", choices=INTERPOLATIONS)
 
 
 @dataclass(frozen=True)

@@ -295,6 +295,7 @@ def _global_examples(
         basis,
         {k: [examples[i] for i in sets[k]] for k in order},
         rotation_invariant=scene.shape_space.rotation_invariant,
+        linear=scene.shape_space.interpolation == "linear",
         shell=shell,
     )
     return examples, registrations, interp
