@@ -130,15 +130,20 @@ def _teddy(dofs_h: float, pose: dict[str, float], local: bool = False) -> dict[s
     return _doc(_obj("teddy", dofs_h, 0.0127), 6, [ex], **extra)
 
 
+def _cross_boxes() -> list[dict[str, Any]]:
+    """The centre and both halves of every arm, on both crosses (as scenes/fig05_cross)."""
+    boxes = [[[-0.21, -1.0, -0.21], [0.21, 1.0, 0.21]]]
+    for lo, hi in ((0.2, 0.6), (0.6, 1.01)):
+        boxes += [[[lo, -1.0, -0.21], [hi, 1.0, 0.21]], [[-hi, -1.0, -0.21], [-lo, 1.0, 0.21]],
+                  [[-0.21, -1.0, lo], [0.21, 1.0, hi]], [[-0.21, -1.0, -hi], [0.21, 1.0, -lo]]]  # fmt: skip
+    return [{"object": {"box": b}, "example": {"box": b}} for b in boxes]
+
+
 def _cross() -> dict[str, Any]:
-    third = {"vertical": [[-0.2, -1.0, -1.1], [0.2, 1.0, 1.1]],
-             "left": [[-1.1, -1.0, -1.0], [-0.2, 1.0, 1.0]],
-             "right": [[0.2, -1.0, -1.0], [1.1, 1.0, 1.0]]}  # fmt: skip
-    regions = [{"name": n, "box": b, "examples": [0], "local_eigenfunctions": True}
-               for n, b in third.items()]  # fmt: skip
-    ex = _gen("cross", 0.1, twist=60.0, vertical_twist=45.0)
-    return _doc(_obj("cross", 0.0858, 0.132), 14, [ex], regions=regions,
-                dirichlet=[{"region": {"box": [[-0.3, -1.0, -1.01], [0.3, 1.0, -0.95]]}}],
+    """scenes/fig05_cross.toml at the paper's sizes (global example, see its comment)."""
+    ex = {**_gen("cross", 0.1, twist=60.0, vertical_twist=45.0), "correspondences": _cross_boxes()}
+    return _doc(_obj("cross", 0.0858, 0.132), 14, [ex], registration="coupled",
+                dirichlet=[{"region": {"box": [[-0.21, -1.0, -0.21], [0.21, 1.0, 0.21]]}}],
                 forces=[{"region": {"box": [[0.8, -1, -1], [1.01, 1, 1]]},
                          "force": [-2.0e3, 0.0, 0.0], "t_end": 0.25},
                         {"region": {"box": [[-1.01, -1, -1], [-0.8, 1, 1]]},
@@ -176,7 +181,7 @@ _LETTERS = {
     "G": ("letter_g", 0.0673, 0.0242, {"lean": 40.0}, False),
     "2": ("digit_2", 0.0715, 0.0265, {"twist": 60.0}, True),
     "0": ("digit_0", 0.0694, 0.0246, {"twist": 90.0}, False),
-    "1": ("digit_1", 0.0639, 0.0272, {"lean": -30.0}, True),
+    "1": ("digit_1", 0.0639, 0.0272, {"lean": 30.0}, True),
     "4": ("digit_4", 0.0476, 0.0282, {"twist": 45.0}, False),
 }
 
