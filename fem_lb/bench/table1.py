@@ -134,8 +134,9 @@ def _cross_boxes() -> list[dict[str, Any]]:
     """The centre and both halves of every arm, on both crosses (as scenes/fig05_cross)."""
     boxes = [[[-0.21, -1.0, -0.21], [0.21, 1.0, 0.21]]]
     for lo, hi in ((0.2, 0.6), (0.6, 1.01)):
-        boxes += [[[lo, -1.0, -0.21], [hi, 1.0, 0.21]], [[-hi, -1.0, -0.21], [-lo, 1.0, 0.21]],
-                  [[-0.21, -1.0, lo], [0.21, 1.0, hi]], [[-0.21, -1.0, -hi], [0.21, 1.0, -lo]]]  # fmt: skip
+        c = 0.21
+        boxes += [[[lo, -1.0, -c], [hi, 1.0, c]], [[-hi, -1.0, -c], [-lo, 1.0, c]],
+                  [[-c, -1.0, lo], [c, 1.0, hi]], [[-c, -1.0, -hi], [c, 1.0, -lo]]]  # fmt: skip
     return [{"object": {"box": b}, "example": {"box": b}} for b in boxes]
 
 
