@@ -180,10 +180,10 @@ def _creature(name: str, h: float, surface_h: float) -> dict[str, Any]:
 _LETTERS = {
     "E": ("letter_e", 0.049, 0.0288, {"lean": 30.0}, True),
     "G": ("letter_g", 0.0673, 0.0242, {"lean": 40.0}, False),
-    "2": ("digit_2", 0.0715, 0.0265, {"twist": 60.0}, True),
+    "2": ("digit_2", 0.0743, 0.0265, {"twist": 60.0}, True),
     "0": ("digit_0", 0.0694, 0.0246, {"twist": 90.0}, False),
     "1": ("digit_1", 0.0639, 0.0272, {"lean": 30.0}, True),
-    "4": ("digit_4", 0.0476, 0.0282, {"twist": 45.0}, False),
+    "4": ("digit_4", 0.05, 0.0282, {"twist": 45.0}, False),
 }
 
 
@@ -204,9 +204,9 @@ ROWS: dict[str, Callable[[], dict[str, Any]]] = {
     "Bar (cuboid ex.)": _bar_cuboid,
     "Bar (cylindroid ex.)": _bar_cylindroid,
     "Stool": _stool,
-    "Teddy arms up": lambda: _teddy(0.0581, {"arms_up": 80.0}),
-    "Teddy head down": lambda: _teddy(0.0684, {"head_down": 35.0}),
-    "Teddy local ex.": lambda: _teddy(0.0684, {"arms_up": 80.0}, local=True),
+    "Teddy arms up": lambda: _teddy(0.06, {"arms_up": 80.0}),
+    "Teddy head down": lambda: _teddy(0.0705, {"head_down": 35.0}),
+    "Teddy local ex.": lambda: _teddy(0.0705, {"arms_up": 80.0}, local=True),
     "Cross": _cross,
     "Car": _car,
     "Plane": _plane,
