@@ -165,7 +165,7 @@ def test_unknown_generator(tmp):
     bad(
         tmp,
         '[object]\ngenerator = "sphere"\n',
-        r"\[object\] unknown generator 'sphere'; valid generators: cuboid_bar, cylinder_bar",
+        r"\[object\] unknown generator 'sphere'; valid generators: .*cuboid_bar, cylinder_bar, ",
     )
 
 
