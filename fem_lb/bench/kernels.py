@@ -16,6 +16,7 @@ from fem_lb.bench.rates import rates_rows
 from fem_lb.bench.spectra import REPEAT as SPECTRA_REPEAT
 from fem_lb.bench.spectra import spectra_rows
 from fem_lb.bench.step import step_rows
+from fem_lb.bench.table1 import table1_rows
 
 __all__ = [
     "KERNELS",
@@ -23,7 +24,7 @@ __all__ = [
 ]
 
 #: names of the kernels, in the order ``make bench`` runs their scripts
-KERNELS = ("spectra", "rates", "interp", "step", "fig14", "mesh")
+KERNELS = ("spectra", "rates", "interp", "step", "fig14", "mesh", "table1")
 
 
 def run_kernel(name: str, *, quick: bool = False, repeat: int | None = None) -> dict[str, Any]:
@@ -32,7 +33,8 @@ def run_kernel(name: str, *, quick: bool = False, repeat: int | None = None) -> 
     Args:
         name: The kernel.
         quick: Its short variant (ignored by ``rates``).
-        repeat: Its ``--repeat`` (default the kernel's; ignored by ``rates`` and ``fig14``).
+        repeat: Its ``--repeat`` (default the kernel's; ignored by ``rates``, ``fig14`` and
+            ``table1``).
 
     Returns:
         The JSON document of the rows (without the machine record).
@@ -51,4 +53,6 @@ def run_kernel(name: str, *, quick: bool = False, repeat: int | None = None) -> 
         return fig14_rows(quick=quick)
     if name == "mesh":
         return mesh_rows(quick=quick, repeat=MESH_REPEAT if repeat is None else repeat)
+    if name == "table1":
+        return table1_rows(quick=quick)
     raise ValueError(f"unknown benchmark {name!r}; known: {', '.join(KERNELS)}")

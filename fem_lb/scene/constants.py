@@ -10,7 +10,7 @@ from typing import Any
 
 import fem_lb
 from fem_lb.body import SNES_PREFIX
-from fem_lb.meshes import bars
+from fem_lb.meshes import GALLERY_GENERATORS, bars
 from fem_lb.registration import METHODS
 
 __all__ = [
@@ -25,6 +25,7 @@ __all__ = [
     "EXAMPLE_MODES",
     "FULL_NEWTON",
     "GENERATORS",
+    "INTERPOLATIONS",
     "LOCAL_REGION_KEYS",
     "MESH_ORDERS",
     "NO_REGISTRATION",
@@ -53,6 +54,7 @@ __all__ = [
 GENERATORS: dict[str, Callable[..., Any]] = {
     "cuboid_bar": bars.cuboid_bar,
     "cylinder_bar": bars.cylinder_bar,
+    **GALLERY_GENERATORS,  # stand-ins of the paper's gallery (fem_lb.meshes, docs/gallery)
 }
 #: Generator keywords chosen by the loader, not by the scene (object: tet volume,
 #: examples: surface).
@@ -76,6 +78,8 @@ DEFORM_AXES: dict[str, tuple[str, ...]] = {
 }
 #: ``[shape_space] transfer`` values: surface -> volume distribution of the control.
 TRANSFERS = ("kernel", "volumetric")
+#: ``[shape_space] interpolation`` values: weighted-energy target (Eq. 6) or linear blend.
+INTERPOLATIONS = ("energy", "linear")
 #: ``[shape_space] registration`` value that uses the examples' eigenfunctions unregistered.
 NO_REGISTRATION = "none"
 #: ``[shape_space] registration`` values: none, or one of the registration methods.

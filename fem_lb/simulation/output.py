@@ -22,7 +22,7 @@ from mpi4py import MPI
 
 from fem_lb import io
 from fem_lb.parallel import log
-from fem_lb.simulation.demo import STRIP_PANELS, render_strip
+from fem_lb.simulation.demo import ANIMATION_FRAMES, render_strip
 from fem_lb.simulation.surface_output import SurfaceFrames
 
 if TYPE_CHECKING:
@@ -185,7 +185,7 @@ class _Output:
 
     def plan(self, n: int) -> None:
         """The run will take ``n`` steps: choose the steps shown in the strip."""
-        self._strip_at = {int(round(x)) for x in np.linspace(0, n, STRIP_PANELS)}
+        self._strip_at = {int(round(x)) for x in np.linspace(0, n, ANIMATION_FRAMES)}
 
     def _frame(self, k: int) -> None:
         if self.surfaces is not None and k % self.opt.every == 0:
