@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import difflib
 import logging
+import signal
 import sys
 import time
 from pathlib import Path
@@ -24,9 +25,11 @@ from fem_lb.bench.common import machine
 from fem_lb.bench.kernels import KERNELS, run_kernel
 from fem_lb.geometry import from_meshio, read_surface
 from fem_lb.meshes.bars import cuboid_bar
+from fem_lb.parallel import on_root
 from fem_lb.render import render_fields
 from fem_lb.scene import load_scene
 from fem_lb.simulation import Simulation, demo_scene
+from fem_lb.simulation.interrupt import EXIT_STATUS
 from fem_lb.spectra import LaplaceBeltrami
 
 EXIT_BAD_INPUT = 2
@@ -60,6 +63,15 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("scene", help="scene file (TOML)")
     r.add_argument("--out", metavar="DIR", help="output directory (default: the scene's)")
     r.add_argument("--steps", type=int, help="number of steps (default: the scene's)")
+    r.add_argument(
+        "--resume", action="store_true", help="continue from the output folder's checkpoint"
+    )
+    r.add_argument(
+        "--checkpoint-every",
+        type=int,
+        metavar="N",
+        help="steps between checkpoints (default: the scene's [output] checkpoint_every)",
+    )
 
     d = sub.add_parser(
         "demo", help="the built-in demo: paper Fig. 6 bar with a twisted example, and its LB"
@@ -117,6 +129,8 @@ def cmd_eigs(args) -> int:
     """``fem-lb eigs``."""
 
     comm = MPI.COMM_WORLD
+    if args.out:  # an unwritable folder is refused before the solve
+        io.make_dir(comm, args.out)
     t0 = time.perf_counter()
     surface = read_surface(args.mesh)
     lb = LaplaceBeltrami(surface, comm, degree=args.degree, lumped=args.lumped)
@@ -126,17 +140,16 @@ def cmd_eigs(args) -> int:
     if args.out:
         paths = io.write_eigenfunctions(lb, spec, args.out, stem=Path(args.mesh).stem)
         summary["files"] = [str(p) for p in paths]
-    if args.png and comm.rank == 0:
-        _render_spectrum(surface, spec, args.png)
-    if comm.rank == 0:
-        if args.json:
-            io.write_json(summary, args.json)
-        else:
-            lam = ", ".join(f"{x:.8g}" for x in spec.eigenvalues)
-            print(
-                f"{surface.name}: {spec.n_vertices} vertices, {spec.components} component(s), "
-                f"P{spec.degree}, {spec.seconds:.3f} s\neigenvalues: {lam}"
-            )
+    if args.png:
+        on_root(comm, lambda: _render_spectrum(surface, spec, Path(args.png).expanduser()))
+    if args.json:
+        on_root(comm, lambda: io.write_json(summary, args.json))
+    elif comm.rank == 0:
+        lam = ", ".join(f"{x:.8g}" for x in spec.eigenvalues)
+        print(
+            f"{surface.name}: {spec.n_vertices} vertices, {spec.components} component(s), "
+            f"P{spec.degree}, {spec.seconds:.3f} s\neigenvalues: {lam}"
+        )
     return 0
 
 
@@ -160,7 +173,11 @@ def cmd_run(args) -> int:
     scene = load_scene(args.scene)
     if MPI.COMM_WORLD.rank == 0 and args.verbose:
         print(scene.describe(), file=sys.stderr)
-    Simulation(scene, MPI.COMM_WORLD).run(args.steps, args.out)
+    summary = Simulation(scene, MPI.COMM_WORLD).run(
+        args.steps, args.out, resume=args.resume, checkpoint_every=args.checkpoint_every
+    )
+    if summary.interrupted:  # the summary line said so
+        return EXIT_STATUS[getattr(signal, summary.signal)]
     return 0
 
 
@@ -217,6 +234,11 @@ def main(argv: list[str] | None = None) -> int:
             args.command
         ]
         return handler(args)
+    except KeyboardInterrupt:  # a signal outside the step loop (set-up), or a second Ctrl-C
+        if args.debug:
+            raise
+        print("fem-lb: interrupted", file=sys.stderr)
+        return EXIT_STATUS[signal.SIGINT]
     except (ValueError, OSError, RuntimeError, SystemError) as exc:
         # petsc4py raises some PETSc errors (e.g. a bad option value) as a SystemError
         # caused by the PETSc.Error; other SystemErrors are bugs and keep their traceback

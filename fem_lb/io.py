@@ -1,26 +1,49 @@
 """Writing results: JSON and ``.npz`` files atomically, eigenfunctions for ParaView (VTX).
 
-``write_eigenfunctions`` is collective; the other writers are called by one rank.
+``write_eigenfunctions`` is collective (rank 0's folder and ``.npz`` outcome is broadcast:
+an I/O error is raised on every rank); the other writers are called by one rank. Atomic:
+a temporary file with a unique name in the target's folder, then a rename.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import dolfinx.fem
 import dolfinx.io
 import numpy as np
 
+from fem_lb.parallel import on_root
 from fem_lb.spectra import LaplaceBeltrami, Spectrum
 
 __all__ = [
+    "make_dir",
     "write_eigenfunctions",
     "write_json",
     "write_npz",
 ]
+
+
+@contextmanager
+def _atomic(path: str | os.PathLike, suffix: str) -> Iterator[IO[bytes]]:
+    """A binary file that becomes ``path`` (``~`` expanded) when the block ends without error."""
+    target = Path(path).expanduser()
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}-", suffix=suffix)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            yield fh
+        os.replace(tmp, target)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
 
 
 def write_json(data: dict, path: str) -> None:
@@ -29,20 +52,33 @@ def write_json(data: dict, path: str) -> None:
     if path == "-":
         print(text)
         return
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = target.with_name(target.name + ".part")
-    tmp.write_text(text + "\n")
-    os.replace(tmp, target)
+    with _atomic(path, ".part") as fh:
+        fh.write((text + "\n").encode())
 
 
 def write_npz(path: str | os.PathLike, **arrays: Any) -> None:
     """Write arrays to ``path`` atomically (no half-written file on failure)."""
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = target.with_name(target.name + ".part.npz")
-    np.savez(tmp, **arrays)
-    os.replace(tmp, target)
+    with _atomic(path, ".part.npz") as fh:
+        np.savez(fh, **arrays)
+
+
+def make_dir(comm: Any, path: str | os.PathLike) -> Path:
+    """Rank 0 creates the folder ``path`` (``~`` expanded); its outcome on every rank.
+
+    Collective.
+
+    Raises:
+        OSError: It cannot be created or is not writable (on every rank).
+    """
+    out = Path(path).expanduser()
+
+    def make() -> None:
+        out.mkdir(parents=True, exist_ok=True)
+        if not os.access(out, os.W_OK | os.X_OK):
+            raise OSError(f"output folder {out} is not writable")
+
+    on_root(comm, make)
+    return out
 
 
 def write_eigenfunctions(
@@ -63,11 +99,8 @@ def write_eigenfunctions(
     Returns:
         The paths written.
     """
-    out = Path(out_dir)
     comm = lb.comm
-    if comm.rank == 0:
-        out.mkdir(parents=True, exist_ok=True)
-    comm.barrier()
+    out = make_dir(comm, out_dir)
     funcs = []
     for i, vec in enumerate(lb.vectors):
         f = dolfinx.fem.Function(lb.V, name=f"phi_{i + 1}")
@@ -78,14 +111,15 @@ def write_eigenfunctions(
     with dolfinx.io.VTXWriter(comm, str(bp), funcs, engine="BP4") as w:
         w.write(0.0)
     npz = out / f"{stem}.npz"
-    if comm.rank == 0:
-        s = lb.surface
-        write_npz(
+    s = lb.surface
+    on_root(
+        comm,
+        lambda: write_npz(
             npz,
             eigenvalues=spectrum.eigenvalues,
             eigenvectors=spectrum.eigenvectors,
             points=s.vertices,
             triangles=s.corner_triangles,
-        )
-    comm.barrier()
+        ),
+    )
     return [bp, npz]

@@ -1,7 +1,8 @@
 """MPI and PETSc-options helpers shared by every module.
 
 The communicator type and default, one allreduce for global scalars and arrays, rank-0
-logging, and a context manager that applies default and caller options under an options
+logging, "rank 0 does it, every rank learns the outcome" (:func:`on_root`), and a context
+manager that applies default and caller options under an options
 prefix without leaving anything in PETSc's options database (precedence: defaults < caller
 < command line).
 """
@@ -9,7 +10,7 @@ prefix without leaving anything in PETSc's options database (precedence: default
 from __future__ import annotations
 
 import logging
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from typing import Any
 
@@ -23,6 +24,7 @@ __all__ = [
     "default_comm",
     "info",
     "log",
+    "on_root",
     "petsc_options",
 ]
 
@@ -58,6 +60,48 @@ def allreduce(
         comm.Allreduce(np.ascontiguousarray(value), out, op=mpi_op)
         return out
     return comm.allreduce(value, op=mpi_op)
+
+
+def on_root[T](comm: MPI.Intracomm, fn: Callable[[], T], *, share: bool = False) -> T | None:
+    """Rank 0 calls ``fn()``; every rank learns its outcome before going on. Collective.
+
+    The rule for rank-0 I/O followed by a collective: an error on rank 0 (``OSError``,
+    ``ValueError`` or any other ``Exception``) is raised on every rank, as the same type
+    (``OSError``, ``ValueError``, else ``RuntimeError``) with the same one-line message, so no
+    rank waits in a collective that rank 0 never reaches. Rank 0 re-raises the original
+    exception (its traceback is kept for ``--debug``).
+
+    Args:
+        comm: MPI communicator.
+        fn: What rank 0 does (no collective calls inside).
+        share: Broadcast ``fn``'s return value (it must pickle); else the other ranks get
+            ``None``.
+
+    Returns:
+        ``fn()`` on rank 0; on the others its broadcast value (``share``) or ``None``.
+    """
+    value: Any = None
+    outcome: tuple[str, str] | None = None
+    error: BaseException | None = None
+    if comm.rank == 0:
+        try:
+            value = fn()
+        except Exception as exc:  # noqa: BLE001 - raised on every rank below
+            error = exc
+            kind = "OSError" if isinstance(exc, OSError) else type(exc).__name__
+            text = " ".join(str(exc).split()) or type(exc).__name__
+            outcome = (kind if kind in ("OSError", "ValueError") else "RuntimeError", text)
+    if comm.size > 1:
+        outcome = comm.bcast(outcome, root=0)
+    if outcome is not None:
+        if error is not None:
+            raise error
+        raise {"OSError": OSError, "ValueError": ValueError}.get(outcome[0], RuntimeError)(
+            outcome[1]
+        )
+    if share and comm.size > 1:
+        value = comm.bcast(value, root=0)
+    return value
 
 
 def info(comm: MPI.Intracomm, msg: str, *args: Any) -> None:

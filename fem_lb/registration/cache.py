@@ -1,12 +1,15 @@
 """The on-disk registration cache: sha256 keys, atomic ``.npz`` files.
 
-Local: under MPI only rank 0 reads and writes (:func:`~fem_lb.registration.register`).
+Local: under MPI only rank 0 reads and writes (:func:`~fem_lb.registration.register`). A
+file that cannot be read (truncated, corrupt, not an ``.npz``) is a cache miss with one
+warning; the recomputed result then replaces it atomically.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import os
 import tempfile
 from collections.abc import Sequence
@@ -26,6 +29,8 @@ __all__ = [
 
 DEFAULT_CACHE_DIR = ".fem_lb_cache"
 _CACHE_VERSION = "fem_lb.registration.v1"
+
+_log = logging.getLogger("fem_lb")
 
 
 def registration_key(arrays: Sequence[np.ndarray], params: dict) -> str:
@@ -47,11 +52,15 @@ def cache_file(cache_dir: str | os.PathLike | None, key: str) -> Path:
 
 def load_cached(path: Path, key: str, shape: tuple[int, int]) -> dict[str, np.ndarray] | None:
     """The arrays stored under ``key``, or ``None`` (no file, unreadable, another key, or a
-    ``rotation`` of another ``shape``)."""
+    ``rotation`` of another ``shape``). An unreadable file is logged as a warning."""
+    if not path.is_file():
+        return None
     try:
         with np.load(path, allow_pickle=False) as z:
             data = {k: z[k] for k in z.files}
-    except (OSError, ValueError, EOFError):
+    except Exception as exc:  # noqa: BLE001 - BadZipFile, zlib.error, EOFError, OSError...
+        reason = " ".join(str(exc).split()) or type(exc).__name__
+        _log.warning("registration cache %s unreadable (%s); recomputing", path, reason)
         return None
     if str(data.get("key", "")) != key or data.get("rotation", np.zeros(0)).shape != shape:
         return None

@@ -18,6 +18,7 @@ __all__ = [
     "AXES",
     "BODY_SOLVER_KEYS",
     "CORRESPONDENCE_REGION_KINDS",
+    "DEFAULT_CHECKPOINT_EVERY",
     "DEFORMS",
     "DEFORM_AXES",
     "EXAMPLE_KEYS",
@@ -84,6 +85,8 @@ TRIGGER_DIRECTIONS = ("up", "down", "either")
 AXES = ("x", "y", "z")
 #: Mesh file formats accepted for the object (tetrahedral) and for examples / rests.
 OBJECT_MESH_SUFFIXES = (".msh", ".vtu")
+#: Default ``[output] checkpoint_every`` (steps between checkpoints).
+DEFAULT_CHECKPOINT_EVERY = 50
 EXAMPLE_MESH_SUFFIXES = (".msh", ".vtu", ".vtk", ".obj", ".off", ".stl", ".ply")
 #: ``[solver]`` value that switches a body feature off: ``refresh_ratio = "none"`` asks for
 #: full Newton, ``velocity_tol = "none"`` for PETSc's tests alone.

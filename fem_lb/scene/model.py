@@ -14,7 +14,7 @@ from typing import Any
 
 from fem_lb.body import DEFAULT_DT, MAX_HALVINGS
 from fem_lb.forms.elasticity import model_names
-from fem_lb.scene.constants import REGISTRATIONS, TRANSFERS
+from fem_lb.scene.constants import DEFAULT_CHECKPOINT_EVERY, REGISTRATIONS, TRANSFERS
 from fem_lb.scene.environment import (
     Dirichlet,
     Force,
@@ -139,6 +139,8 @@ class Output:
         png: Write PNG frames.
         csv: Write a CSV log.
         every: Frame stride.
+        checkpoint_every: Write a checkpoint (``fem-lb run --resume``) every this many
+            steps (0: only when the run stops).
     """
 
     dir: Path
@@ -146,6 +148,7 @@ class Output:
     png: bool = True
     csv: bool = True
     every: int = key_field(1, ge=1)
+    checkpoint_every: int = key_field(DEFAULT_CHECKPOINT_EVERY, ge=0)
 
     def to_dict(self) -> dict[str, Any]:
         """The ``[output]`` table."""
@@ -155,6 +158,7 @@ class Output:
             "png": self.png,
             "csv": self.csv,
             "every": self.every,
+            "checkpoint_every": self.checkpoint_every,
         }
 
 

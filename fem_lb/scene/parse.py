@@ -420,7 +420,9 @@ def _output(ctx: Context, data: Any, stem: str) -> Output:
     if raw is not None and not raw.strip():
         raise t.error("dir must be a nonempty string")
     out_dir = Path(raw) if raw is not None else Path("out") / stem
-    return Output(dir=out_dir, **t.fields(Output, ("vtx", "png", "csv", "every")))
+    return Output(
+        dir=out_dir, **t.fields(Output, ("vtx", "png", "csv", "every", "checkpoint_every"))
+    )
 
 
 def parse_scene(data: Mapping[str, Any], path: str | Path) -> Scene:

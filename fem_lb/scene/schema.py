@@ -393,7 +393,7 @@ def json_schema() -> dict[str, Any]:
             "properties": {"friction": {"exclusiveMinimum": 0}},
         }
     }
-    output = _flat(Output, ("vtx", "png", "csv", "every"))
+    output = _flat(Output, ("vtx", "png", "csv", "every", "checkpoint_every"))
     dir_doc = "output directory, relative to the working directory at run time"
     output["properties"] = {
         "dir": {

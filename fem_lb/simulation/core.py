@@ -15,7 +15,6 @@ import math
 import os
 import time
 from collections.abc import Mapping
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -30,8 +29,16 @@ from fem_lb.registration import Registration
 from fem_lb.scene import Scene
 from fem_lb.shape_space import Example, LocalRegion, MaskedRegion, ShapeBasis, VolumeBasis
 from fem_lb.simulation.build import build_body, build_shape_space, check_scene
+from fem_lb.simulation.checkpoint import (
+    read_checkpoint,
+    restore_checkpoint,
+    scene_digest,
+    write_checkpoint,
+)
 from fem_lb.simulation.examples import CacheDir, object_mesh
+from fem_lb.simulation.interrupt import StopRequest
 from fem_lb.simulation.output import RunSummary, StepRecord, _Output, _Progress
+from fem_lb.simulation.rundir import CHECKPOINT_FILE, RunDir
 from fem_lb.spectra import Spectrum
 
 __all__ = [
@@ -294,34 +301,83 @@ class Simulation:
         return switched
 
     # ------------------------------------------------------------------ running
-    def run(self, steps: int | None = None, out_dir: str | os.PathLike | None = None) -> RunSummary:
-        """Take ``steps`` steps (default the scene's) and write the scene's output. Collective.
+    def resume_from(
+        self, records: list[StepRecord], switches: list[tuple[int, str]], centroid: np.ndarray
+    ) -> None:
+        """Take the step history of a checkpoint (:mod:`fem_lb.simulation.checkpoint`, which
+        has set the body and interpolator state). Collective."""
+        self.records = list(records)
+        self.switches = list(switches)
+        self._u = self.body.displacement()
+        self._centroid = np.asarray(centroid, dtype=np.float64)
+
+    def run(
+        self,
+        steps: int | None = None,
+        out_dir: str | os.PathLike | None = None,
+        *,
+        resume: bool = False,
+        checkpoint_every: int | None = None,
+    ) -> RunSummary:
+        """Run to ``steps`` steps (default the scene's) and write the scene's output. Collective.
+
+        SIGINT and SIGTERM stop the run at the next step boundary on every rank (the files
+        are closed, a checkpoint and ``summary.json`` with ``interrupted`` are written).
 
         Args:
-            steps: Number of steps.
+            steps: Number of steps; with ``resume`` the total, the checkpoint's included.
             out_dir: Output directory (default the scene's ``[output] dir``; it must be the
                 same path on every rank).
+            resume: Continue from the folder's checkpoint (its files are kept).
+            checkpoint_every: Steps between checkpoints (default the scene's ``[output]
+                checkpoint_every``; 0: only when the run stops).
 
         Returns:
             The :class:`RunSummary` (its line is printed on rank 0).
 
         Raises:
             StepError: A step failed (after the files of the completed steps were closed).
+            OSError: The output folder or a file cannot be written; no checkpoint.
+            ValueError: Another run holds the folder's lock; a checkpoint of another scene
+                or rank count.
         """
         n = self.scene.time.n_steps if steps is None else int(steps)
-        out = Path(self.scene.output.dir if out_dir is None else out_dir)
-        writer = _Output(self, out)
-        writer.plan(n)
-        first = len(self.records)
-        bar = _Progress(n, self.comm.rank == 0, self.progress)
+        every = self.scene.output.checkpoint_every if checkpoint_every is None else checkpoint_every
+        if every < 0:
+            raise ValueError(f"checkpoint_every must be >= 0, got {every}")
+        rundir = RunDir(self.scene.output.dir if out_dir is None else out_dir, self.comm)
+        ckpt = rundir.path / CHECKPOINT_FILE
+        digest = scene_digest(self.scene)
+        writer = _Output(self, rundir, resume=resume)
+        bar = None
         t0 = time.perf_counter()
-        error = None
+        error, signum, first = None, 0, len(self.records)
         try:
-            writer.start()
-            for _ in range(n):
-                rec = self.step()
-                writer.after_step(rec)
-                bar.update(rec)
+            with StopRequest() as stop:
+                writer.lock()
+                if resume:
+                    restore_checkpoint(
+                        self, read_checkpoint(ckpt, self.comm, digest, len(self.points))
+                    )
+                writer.start()
+                first = len(self.records)
+                todo = max(n - first, 0)
+                writer.plan(todo)
+                bar = _Progress(todo, self.comm.rank == 0, self.progress)
+                for _ in range(todo):
+                    signum = stop.requested(self.comm)
+                    if signum:
+                        break
+                    rec = self.step()
+                    writer.after_step(rec)
+                    bar.update(rec)
+                    if every and rec.step % every == 0:
+                        write_checkpoint(self, ckpt, digest)
+                        self.body.stepper.operator.forget_jacobian()  # as a resumed run
+                else:
+                    signum = stop.requested(self.comm)
+                if len(self.records) > first:
+                    write_checkpoint(self, ckpt, digest)
         except BaseException as exc:
             error = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
             raise
@@ -337,7 +393,12 @@ class Simulation:
                 newton_its=float(np.mean([r.newton_its for r in recs])) if recs else 0.0,
                 error=error,
                 switches=list(self.switches),
+                interrupted=bool(signum),
+                signal=StopRequest.signal_name(signum) or None,
+                resumed_from=first if resume else 0,
             )
-            summary.files = writer.close(summary)
-            bar.close(summary.line())
+            if writer.locked:
+                summary.files = writer.close(summary)
+            if bar is not None:
+                bar.close(summary.line())
         return summary

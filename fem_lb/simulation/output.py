@@ -3,7 +3,9 @@
 :class:`StepRecord` and :class:`RunSummary` are what :meth:`Simulation.step` and
 :meth:`Simulation.run` return. The run's files (``displacement.bp`` VTX, collective;
 ``steps.csv``, ``frames.png``, ``summary.json`` on rank 0) are written by an internal writer
-that :meth:`Simulation.run` drives; docs/design/simulation.md describes them.
+that :meth:`Simulation.run` drives; docs/design/simulation.md describes them. Every rank-0
+write broadcasts its outcome (:func:`fem_lb.parallel.on_root`): an I/O error is the same
+error on every rank. ``summary.json`` is written last, atomically.
 """
 
 from __future__ import annotations
@@ -13,7 +15,6 @@ import dataclasses
 import sys
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import IO, TYPE_CHECKING
 
 import dolfinx.io
@@ -21,8 +22,9 @@ import numpy as np
 from mpi4py import MPI
 
 from fem_lb import io
-from fem_lb.parallel import log
+from fem_lb.parallel import log, on_root
 from fem_lb.simulation.demo import STRIP_PANELS, render_strip
+from fem_lb.simulation.rundir import RunDir
 
 if TYPE_CHECKING:
     from fem_lb.simulation.core import Simulation
@@ -121,6 +123,9 @@ class RunSummary:
         files: Files written.
         error: The error that stopped the run, or ``None``.
         switches: ``(step, set)`` of every example-set switch.
+        interrupted: Whether a signal stopped the run (at a step boundary).
+        signal: The signal's name (``None``: not interrupted).
+        resumed_from: The checkpoint's step a ``--resume`` run started from (0: none).
     """
 
     scene: str
@@ -133,10 +138,17 @@ class RunSummary:
     files: list[str] = field(default_factory=list)
     error: str | None = None
     switches: list[tuple[int, str]] = field(default_factory=list)
+    interrupted: bool = False
+    signal: str | None = None
+    resumed_from: int = 0
 
     def line(self) -> str:
         """One human line."""
         state = "" if self.error is None else f" -- stopped: {self.error}"
+        if self.interrupted:
+            state = f" -- interrupted by {self.signal} (continue with fem-lb run --resume)"
+        if self.resumed_from:
+            state = f" (resumed from step {self.resumed_from}){state}"
         return (
             f"{self.scene}: {self.steps} steps to t = {self.t:.6g} s in {self.seconds:.2f} s "
             f"(median {self.t_tot_ms:.2f} ms/step, interpolation {self.t_interp_ms:.2f} ms, "
@@ -150,8 +162,10 @@ class RunSummary:
 class _Output:
     """The files of one run (docs/design/simulation.md); rank 0 writes all but the VTX."""
 
-    def __init__(self, sim: Simulation, out: Path):
-        self.sim, self.out, self.opt = sim, out, sim.scene.output
+    def __init__(self, sim: Simulation, rundir: RunDir, *, resume: bool = False):
+        self.sim, self.rundir, self.opt = sim, rundir, sim.scene.output
+        self.out = rundir.path
+        self.resume = resume
         self.comm: MPI.Intracomm = sim.comm
         self.vtx: dolfinx.io.VTXWriter | None = None
         self.csv_file: IO[str] | None = None
@@ -161,24 +175,36 @@ class _Output:
         self.n_steps = 0
         self._strip_at: set[int] = {0}
 
+    @property
+    def locked(self) -> bool:
+        """Whether this run holds the folder's lock (:meth:`lock` succeeded)."""
+        return self.rundir.locked
+
+    def lock(self) -> None:
+        """Lock the folder; a fresh run removes the last run's files. Collective."""
+        self.rundir.acquire(fresh=not self.resume)
+
     def start(self) -> None:
+        """Open the files (after :meth:`lock`). Collective."""
         sim, opt = self.sim, self.opt
-        if self.comm.rank == 0:
-            self.out.mkdir(parents=True, exist_ok=True)
-        self.comm.barrier()
         if opt.vtx:
             path = self.out / "displacement.bp"
             self.vtx = dolfinx.io.VTXWriter(self.comm, str(path), [sim.body.u], engine="BP4")
             self.vtx.write(sim.body.t)
             self.files.append(str(path))
-        if opt.csv and self.comm.rank == 0:
-            path = self.out / "steps.csv"
-            self.csv_file = open(path, "w", newline="")  # noqa: SIM115 - closed in close()
-            self.csv = csv.writer(self.csv_file)
-            self.csv.writerow(CSV_COLUMNS)
-            self.csv_file.flush()
-            self.files.append(str(path))
+        if opt.csv:
+            on_root(self.comm, self._open_csv)
         self._frame(0)
+
+    def _open_csv(self) -> None:
+        path = self.out / "steps.csv"
+        self.csv_file = open(path, "w", newline="")  # noqa: SIM115 - closed in close()
+        self.csv = csv.writer(self.csv_file)
+        self.csv.writerow(CSV_COLUMNS)
+        for rec in self.sim.records:  # a resumed run: the checkpoint's rows first
+            self.csv.writerow(rec.csv_row())
+        self.csv_file.flush()
+        self.files.append(str(path))
 
     def plan(self, n: int) -> None:
         """The run will take ``n`` steps: choose the steps shown in the strip."""
@@ -189,46 +215,54 @@ class _Output:
             self.frames.append((self.sim.body.t, self.sim.positions().copy()))
 
     def after_step(self, rec: StepRecord) -> None:
-        """Write what follows a *successful* step."""
+        """Write what follows a *successful* step. Collective."""
         self.n_steps += 1
-        if self.vtx is not None and self.n_steps % self.opt.every == 0:
+        if self.vtx is not None and rec.step % self.opt.every == 0:
             self.vtx.write(rec.t)
+        if self.opt.csv:
+            on_root(self.comm, lambda: self._row(rec))
+        self._frame(self.n_steps)
+
+    def _row(self, rec: StepRecord) -> None:
         if self.csv is not None:
             self.csv.writerow(rec.csv_row())
             self.csv_file.flush()
-        self._frame(self.n_steps)
 
     def close(self, summary: RunSummary) -> list[str]:
-        if self.vtx is not None:
-            self.vtx.close()
-            self.vtx = None
+        """Close the files, write the strip and ``summary.json``, unlock. Collective."""
+        try:
+            if self.vtx is not None:
+                self.vtx.close()
+                self.vtx = None
+            on_root(self.comm, lambda: self._finish(summary))
+            return self.comm.bcast(self.files, root=0)
+        finally:
+            self.rundir.release()
+
+    def _finish(self, summary: RunSummary) -> None:
         if self.csv_file is not None:
             self.csv_file.close()
             self.csv_file = None
-        if self.comm.rank == 0:
-            if self.opt.png and self.n_steps not in self._strip_at:  # stopped early
-                self.frames.append((self.sim.body.t, self.sim.positions().copy()))
-            if self.opt.png and self.frames:
-                path = self.out / "frames.png"
-                try:
-                    render_strip(self.sim, self.frames, path)
-                    self.files.append(str(path))
-                except Exception as exc:  # noqa: BLE001 - a picture never fails a run
-                    log.warning("frames.png not written: %s", exc)
-            path = self.out / "summary.json"
-            data = dataclasses.asdict(summary)
-            data["files"] = self.files + [str(path)]
-            data.update(
-                dofs=self.sim.n_dofs,
-                surface_vertices=None if self.sim.surface is None else self.sim.surface.n_vertices,
-                terms=list(self.sim.body_terms()),
-                setup_seconds=self.sim.setup_seconds,
-            )
-            io.write_json(data, str(path))
-            self.files.append(str(path))
-        files = self.comm.bcast(self.files, root=0)
-        self.comm.barrier()
-        return files
+        if self.opt.png and self.n_steps not in self._strip_at:  # stopped early
+            self.frames.append((self.sim.body.t, self.sim.positions().copy()))
+        if self.opt.png and self.frames:
+            path = self.out / "frames.png"
+            try:
+                render_strip(self.sim, self.frames, path)
+                self.files.append(str(path))
+            except Exception as exc:  # noqa: BLE001 - a picture never fails a run
+                log.warning("frames.png not written: %s", exc)
+        path = self.out / "summary.json"
+        data = dataclasses.asdict(summary)
+        data["files"] = self.files + [str(path)]
+        data.update(
+            dofs=self.sim.n_dofs,
+            surface_vertices=None if self.sim.surface is None else self.sim.surface.n_vertices,
+            terms=list(self.sim.body_terms()),
+            setup_seconds=self.sim.setup_seconds,
+        )
+        io.write_json(data, str(path))
+        self.files.append(str(path))
 
 
 class _Progress:
