@@ -23,6 +23,7 @@ from fem_lb.parallel import on_root
 from fem_lb.spectra import LaplaceBeltrami, Spectrum
 
 __all__ = [
+    "atomic_file",
     "make_dir",
     "write_eigenfunctions",
     "write_json",
@@ -31,11 +32,18 @@ __all__ = [
 
 
 @contextmanager
-def _atomic(path: str | os.PathLike, suffix: str) -> Iterator[IO[bytes]]:
-    """A binary file that becomes ``path`` (``~`` expanded) when the block ends without error."""
+def atomic_file(path: str | os.PathLike, suffix: str) -> Iterator[IO[bytes]]:
+    """A binary file that becomes ``path`` (``~`` expanded) when the block ends without error.
+
+    The temporary file has a unique name beside ``path`` (so concurrent writers never
+    share one) and the permissions of a plain ``open`` (umask applied).
+    """
     target = Path(path).expanduser()
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}-", suffix=suffix)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
     try:
         with os.fdopen(fd, "wb") as fh:
             yield fh
@@ -52,13 +60,13 @@ def write_json(data: dict, path: str) -> None:
     if path == "-":
         print(text)
         return
-    with _atomic(path, ".part") as fh:
+    with atomic_file(path, ".part") as fh:
         fh.write((text + "\n").encode())
 
 
 def write_npz(path: str | os.PathLike, **arrays: Any) -> None:
     """Write arrays to ``path`` atomically (no half-written file on failure)."""
-    with _atomic(path, ".part.npz") as fh:
+    with atomic_file(path, ".part.npz") as fh:
         np.savez(fh, **arrays)
 
 

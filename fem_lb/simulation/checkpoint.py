@@ -20,13 +20,13 @@ import dataclasses
 import hashlib
 import json
 import os
-import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from fem_lb.interpolation import ExampleInterpolator, WarmState
+from fem_lb.io import atomic_file
 from fem_lb.parallel import on_root
 from fem_lb.scene import Scene
 from fem_lb.simulation.output import StepRecord
@@ -116,15 +116,8 @@ def write_checkpoint(sim: Simulation, path: str | os.PathLike, digest: str) -> N
             "records": [dataclasses.asdict(r) for r in sim.records],
         }
         arrays["centroid"] = np.asarray(sim.centroid())
-        fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.stem}-", suffix=".npz")
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                np.savez(fh, meta=np.array(json.dumps(meta)), **arrays)
-            os.replace(tmp, target)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+        with atomic_file(target, ".part.npz") as fh:
+            np.savez(fh, meta=np.array(json.dumps(meta)), **arrays)
 
     on_root(sim.comm, write)
 
