@@ -112,7 +112,11 @@ class RunDir:
             with os.fdopen(fd, "w") as fh:
                 json.dump(mine, fh)
         if fresh:
-            self._clear()
+            try:
+                self._clear()
+            except BaseException:
+                self.lock.unlink()
+                raise
 
     def _holder(self) -> dict:
         try:
