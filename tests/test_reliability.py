@@ -210,8 +210,8 @@ def test_corrupt_registration_cache_is_a_miss_and_rewritten(tmp_path, caplog):
 def test_second_run_into_a_locked_folder_is_refused(work, capsys):
     """A live lock (this process, this host) refuses the run in one line and is kept."""
     out = work / "out"
-    pid = COMM.bcast(os.getpid(), root=0)
-    lock = {"pid": pid, "host": socket.gethostname(), "started": time.time()}
+    lock = COMM.bcast({"pid": os.getpid(), "host": socket.gethostname(), "started": time.time()})
+    pid = lock["pid"]
     on_rank0(lambda: (out.mkdir(), (out / LOCK_FILE).write_text(json.dumps(lock))))
     assert run(work, out, "--steps", "2") == EXIT_BAD_INPUT
     one_error_line(capsys.readouterr().err, "another fem-lb run", f"pid {pid}")
