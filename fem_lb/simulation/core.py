@@ -325,7 +325,8 @@ class Simulation:
         are closed, a checkpoint and ``summary.json`` with ``interrupted`` are written).
 
         Args:
-            steps: Number of steps; with ``resume`` the total, the checkpoint's included.
+            steps: Number of steps; with ``resume`` the total, the checkpoint's included
+                (the run continues to it).
             out_dir: Output directory (default the scene's ``[output] dir``; it must be the
                 same path on every rank).
             resume: Continue from the folder's checkpoint (its files are kept).
@@ -361,7 +362,7 @@ class Simulation:
                     )
                 writer.start()
                 first = len(self.records)
-                todo = max(n - first, 0)
+                todo = max(n - first, 0) if resume else n
                 writer.plan(todo)
                 bar = _Progress(todo, self.comm.rank == 0, self.progress)
                 for _ in range(todo):
@@ -371,7 +372,7 @@ class Simulation:
                     rec = self.step()
                     writer.after_step(rec)
                     bar.update(rec)
-                    if every and rec.step % every == 0:
+                    if every and (rec.step - writer.base) % every == 0:
                         write_checkpoint(self, ckpt, digest)
                         self.body.stepper.operator.forget_jacobian()  # as a resumed run
                 else:

@@ -173,6 +173,7 @@ class _Output:
         self.files: list[str] = []
         self.frames: list[tuple[float, np.ndarray]] = []
         self.n_steps = 0
+        self.base = 0  # steps before this run that its strides count from (0: resumed)
         self._strip_at: set[int] = {0}
 
     @property
@@ -187,6 +188,7 @@ class _Output:
     def start(self) -> None:
         """Open the files (after :meth:`lock`). Collective."""
         sim, opt = self.sim, self.opt
+        self.base = 0 if self.resume else len(sim.records)
         if opt.vtx:
             path = self.out / "displacement.bp"
             self.vtx = dolfinx.io.VTXWriter(self.comm, str(path), [sim.body.u], engine="BP4")
@@ -201,7 +203,7 @@ class _Output:
         self.csv_file = open(path, "w", newline="")  # noqa: SIM115 - closed in close()
         self.csv = csv.writer(self.csv_file)
         self.csv.writerow(CSV_COLUMNS)
-        for rec in self.sim.records:  # a resumed run: the checkpoint's rows first
+        for rec in self.sim.records if self.resume else ():  # the checkpoint's rows first
             self.csv.writerow(rec.csv_row())
         self.csv_file.flush()
         self.files.append(str(path))
@@ -217,7 +219,7 @@ class _Output:
     def after_step(self, rec: StepRecord) -> None:
         """Write what follows a *successful* step. Collective."""
         self.n_steps += 1
-        if self.vtx is not None and rec.step % self.opt.every == 0:
+        if self.vtx is not None and (rec.step - self.base) % self.opt.every == 0:
             self.vtx.write(rec.t)
         if self.opt.csv:
             on_root(self.comm, lambda: self._row(rec))
