@@ -189,6 +189,8 @@ def cmd_demo(args) -> int:
     if args.steps is not None and args.steps < 1:
         raise ValueError(f"--steps must be >= 1, got {args.steps}")
     run = Simulation(demo_scene(args.steps, out), comm, cache_dir=False).run(out_dir=out)
+    if run.interrupted:
+        return EXIT_STATUS[getattr(signal, run.signal)]
     t0 = time.perf_counter()
     surface = from_meshio(
         cuboid_bar(length=4.0, width=1.0, height=1.0, h=0.2), name="built-in cuboid bar 4x1x1"
@@ -197,10 +199,14 @@ def cmd_demo(args) -> int:
     spec = lb.solve(args.k)
     spec.seconds = time.perf_counter() - t0
     io.write_eigenfunctions(lb, spec, out, stem="bar")
-    if comm.rank == 0:
-        png = out / "bar_eigenfunctions.png"
+    png = out / "bar_eigenfunctions.png"
+
+    def write() -> None:
         _render_spectrum(surface, spec, png, n=args.k)
         io.write_json({"mesh": surface.name, **spec.to_json()}, str(out / "bar.json"))
+
+    on_root(comm, write)
+    if comm.rank == 0:
         print(
             f"demo: {surface.n_vertices} vertices, eigenvalues "
             f"{np.array2string(spec.eigenvalues, precision=4)} in {spec.seconds:.2f} s"

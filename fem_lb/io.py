@@ -39,7 +39,12 @@ def atomic_file(path: str | os.PathLike, suffix: str) -> Iterator[IO[bytes]]:
     share one) and the permissions of a plain ``open`` (umask applied).
     """
     target = Path(path).expanduser()
-    target.parent.mkdir(parents=True, exist_ok=True)
+    if target.is_dir():
+        raise IsADirectoryError(f"{target} is a folder; cannot write a file there")
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OSError(f"{target}: cannot create its folder ({exc.strerror or exc})") from exc
     fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}-", suffix=suffix)
     umask = os.umask(0)
     os.umask(umask)
@@ -81,7 +86,10 @@ def make_dir(comm: Any, path: str | os.PathLike) -> Path:
     out = Path(path).expanduser()
 
     def make() -> None:
-        out.mkdir(parents=True, exist_ok=True)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise OSError(f"output folder {out} cannot be created ({exc.strerror or exc})") from exc
         if not os.access(out, os.W_OK | os.X_OK):
             raise OSError(f"output folder {out} is not writable")
 

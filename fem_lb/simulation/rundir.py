@@ -100,7 +100,11 @@ class RunDir:
     def _acquire(self, fresh: bool) -> None:
         if self.path.exists() and not self.path.is_dir():
             raise OSError(f"output folder {self.path} is a file")
-        self.path.mkdir(parents=True, exist_ok=True)
+        try:
+            self.path.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            reason = exc.strerror or str(exc)
+            raise OSError(f"output folder {self.path} cannot be created ({reason})") from exc
         if not os.access(self.path, os.W_OK | os.X_OK):
             raise OSError(f"output folder {self.path} is not writable")
         mine = {"pid": os.getpid(), "host": socket.gethostname(), "started": time.time()}
