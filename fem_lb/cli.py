@@ -29,7 +29,7 @@ from fem_lb.parallel import on_root
 from fem_lb.render import render_fields
 from fem_lb.scene import load_scene
 from fem_lb.simulation import Simulation, demo_scene
-from fem_lb.simulation.interrupt import EXIT_STATUS
+from fem_lb.simulation.interrupt import EXIT_STATUS, StopRequest
 from fem_lb.spectra import LaplaceBeltrami
 
 EXIT_BAD_INPUT = 2
@@ -173,9 +173,14 @@ def cmd_run(args) -> int:
     scene = load_scene(args.scene)
     if MPI.COMM_WORLD.rank == 0 and args.verbose:
         print(scene.describe(), file=sys.stderr)
-    summary = Simulation(scene, MPI.COMM_WORLD).run(
-        args.steps, args.out, resume=args.resume, checkpoint_every=args.checkpoint_every
-    )
+    with StopRequest() as stop:  # a signal during the set-up stops the run before step 1
+        summary = Simulation(scene, MPI.COMM_WORLD).run(
+            args.steps,
+            args.out,
+            resume=args.resume,
+            checkpoint_every=args.checkpoint_every,
+            stop=stop,
+        )
     if summary.interrupted:  # the summary line said so
         return EXIT_STATUS[getattr(signal, summary.signal)]
     return 0

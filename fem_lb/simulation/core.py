@@ -15,6 +15,7 @@ import math
 import os
 import time
 from collections.abc import Mapping
+from contextlib import nullcontext
 from typing import Any
 
 import numpy as np
@@ -318,6 +319,7 @@ class Simulation:
         *,
         resume: bool = False,
         checkpoint_every: int | None = None,
+        stop: StopRequest | None = None,
     ) -> RunSummary:
         """Run to ``steps`` steps (default the scene's) and write the scene's output. Collective.
 
@@ -332,6 +334,8 @@ class Simulation:
             resume: Continue from the folder's checkpoint (its files are kept).
             checkpoint_every: Steps between checkpoints (default the scene's ``[output]
                 checkpoint_every``; 0: only when the run stops).
+            stop: Installed signal handlers to read (the caller's, e.g. the CLI's from
+                before the set-up); default: the run installs its own.
 
         Returns:
             The :class:`RunSummary` (its line is printed on rank 0).
@@ -354,7 +358,7 @@ class Simulation:
         t0 = time.perf_counter()
         error, signum, first = None, 0, len(self.records)
         try:
-            with StopRequest() as stop:
+            with nullcontext(stop) if stop is not None else StopRequest() as stop:
                 writer.lock()
                 if resume:
                     restore_checkpoint(

@@ -72,11 +72,6 @@ class StopRequest:
         """The signal any rank received (0: none): the same on every rank. Collective."""
         return int(allreduce(comm, int(self.signum), "max"))
 
-    @property
-    def name(self) -> str:
-        """The received signal's name (``""``: none)."""
-        return signal.Signals(self.signum).name if self.signum else ""
-
     @staticmethod
     def signal_name(signum: int) -> str:
         """Name of a signal number (``""`` for 0)."""
