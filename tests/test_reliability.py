@@ -69,7 +69,7 @@ TIMES = ("t_interp_ms", "t_tot_ms")
 CHILD_ENV = {
     k: v
     for k, v in os.environ.items()
-    if not k.startswith(("PMI_", "PMIX_", "HYDRA_", "MPIR_", "OMPI_"))
+    if not k.startswith(("PMI_", "PMIX_", "HYDRA_", "MPIR_", "OMPI_", "MPI_"))
 }
 
 
@@ -360,6 +360,8 @@ def interrupt_run(work: Path, sig: signal.Signals, mpi: bool) -> dict:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+    if not (out / "summary.json").is_file():
+        return {"error": f"no summary.json; exit {proc.returncode}: {err.decode()[-2000:]}"}
     summary = json.loads((out / "summary.json").read_text())
     return {
         "code": proc.returncode,

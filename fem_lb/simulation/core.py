@@ -359,6 +359,7 @@ class Simulation:
         error, signum, first = None, 0, len(self.records)
         try:
             with nullcontext(stop) if stop is not None else StopRequest() as stop:
+                stop.reinstall()
                 writer.lock()
                 if resume:
                     restore_checkpoint(

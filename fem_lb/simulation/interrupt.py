@@ -52,6 +52,13 @@ class StopRequest:
             self.installed = True
         return self
 
+    def reinstall(self) -> None:
+        """Install the handlers again (C libraries such as gmsh may reset a signal's
+        action while a scene is built, behind Python's back)."""
+        if self.installed:
+            for sig in EXIT_STATUS:
+                signal.signal(sig, self._handle)
+
     def __exit__(
         self,
         kind: type[BaseException] | None,
