@@ -27,6 +27,8 @@ from fem_lb.geometry import from_meshio
 from fem_lb.meshes import primitives
 from fem_lb.parallel import on_root
 from fem_lb.registration import register
+from fem_lb.scene import load_scene
+from fem_lb.simulation import Simulation
 from fem_lb.simulation.rundir import CHECKPOINT_FILE, LOCK_FILE, RUN_FILES, RunDir
 from fem_lb.spectra import as_spectrum, eigenpairs
 
@@ -332,6 +334,30 @@ def test_resume_refuses_another_scene_or_rank_count(work, capsys):
 
 
 # ------------------------------------------------------------------ signals
+def test_signal_on_one_rank_stops_every_rank_after_the_same_step(work, monkeypatch):
+    """In-process: rank 0 alone receives SIGTERM during step 2; the allreduced flag stops
+    every rank after step 2, the summary says so, and the handlers are restored."""
+    sim = Simulation(load_scene(work / "bar.toml"), COMM, cache_dir=False, progress=False)
+    real_step, calls = sim.body.step, []
+
+    def step(h):
+        calls.append(h)
+        stats = real_step(h)
+        if len(calls) == 2 and COMM.rank == 0:
+            os.kill(os.getpid(), signal.SIGTERM)
+        return stats
+
+    monkeypatch.setattr(sim.body, "step", step)
+    before = (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM))
+    summary = sim.run(steps=50, out_dir=work / "out")
+    assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == before
+    assert summary.steps == 2 and len(calls) == 2
+    assert summary.interrupted and summary.signal == "SIGTERM"
+    data = read_summary(work / "out")
+    assert data["interrupted"] is True and data["steps"] == 2
+    assert [int(r["step"]) for r in csv_rows(work / "out" / "steps.csv")] == [1, 2]
+
+
 def bp_closed(bp: Path) -> bool:
     """The ADIOS2 BP4 index says no writer is active (byte 38 of ``md.idx``), so a
     streaming reader sees the end of the file."""

@@ -370,6 +370,7 @@ class Simulation:
                 todo = max(n - first, 0) if resume else n
                 writer.plan(todo)
                 bar = _Progress(todo, self.comm.rank == 0, self.progress)
+                saved = first
                 for _ in range(todo):
                     signum = stop.requested(self.comm)
                     if signum:
@@ -379,10 +380,9 @@ class Simulation:
                     bar.update(rec)
                     if every and (rec.step - writer.base) % every == 0:
                         write_checkpoint(self, ckpt, digest)
+                        saved = len(self.records)
                         self.body.stepper.operator.forget_jacobian()  # as a resumed run
-                else:
-                    signum = stop.requested(self.comm)
-                if len(self.records) > first:
+                if len(self.records) > saved:
                     write_checkpoint(self, ckpt, digest)
         except BaseException as exc:
             error = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
