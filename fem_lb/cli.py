@@ -251,12 +251,25 @@ def main(argv: list[str] | None = None) -> int:
         print("fem-lb: interrupted", file=sys.stderr)
         return EXIT_STATUS[signal.SIGINT]
     except (ValueError, OSError, RuntimeError, SystemError) as exc:
+        if _interrupted(exc) and not args.debug:  # Ctrl-C inside a PETSc callback
+            print("fem-lb: interrupted", file=sys.stderr)
+            return EXIT_STATUS[signal.SIGINT]
         # petsc4py raises some PETSc errors (e.g. a bad option value) as a SystemError
         # caused by the PETSc.Error; other SystemErrors are bugs and keep their traceback
         if args.debug or (isinstance(exc, SystemError) and not _is_input_error(exc.__cause__)):
             raise
         print(f"fem-lb: error: {_error_line(exc)}", file=sys.stderr)
         return EXIT_BAD_INPUT
+
+
+def _interrupted(exc: BaseException | None) -> bool:
+    """Whether a ``KeyboardInterrupt`` is among the causes of ``exc``."""
+    seen = 0
+    while exc is not None and seen < 20:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        exc, seen = exc.__cause__ or exc.__context__, seen + 1
+    return False
 
 
 def _is_input_error(exc: BaseException | None) -> bool:
