@@ -365,33 +365,51 @@ def bp_closed(bp: Path) -> bool:
     return head[:8] == b"ADIOS-BP" and head[38] == 0
 
 
-def interrupt_run(work: Path, sig: signal.Signals, mpi: bool) -> dict:
-    """Start ``fem-lb run``, send ``sig`` after the first step is logged; what happened."""
-    out = work / f"sig-{sig.name}-{'mpi' if mpi else 'serial'}"
-    cmd = [str(BIN / "fem-lb"), "run", str(work / "bar.toml"), "--out", str(out)]
-    cmd += ["--steps", "100000"]
-    if mpi:
-        cmd = [str(BIN / "mpiexec"), "-n", "2", *cmd]
-    proc = subprocess.Popen(cmd, env=CHILD_ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    deadline = time.monotonic() + 120
+VARIANTS = [(signal.SIGINT, False), (signal.SIGTERM, False), (signal.SIGTERM, True)]
+
+
+def interrupt_runs(work: Path, variants: list[tuple[signal.Signals, bool]]) -> dict:
+    """Start one ``fem-lb run`` per variant ``(signal, under mpiexec -n 2)``, all at once;
+    send each its signal after its first step is logged; what happened, per variant."""
+    procs = {}
+    for sig, mpi in variants:
+        out = work / f"sig-{sig.name}-{'mpi' if mpi else 'serial'}"
+        cmd = [str(BIN / "fem-lb"), "run", str(work / "bar.toml"), "--out", str(out)]
+        cmd += ["--steps", "100000"]
+        if mpi:
+            cmd = [str(BIN / "mpiexec"), "-n", "2", *cmd]
+        procs[sig, mpi] = (out, subprocess.Popen(cmd, env=CHILD_ENV, stderr=subprocess.PIPE))
+    deadline = time.monotonic() + 180
+    results = {}
     try:
-        while time.monotonic() < deadline and proc.poll() is None:
-            log = out / "steps.csv"
-            if log.is_file() and len(log.read_text().splitlines()) >= 2:
-                break
+        waiting = dict(procs)
+        while waiting and time.monotonic() < deadline:
+            for (sig, mpi), (out, proc) in list(waiting.items()):
+                log = out / "steps.csv"
+                if proc.poll() is not None or (
+                    log.is_file() and len(log.read_text().splitlines()) >= 2
+                ):
+                    proc.send_signal(sig)
+                    del waiting[sig, mpi]
             time.sleep(0.05)
-        proc.send_signal(sig)
-        _, err = proc.communicate(timeout=60)
+        for key, (out, proc) in procs.items():
+            _, err = proc.communicate(timeout=max(deadline - time.monotonic(), 1.0) + 60)
+            results[key] = outcome(out, proc.returncode, err.decode())
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        for _, proc in procs.values():
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    return results
+
+
+def outcome(out: Path, code: int, err: str) -> dict:
     if not (out / "summary.json").is_file():
-        return {"error": f"no summary.json; exit {proc.returncode}: {err.decode()[-2000:]}"}
+        return {"error": f"no summary.json; exit {code}: {err[-2000:]}"}
     summary = json.loads((out / "summary.json").read_text())
     return {
-        "code": proc.returncode,
-        "err": err.decode(),
+        "code": code,
+        "err": err,
         "interrupted": summary["interrupted"],
         "signal": summary["signal"],
         "steps": summary["steps"],
@@ -401,22 +419,29 @@ def interrupt_run(work: Path, sig: signal.Signals, mpi: bool) -> dict:
     }
 
 
-@pytest.mark.parametrize(
-    ("sig", "mpi"),
-    [(signal.SIGINT, False), (signal.SIGTERM, False), (signal.SIGTERM, True)],
-)
-def test_signal_stops_at_a_step_boundary(work, sig, mpi):
+@pytest.fixture(scope="module")
+def interrupted(tmp_path_factory) -> dict:
+    """The signal runs of :data:`VARIANTS` (rank 0 runs them, every rank gets the result;
+    an MPI session runs no ``mpiexec`` child: its variant is the serial one)."""
+    work = shared_dir(tmp_path_factory.mktemp("signals"))
+    res = None
+    if COMM.rank == 0:
+        (work / "bar.toml").write_text(SCENE)
+        variants = sorted({(sig, mpi and COMM.size == 1) for sig, mpi in VARIANTS})
+        try:
+            res = interrupt_runs(work, variants)
+        except Exception as exc:  # noqa: BLE001 - reported on every rank
+            res = {"error": repr(exc)}
+    return COMM.bcast(res, root=0)
+
+
+@pytest.mark.parametrize(("sig", "mpi"), VARIANTS)
+def test_signal_stops_at_a_step_boundary(interrupted, sig, mpi):
     """SIGINT/SIGTERM: exit 130/143, one line, summary.json with ``interrupted``, the VTX
     file closed, a checkpoint, no lock. The ``mpiexec -n 2`` child only from a serial
     session; an MPI session runs the serial child on rank 0 and broadcasts the result."""
-    mpi = mpi and COMM.size == 1
-    res = None
-    if COMM.rank == 0:
-        try:
-            res = interrupt_run(work, sig, mpi)
-        except Exception as exc:  # noqa: BLE001 - reported on every rank
-            res = {"error": repr(exc)}
-    res = COMM.bcast(res, root=0)
+    assert "error" not in interrupted, interrupted
+    res = interrupted[sig, mpi and COMM.size == 1]
     assert "error" not in res, res
     assert res["code"] == {signal.SIGINT: 130, signal.SIGTERM: 143}[sig], res
     lines = [ln for ln in res["err"].splitlines() if ln.strip()]
