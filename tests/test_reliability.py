@@ -85,7 +85,8 @@ def one_error_line(err: str, *words: str) -> str:
 
 
 def on_rank0(fn) -> None:
-    """Rank 0 prepares a file, the others wait."""
+    """Rank 0 prepares a file when every rank is done with the last one; the others wait."""
+    COMM.barrier()
     if COMM.rank == 0:
         fn()
     COMM.barrier()
@@ -267,6 +268,7 @@ def test_rerun_replaces_every_file_of_the_last_run(work):
     kept.release()
     COMM.barrier()
     assert all((out / n).exists() for n in RUN_FILES)
+    COMM.barrier()  # before rank 0 clears them
     assert run(work, out, "--steps", "2") == 0
     COMM.barrier()
     assert not (out / "frames.png").exists()
