@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import difflib
 import logging
+import signal
 import sys
 import time
 from pathlib import Path
@@ -25,9 +26,11 @@ from fem_lb.bench.common import machine
 from fem_lb.bench.kernels import KERNELS, run_kernel
 from fem_lb.geometry import from_meshio, read_surface
 from fem_lb.meshes.bars import cuboid_bar
+from fem_lb.parallel import on_root
 from fem_lb.render import render_fields
 from fem_lb.scene import load_scene
 from fem_lb.simulation import Simulation, demo_scene
+from fem_lb.simulation.interrupt import EXIT_STATUS, StopRequest
 from fem_lb.spectra import LaplaceBeltrami
 
 EXIT_BAD_INPUT = 2
@@ -61,6 +64,15 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("scene", help="scene file (TOML)")
     r.add_argument("--out", metavar="DIR", help="output directory (default: the scene's)")
     r.add_argument("--steps", type=int, help="number of steps (default: the scene's)")
+    r.add_argument(
+        "--resume", action="store_true", help="continue from the output folder's checkpoint"
+    )
+    r.add_argument(
+        "--checkpoint-every",
+        type=int,
+        metavar="N",
+        help="steps between checkpoints (default: the scene's [output] checkpoint_every)",
+    )
 
     d = sub.add_parser(
         "demo", help="the built-in demo: paper Fig. 6 bar with a twisted example, and its LB"
@@ -128,6 +140,8 @@ def cmd_eigs(args) -> int:
     """``fem-lb eigs``."""
 
     comm = MPI.COMM_WORLD
+    if args.out:  # an unwritable folder is refused before the solve
+        io.make_dir(comm, args.out)
     t0 = time.perf_counter()
     surface = read_surface(args.mesh)
     lb = LaplaceBeltrami(surface, comm, degree=args.degree, lumped=args.lumped)
@@ -137,17 +151,16 @@ def cmd_eigs(args) -> int:
     if args.out:
         paths = io.write_eigenfunctions(lb, spec, args.out, stem=Path(args.mesh).stem)
         summary["files"] = [str(p) for p in paths]
-    if args.png and comm.rank == 0:
-        _render_spectrum(surface, spec, args.png)
-    if comm.rank == 0:
-        if args.json:
-            io.write_json(summary, args.json)
-        else:
-            lam = ", ".join(f"{x:.8g}" for x in spec.eigenvalues)
-            print(
-                f"{surface.name}: {spec.n_vertices} vertices, {spec.components} component(s), "
-                f"P{spec.degree}, {spec.seconds:.3f} s\neigenvalues: {lam}"
-            )
+    if args.png:
+        on_root(comm, lambda: _render_spectrum(surface, spec, Path(args.png).expanduser()))
+    if args.json:
+        on_root(comm, lambda: io.write_json(summary, args.json))
+    elif comm.rank == 0:
+        lam = ", ".join(f"{x:.8g}" for x in spec.eigenvalues)
+        print(
+            f"{surface.name}: {spec.n_vertices} vertices, {spec.components} component(s), "
+            f"P{spec.degree}, {spec.seconds:.3f} s\neigenvalues: {lam}"
+        )
     return 0
 
 
@@ -171,7 +184,16 @@ def cmd_run(args) -> int:
     scene = load_scene(args.scene)
     if MPI.COMM_WORLD.rank == 0 and args.verbose:
         print(scene.describe(), file=sys.stderr)
-    Simulation(scene, MPI.COMM_WORLD).run(args.steps, args.out)
+    with StopRequest() as stop:  # a signal during the set-up stops the run before step 1
+        summary = Simulation(scene, MPI.COMM_WORLD).run(
+            args.steps,
+            args.out,
+            resume=args.resume,
+            checkpoint_every=args.checkpoint_every,
+            stop=stop,
+        )
+    if summary.interrupted:  # the summary line said so
+        return EXIT_STATUS[getattr(signal, summary.signal)]
     return 0
 
 
@@ -183,6 +205,8 @@ def cmd_demo(args) -> int:
     if args.steps is not None and args.steps < 1:
         raise ValueError(f"--steps must be >= 1, got {args.steps}")
     run = Simulation(demo_scene(args.steps, out), comm, cache_dir=False).run(out_dir=out)
+    if run.interrupted:
+        return EXIT_STATUS[getattr(signal, run.signal)]
     t0 = time.perf_counter()
     surface = from_meshio(
         cuboid_bar(length=4.0, width=1.0, height=1.0, h=0.2), name="built-in cuboid bar 4x1x1"
@@ -191,10 +215,14 @@ def cmd_demo(args) -> int:
     spec = lb.solve(args.k)
     spec.seconds = time.perf_counter() - t0
     io.write_eigenfunctions(lb, spec, out, stem="bar")
-    if comm.rank == 0:
-        png = out / "bar_eigenfunctions.png"
+    png = out / "bar_eigenfunctions.png"
+
+    def write() -> None:
         _render_spectrum(surface, spec, png, n=args.k)
         io.write_json({"mesh": surface.name, **spec.to_json()}, str(out / "bar.json"))
+
+    on_root(comm, write)
+    if comm.rank == 0:
         print(
             f"demo: {surface.n_vertices} vertices, eigenvalues "
             f"{np.array2string(spec.eigenvalues, precision=4)} in {spec.seconds:.2f} s"
@@ -279,13 +307,31 @@ def main(argv: list[str] | None = None) -> int:
             "mesh": cmd_mesh,
         }[args.command]
         return handler(args)
+    except KeyboardInterrupt:  # a signal outside the step loop (set-up), or a second Ctrl-C
+        if args.debug:
+            raise
+        print("fem-lb: interrupted", file=sys.stderr)
+        return EXIT_STATUS[signal.SIGINT]
     except (ValueError, OSError, RuntimeError, SystemError) as exc:
+        if _interrupted(exc) and not args.debug:  # Ctrl-C inside a PETSc callback
+            print("fem-lb: interrupted", file=sys.stderr)
+            return EXIT_STATUS[signal.SIGINT]
         # petsc4py raises some PETSc errors (e.g. a bad option value) as a SystemError
         # caused by the PETSc.Error; other SystemErrors are bugs and keep their traceback
         if args.debug or (isinstance(exc, SystemError) and not _is_input_error(exc.__cause__)):
             raise
         print(f"fem-lb: error: {_error_line(exc)}", file=sys.stderr)
         return EXIT_BAD_INPUT
+
+
+def _interrupted(exc: BaseException | None) -> bool:
+    """Whether a ``KeyboardInterrupt`` is among the causes of ``exc``."""
+    seen = 0
+    while exc is not None and seen < 20:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        exc, seen = exc.__cause__ or exc.__context__, seen + 1
+    return False
 
 
 def _is_input_error(exc: BaseException | None) -> bool:

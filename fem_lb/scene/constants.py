@@ -18,6 +18,7 @@ __all__ = [
     "AXES",
     "BODY_SOLVER_KEYS",
     "CORRESPONDENCE_REGION_KINDS",
+    "DEFAULT_CHECKPOINT_EVERY",
     "DEFORMS",
     "DEFORM_AXES",
     "EXAMPLE_KEYS",
@@ -90,6 +91,8 @@ EXAMPLE_MODES = ("absolute", "relative")
 TRIGGER_DIRECTIONS = ("up", "down", "either")
 #: Coordinate axes (``[[triggers]] when.centroid_axis``).
 AXES = ("x", "y", "z")
+#: Default ``[output] checkpoint_every`` (steps between checkpoints).
+DEFAULT_CHECKPOINT_EVERY = 50
 #: Mesh file formats accepted for the object (a tet mesh, or a surface it tetrahedralizes)
 #: and for examples / rests.
 EXAMPLE_MESH_SUFFIXES = (".msh", ".vtu", ".vtk", ".obj", ".off", ".stl", ".ply")

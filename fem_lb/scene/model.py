@@ -14,7 +14,12 @@ from typing import Any
 
 from fem_lb.body import DEFAULT_DT, MAX_HALVINGS
 from fem_lb.forms.elasticity import model_names
-from fem_lb.scene.constants import INTERPOLATIONS, REGISTRATIONS, TRANSFERS
+from fem_lb.scene.constants import (
+    DEFAULT_CHECKPOINT_EVERY,
+    INTERPOLATIONS,
+    REGISTRATIONS,
+    TRANSFERS,
+)
 from fem_lb.scene.environment import (
     Dirichlet,
     Force,
@@ -153,6 +158,8 @@ class Output:
         png: Write PNG frames.
         csv: Write a CSV log.
         every: Frame stride.
+        checkpoint_every: Write a checkpoint (``fem-lb run --resume``) every this many
+            steps (0: only when the run stops).
     """
 
     dir: Path
@@ -160,6 +167,7 @@ class Output:
     png: bool = True
     csv: bool = True
     every: int = key_field(1, ge=1)
+    checkpoint_every: int = key_field(DEFAULT_CHECKPOINT_EVERY, ge=0)
 
     def to_dict(self) -> dict[str, Any]:
         """The ``[output]`` table."""
@@ -169,6 +177,7 @@ class Output:
             "png": self.png,
             "csv": self.csv,
             "every": self.every,
+            "checkpoint_every": self.checkpoint_every,
         }
 
 
