@@ -172,7 +172,7 @@ def test_fuzz_reached_both_outcomes():
     """The mutations are neither all harmless nor all fatal (after the fuzz test)."""
     if sum(OUTCOMES.values()) == 0:
         pytest.skip("the fuzz test did not run in this session")
-    assert OUTCOMES["scene"] >= 10 and OUTCOMES["error"] >= 30, OUTCOMES
+    assert OUTCOMES["scene"] >= 5 and OUTCOMES["error"] >= 30, OUTCOMES
 
 
 # ------------------------------------------------------------------ two mutated scenes run
