@@ -40,7 +40,9 @@ __all__ = [
     "TIGHT",
     "TIGHT_BODY",
     "TUNED",
+    "bar_document",
     "main",
+    "mpiexec",
     "run_ranks",
     "scene",
     "simulate",
@@ -75,7 +77,7 @@ def _demo() -> dict[str, Any]:
     return data
 
 
-def _bar(
+def bar_document(
     h: float, surface_h: float | None = None, *, model: str | None = None, example: bool = True
 ) -> dict[str, Any]:
     """The demo bar with tetrahedra of size ``h`` (and eigen-surface ``surface_h``)."""
@@ -111,11 +113,11 @@ def _cylinder() -> dict[str, Any]:
 
 #: scene name -> scene document (as :func:`tomllib.loads` returns it)
 SCENES = {
-    "bar": _bar(0.31, 0.1822),
-    "bar_noex": _bar(0.31, example=False),
-    "bar4k": _bar(0.16, 0.1822),
-    "bar50k": _bar(0.06, 0.1822),
-    "bar50k_linear": _bar(0.06, 0.1822, model="linear"),
+    "bar": bar_document(0.31, 0.1822),
+    "bar_noex": bar_document(0.31, example=False),
+    "bar4k": bar_document(0.16, 0.1822),
+    "bar50k": bar_document(0.06, 0.1822),
+    "bar50k_linear": bar_document(0.06, 0.1822, model="linear"),
     "cylinder8k": _cylinder(),
 }
 #: body options of the naive baseline
@@ -298,7 +300,8 @@ def speed_vs_error(
 # ---------------------------------------------------------------------------------------
 # processes
 # ---------------------------------------------------------------------------------------
-def _mpiexec() -> str:
+def mpiexec() -> str:
+    """The mpiexec beside this Python (else the one on PATH)."""
     here = Path(sys.executable).parent / "mpiexec"
     return str(here) if here.exists() else (shutil.which("mpiexec") or "mpiexec")
 
@@ -316,7 +319,7 @@ def run_ranks(
     """Run a scene in a fresh ``mpiexec -n ranks`` process; its row and final positions."""
     with tempfile.TemporaryDirectory() as tmp:
         npz = os.path.join(tmp, "x.npz")
-        cmd = [_mpiexec(), "-n", str(ranks), sys.executable, "-m", "fem_lb.bench.step", "--worker",
+        cmd = [mpiexec(), "-n", str(ranks), sys.executable, "-m", "fem_lb.bench.step", "--worker",
                name, "--steps", str(steps), "--warmup", str(warmup), "--npz", npz,
                "--options", json.dumps(options or {}),
                "--body-options", json.dumps(body_options or {})]  # fmt: skip

@@ -40,6 +40,9 @@ class ConstantMatrices:
             + \\mathbf R(\\mathbf 0)\\cdot\\mathbf u + \\frac12\\mathbf u^T\\mathbf K\\mathbf u`.
         damping_stiffness: Linear-elastic stiffness at rest of the Rayleigh damping.
         control: Unit control stiffness :math:`\\mathbf K_c`.
+        n_dofs: Global number of unknowns (3 per vertex).
+        near_nullspace: Rigid-body modes of the rest shape (set on every Jacobian: the
+            near-nullspace of PETSc's GAMG).
     """
 
     def __init__(self, V: dolfinx.fem.FunctionSpace, rho: float):
@@ -68,6 +71,19 @@ class ConstantMatrices:
         self.rest_energy = 0.0
         self.damping_stiffness: PETSc.Mat | None = None
         self.control: PETSc.Mat | None = None
+        self.n_dofs = self.mass.getSize()[0]
+        self.near_nullspace = self.rigid_body_modes()
+
+    def rigid_body_modes(self) -> PETSc.NullSpace:
+        """The six rigid-body modes of the rest coordinates (the near-nullspace of algebraic
+        multigrid), as ``MatNullSpaceCreateRigidBody`` builds them."""
+        xyz = self.V.tabulate_dof_coordinates()[: self.n_owned]
+        coords = self.mass.createVecRight()
+        coords.setBlockSize(3)
+        coords.array_w[:] = xyz.ravel()
+        modes = PETSc.NullSpace().createRigidBody(coords)
+        coords.destroy()
+        return modes
 
     def assemble_like(self, form: dolfinx.fem.Form) -> PETSc.Mat:
         """A new matrix with the Jacobian's sparsity pattern holding a bilinear form."""

@@ -134,6 +134,11 @@ class SoftBody:
             :math:`\\mathbf u_n + h\\mathbf v_n + h^2\\mathbf a_n` with the last step's
             acceleration :math:`\\mathbf a_n` (default), or ``"constant_velocity"``
             :math:`\\mathbf u_n + h\\mathbf v_n`.
+        solver: Linear solver of the Newton systems: ``"auto"`` (default: MUMPS below
+            :data:`~fem_lb.body.stepper.ITERATIVE_MIN_DOFS` unknowns, CG + GAMG from there
+            on), ``"direct"`` or ``"iterative"``; PETSc options override it (see
+            :data:`~fem_lb.body.stepper.DIRECT_DEFAULTS`,
+            :data:`~fem_lb.body.stepper.ITERATIVE_DEFAULTS`).
 
     Attributes:
         mesh: The distributed DOLFINx mesh; ``V`` its P1 vector space.
@@ -161,9 +166,10 @@ class SoftBody:
         max_halvings: int = MAX_HALVINGS,
         velocity_tol: float | None = DEFAULT_VELOCITY_TOL,
         predictor: str = "extrapolated",
+        solver: str = "auto",
     ):
         points, tets = _checked_input(name, material, E, nu, rho, points, tets)
-        check_settings(name, assembly, velocity_tol, predictor)
+        check_settings(name, assembly, velocity_tol, predictor, solver)
         self.comm = comm
         self.name = name
         self.material = material
@@ -192,7 +198,7 @@ class SoftBody:
         self.stepper = Stepper(
             s, self.potential, self.matrices, name=name, size=self.size, assembly=assembly,
             options=options, refresh_ratio=refresh_ratio, max_halvings=max_halvings,
-            velocity_tol=velocity_tol, predictor=predictor,
+            velocity_tol=velocity_tol, predictor=predictor, solver=solver,
         )  # fmt: skip
 
     # -----------------------------------------------------------------------------------
@@ -212,6 +218,9 @@ class SoftBody:
         "stepper", "velocity_tol", "Newton increment tolerance (body lengths per second)."
     )
     predictor = _delegated("stepper", "predictor", "Initial guess of a step's Newton solve.")
+    linear_solver = _delegated(
+        "stepper", "linear_solver", "KSP+PC types of the Newton systems, e.g. ``cg+gamg``."
+    )
 
     @property
     def snes(self) -> PETSc.SNES:

@@ -28,11 +28,15 @@ __all__ = [
     "ATOL_PER_WEIGHT",
     "DEFAULT_REFRESH_RATIO",
     "DEFAULT_VELOCITY_TOL",
+    "DIRECT_DEFAULTS",
+    "ITERATIVE_DEFAULTS",
+    "ITERATIVE_MIN_DOFS",
     "MAX_HALVINGS",
     "PREDICTORS",
     "ROUNDING_FLOOR",
     "SNES_DEFAULTS",
     "SNES_PREFIX",
+    "SOLVERS",
     "StepError",
     "StepStats",
     "Stepper",
@@ -48,17 +52,47 @@ DEFAULT_REFRESH_RATIO = 0.5
 DEFAULT_VELOCITY_TOL = 1e-5
 #: Initial guesses of a time step's Newton iteration.
 PREDICTORS = ("extrapolated", "constant_velocity")
-#: Library defaults under :data:`SNES_PREFIX` (``snes_atol`` is set from the body's mass).
+#: Library defaults under :data:`SNES_PREFIX`, whatever the linear solver (``snes_atol`` is
+#: set from the body's mass).
 SNES_DEFAULTS: dict[str, Any] = {
     "snes_type": "newtonls",
     "snes_linesearch_type": "bt",
     "snes_rtol": 1e-8,
     "snes_stol": 1e-12,
     "snes_max_it": 50,
-    "ksp_type": "preonly",
-    "pc_type": "cholesky",  # the Jacobian is an energy Hessian: symmetric
-    "pc_factor_mat_solver_type": "mumps",  # LDL^T with pivoting: indefinite is fine
 }
+#: Linear solver of the direct choice: MUMPS LDL^T (the Jacobian is an energy Hessian:
+#: symmetric; pivoting makes an indefinite one fine).
+DIRECT_DEFAULTS: dict[str, Any] = {
+    "ksp_type": "preonly",
+    "pc_type": "cholesky",
+    "pc_factor_mat_solver_type": "mumps",
+}
+#: Linear solver of the iterative choice: CG with smoothed-aggregation GAMG (rigid-body
+#: near-nullspace, block size 3), Eisenstat-Walker forcing, the interpolation kept when the
+#: Jacobian is refreshed (docs/design/body.md).
+ITERATIVE_DEFAULTS: dict[str, Any] = {
+    "ksp_type": "cg",
+    "ksp_rtol": 1e-3,
+    "ksp_max_it": 200,
+    "ksp_norm_type": "unpreconditioned",
+    "snes_ksp_ew": True,
+    "snes_ksp_ew_rtol0": 1e-2,
+    "snes_ksp_ew_rtolmax": 1e-2,
+    "pc_type": "gamg",
+    "pc_gamg_type": "agg",
+    "pc_gamg_agg_nsmooths": 1,
+    "pc_gamg_threshold": 0.02,
+    "pc_gamg_reuse_interpolation": True,
+    "mg_levels_ksp_type": "chebyshev",
+    "mg_levels_pc_type": "jacobi",
+    "mg_levels_ksp_max_it": 2,
+}
+#: The choices of a body's linear solver (``"auto"``: by size, :data:`ITERATIVE_MIN_DOFS`).
+SOLVERS = ("auto", "direct", "iterative")
+#: ``"auto"`` picks the iterative solver from this many unknowns on (the measured
+#: crossover, BENCHMARKS.md ``scale``).
+ITERATIVE_MIN_DOFS = 20000
 #: ``snes_atol`` default = this times the norm of the nodal weight at 1 m/s^2
 #: (residual accuracy of 1e-10 m/s^2 in acceleration)
 ATOL_PER_WEIGHT = 1e-10
@@ -71,15 +105,19 @@ for _key, _val in vars(PETSc.SNES.ConvergedReason).items():
         _REASONS.setdefault(_val, _key)
 
 
-def check_settings(name: str, assembly: str, velocity_tol: float | None, predictor: str) -> None:
-    """Raise ``ValueError`` for an unknown ``assembly`` or ``predictor`` or a negative
-    ``velocity_tol``."""
+def check_settings(
+    name: str, assembly: str, velocity_tol: float | None, predictor: str, solver: str = "auto"
+) -> None:
+    """Raise ``ValueError`` for an unknown ``assembly``, ``predictor`` or ``solver`` or a
+    negative ``velocity_tol``."""
     if assembly not in ("fast", "ufl"):
         raise ValueError(f"{name}: assembly must be 'fast' or 'ufl', got {assembly!r}")
     if velocity_tol is not None and not velocity_tol >= 0:
         raise ValueError(f"{name}: velocity_tol must be >= 0 or None, got {velocity_tol}")
     if predictor not in PREDICTORS:
         raise ValueError(f"{name}: predictor must be one of {PREDICTORS}, got {predictor!r}")
+    if solver not in SOLVERS:
+        raise ValueError(f"{name}: solver must be one of {SOLVERS}, got {solver!r}")
 
 
 def reason_name(reason: int) -> str:
@@ -100,7 +138,10 @@ class StepStats:
         substeps: Number of accepted (sub)steps taken to cover ``h``.
         halvings: Deepest halving level used (0: the step went through at once).
         newton_iterations: SNES iterations over all attempts, failed ones included.
-        jacobian_assemblies: Jacobians assembled (each one also means a factorisation).
+        krylov_iterations: Linear (KSP) iterations over all attempts (one per Newton
+            iteration with the direct solver).
+        jacobian_assemblies: Jacobians assembled (each one also means a factorisation or a
+            preconditioner set-up).
         failed_solves: SNES solves that did not converge (then retried).
         seconds: Wall time.
         reasons: SNES converged reason (name) of each solve, in order.
@@ -110,6 +151,7 @@ class StepStats:
     substeps: int = 0
     halvings: int = 0
     newton_iterations: int = 0
+    krylov_iterations: int = 0
     jacobian_assemblies: int = 0
     failed_solves: int = 0
     seconds: float = 0.0
@@ -132,9 +174,17 @@ class Stepper:
         max_halvings: Step halvings before :class:`StepError`.
         velocity_tol: Newton increment tolerance (body lengths per second) or ``None``.
         predictor: One of :data:`PREDICTORS`.
+        solver: One of :data:`SOLVERS`: the defaults of the linear solver
+            (:data:`DIRECT_DEFAULTS` or :data:`ITERATIVE_DEFAULTS`; ``"auto"``: iterative
+            from :data:`ITERATIVE_MIN_DOFS` unknowns on). Caller and command-line options
+            override them.
 
     Attributes:
         snes: The ``PETSc.SNES``.
+        iterative: Whether the default linear solver is the iterative one (the choice of
+            ``solver``).
+        linear_solver: The KSP and PC types in use after the options, e.g. ``"cg+gamg"``
+            or ``"preonly+cholesky"``.
         last_stats: :class:`StepStats` of the last step or static solve.
     """
 
@@ -152,8 +202,9 @@ class Stepper:
         max_halvings: int,
         velocity_tol: float | None,
         predictor: str,
+        solver: str = "auto",
     ):
-        check_settings(name, assembly, velocity_tol, predictor)
+        check_settings(name, assembly, velocity_tol, predictor, solver)
         self.state = state
         self.potential = potential
         self.matrices = matrices
@@ -165,6 +216,12 @@ class Stepper:
         self.max_halvings = int(max_halvings)
         self.velocity_tol = velocity_tol
         self.predictor = predictor
+        self.solver = solver
+        n_dofs = matrices.n_dofs
+        self.iterative = solver == "iterative" or (
+            solver == "auto" and n_dofs >= ITERATIVE_MIN_DOFS
+        )
+        self.linear_solver = ""
         self.last_stats: StepStats | None = None
         self._stats = StepStats(h=0.0)  # of the step in progress
         self._w = 0.0  # 1/h^2 of the solve in progress (0: static)
@@ -193,6 +250,7 @@ class Stepper:
                 op: Operator = FastOperator(pot, self.matrices, state, prefix=SNES_PREFIX)
             else:
                 op = ReferenceOperator(pot, state, prefix=SNES_PREFIX)
+            op.A.setNearNullSpace(self.matrices.near_nullspace)
             op.attach(self.snes)
             pot.dirichlet.impose(state.t, (state.u.x.array, state.u_n.x.array), state.v_n.x.array)
             self._operator = op
@@ -200,14 +258,18 @@ class Stepper:
         return self._operator
 
     def snes_defaults(self) -> dict[str, Any]:
-        """:data:`SNES_DEFAULTS` with the body's absolute tolerance."""
-        return dict(SNES_DEFAULTS, snes_atol=ATOL_PER_WEIGHT * self.matrices.weight_norm)
+        """:data:`SNES_DEFAULTS` and the linear solver's defaults, with the body's absolute
+        tolerance."""
+        linear = ITERATIVE_DEFAULTS if self.iterative else DIRECT_DEFAULTS
+        return dict(SNES_DEFAULTS, **linear, snes_atol=ATOL_PER_WEIGHT * self.matrices.weight_norm)
 
     def set_options(self, options: Mapping[str, Any] | None) -> None:
         """Replace the caller's options; apply defaults < caller < command line."""
         self._options = dict(options or {})
         with petsc_options(SNES_PREFIX, self.snes_defaults(), self._options):
             self.snes.setFromOptions()
+        ksp = self.snes.getKSP()
+        self.linear_solver = f"{ksp.getType()}+{ksp.getPC().getType()}"
         self._tolerances = self.snes.getTolerances()
         self.snes.setConvergenceTest(weak(self._converged))
 
@@ -268,6 +330,7 @@ class Stepper:
             op.solve(snes)
         reason = snes.getConvergedReason()
         self._stats.newton_iterations += snes.getIterationNumber()
+        self._stats.krylov_iterations += snes.getLinearSolveIterations()
         finite = bool(allreduce(self.comm, int(np.isfinite(u).all()), "min"))
         ok = reason > 0 and finite
         name = reason_name(reason) if finite else f"{reason_name(reason)} (non-finite u)"
