@@ -11,6 +11,7 @@ from fem_lb.bench.fig14 import fig14_rows
 from fem_lb.bench.interp import REPEAT as INTERP_REPEAT
 from fem_lb.bench.interp import interp_rows
 from fem_lb.bench.rates import rates_rows
+from fem_lb.bench.scale import scale_rows
 from fem_lb.bench.spectra import REPEAT as SPECTRA_REPEAT
 from fem_lb.bench.spectra import spectra_rows
 from fem_lb.bench.step import step_rows
@@ -21,7 +22,7 @@ __all__ = [
 ]
 
 #: names of the kernels, in the order ``make bench`` runs their scripts
-KERNELS = ("spectra", "rates", "interp", "step", "fig14")
+KERNELS = ("spectra", "rates", "interp", "step", "scale", "fig14")
 
 
 def run_kernel(name: str, *, quick: bool = False, repeat: int | None = None) -> dict[str, Any]:
@@ -43,6 +44,8 @@ def run_kernel(name: str, *, quick: bool = False, repeat: int | None = None) -> 
         return interp_rows(quick=quick, repeat=INTERP_REPEAT if repeat is None else repeat)
     if name == "step":
         return step_rows(quick=quick, repeat=repeat)
+    if name == "scale":
+        return scale_rows(quick=quick, repeat=repeat)
     if name == "rates":
         return rates_rows()
     if name == "fig14":

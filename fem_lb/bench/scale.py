@@ -55,8 +55,8 @@ DT = 0.005
 #: targets (one process unless stated)
 TARGETS = {"t8k_mean_ms": 30.0, "t100k_mean_ms": 1000.0, "exponent": 1.2, "speedup_2": 1.8,
            "error_mpi": 1e-8}  # fmt: skip
-#: SNES options of the tight reference (Newton to rtol 1e-11, exact linear solves)
-TIGHT_OPTIONS = {"snes_rtol": 1e-11, "ksp_rtol": 1e-13, "snes_ksp_ew": False}
+#: SNES options of the tight reference (Newton to rtol 1e-9, linear solves to 1e-10)
+TIGHT_OPTIONS = {"snes_rtol": 1e-9, "ksp_rtol": 1e-10, "snes_ksp_ew": False}
 
 
 def simulate_bar(
@@ -176,6 +176,13 @@ def exponent(rows: Sequence[dict[str, Any]], key: str = "t_tot_mean_ms") -> floa
     return float(np.polyfit(x, y, 1)[0])
 
 
+def _progress(row: dict[str, Any]) -> None:
+    """One line on stderr per finished row (the runs are long)."""
+    keys = ("dofs", "ranks", "model", "solver", "t_tot_mean_ms", "t_tot_median_ms",
+            "t_cpu_mean_ms", "newton_its", "krylov_its", "error_solver", "load")  # fmt: skip
+    print({k: row[k] for k in keys if k in row}, file=sys.stderr, flush=True)
+
+
 def _load() -> list[float]:
     """The 1, 5, 15 minute load averages (the machine is shared)."""
     return [round(v, 2) for v in os.getloadavg()]
@@ -187,16 +194,17 @@ def scale_rows(*, quick: bool = False, repeat: int | None = None) -> dict[str, A
 
     Args:
         quick: Fewer steps; only the 1k and 8k rows, no scaling.
-        repeat: Timed steps per row (default 20, 8 with ``quick``).
+        repeat: Timed steps per row (default 12, 6 with ``quick``; half as many at 100k
+            and in the scaling rows).
     """
     t_start = time.perf_counter()
-    steps = repeat or (8 if quick else 20)
-    warmup = 10 if quick else 20
-    every = max(1, steps // 4)
+    steps = repeat or (6 if quick else 12)
+    warmup = 10 if quick else 12
     sizes = {k: v for k, v in SIZES.items() if not quick or k in ("1k", "8k")}
     rows, crossover = [], []
     for key, h in sizes.items():
-        kw = {"warmup": warmup, "steps": steps, "every": every}
+        n = steps if key != "100k" else max(4, steps // 2)  # the 100k reference is costly
+        kw = {"warmup": warmup, "steps": n, "every": max(1, n // 4)}
         ref = run_worker(h, 1, **kw, options=TIGHT_OPTIONS,
                          body_options={"velocity_tol": None})  # fmt: skip
         solvers = ["auto"] if key == "100k" else ["direct", "iterative"]
@@ -204,13 +212,14 @@ def scale_rows(*, quick: bool = False, repeat: int | None = None) -> dict[str, A
             run = run_worker(h, 1, **kw, solver=solver)
             err = _error(run["snaps"], ref["snaps"])
             run.update(key=key, solver_choice=solver, error_solver=err, load=_load())
+            _progress(run)
             run.pop("snaps")
             crossover.append(run)
         auto = [r for r in crossover if r["key"] == key]
         best = auto[0] if len(auto) == 1 else _auto_row(auto)
         rows.append({**best, "reference_solver": ref["solver"]})
     big = [r for r in rows if r["dofs"] >= 7000]
-    scaling = [] if quick else _scaling(steps)
+    scaling = [] if quick else _scaling(warmup, max(4, steps // 2))
     return {
         "rows": rows,
         "crossover": crossover,
@@ -233,14 +242,16 @@ def _auto_row(runs: list[dict[str, Any]]) -> dict[str, Any]:
     return next(r for r in runs if r["solver_choice"] == want)
 
 
-def _scaling(steps: int) -> list[dict[str, Any]]:
+def _scaling(warmup: int, n: int) -> list[dict[str, Any]]:
     """1 and 2 processes at 50k and 100k DOFs, linear and stable neo-Hookean."""
     out = []
     for key, h in SCALING_SIZES.items():
         for model in ("linear", "stable_neo_hookean"):
-            kw = {"warmup": 10, "steps": steps, "every": max(1, steps // 4), "model": model}
+            kw = {"warmup": warmup, "steps": n, "every": max(1, n // 4), "model": model}
             one = run_worker(h, 1, **kw)
+            _progress(one)
             two = run_worker(h, 2, **kw)
+            _progress(two)
             err = _error(one.pop("snaps"), two.pop("snaps"))
             out.append({
                 "key": key, "model": model, "dofs": one["dofs"], "solver": one["solver"],

@@ -77,8 +77,8 @@ ITERATIVE_DEFAULTS: dict[str, Any] = {
     "ksp_max_it": 200,
     "ksp_norm_type": "unpreconditioned",
     "snes_ksp_ew": True,
-    "snes_ksp_ew_rtol0": 1e-2,
-    "snes_ksp_ew_rtolmax": 1e-2,
+    "snes_ksp_ew_rtol0": 0.1,  # modified Newton contracts linearly: looser solves cost
+    "snes_ksp_ew_rtolmax": 0.1,  # no Newton iterations (docs/design/body.md)
     "pc_type": "gamg",
     "pc_gamg_type": "agg",
     "pc_gamg_agg_nsmooths": 1,
@@ -92,7 +92,7 @@ ITERATIVE_DEFAULTS: dict[str, Any] = {
 SOLVERS = ("auto", "direct", "iterative")
 #: ``"auto"`` picks the iterative solver from this many unknowns on (the measured
 #: crossover, BENCHMARKS.md ``scale``).
-ITERATIVE_MIN_DOFS = 20000
+ITERATIVE_MIN_DOFS = 25000
 #: ``snes_atol`` default = this times the norm of the nodal weight at 1 m/s^2
 #: (residual accuracy of 1e-10 m/s^2 in acceleration)
 ATOL_PER_WEIGHT = 1e-10
