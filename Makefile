@@ -34,6 +34,7 @@ bench: $(VENV)/.bench
 	$(PY) bench/rates.py
 	$(PY) bench/interp.py
 	$(PY) bench/step.py
+	$(PY) bench/scale.py
 	$(PY) bench/fig14.py
 
 lint: $(VENV)/.installed

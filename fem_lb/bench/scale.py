@@ -194,12 +194,12 @@ def scale_rows(*, quick: bool = False, repeat: int | None = None) -> dict[str, A
 
     Args:
         quick: Fewer steps; only the 1k and 8k rows, no scaling.
-        repeat: Timed steps per row (default 12, 6 with ``quick``; half as many at 100k
+        repeat: Timed steps per row (default 10, 6 with ``quick``; half as many at 100k
             and in the scaling rows).
     """
     t_start = time.perf_counter()
-    steps = repeat or (6 if quick else 12)
-    warmup = 10 if quick else 12
+    steps = repeat or (6 if quick else 10)
+    warmup = 10 if quick else 20  # the transient from rest: ~17 steps at 30k DOFs
     sizes = {k: v for k, v in SIZES.items() if not quick or k in ("1k", "8k")}
     rows, crossover = [], []
     for key, h in sizes.items():
