@@ -97,11 +97,11 @@ def test_iterative_and_direct_solvers_give_the_same_steps(material):
 
 
 def test_automatic_choice_follows_the_size(monkeypatch):
-    small = clamped_bar(0.25)
+    small = clamped_bar(0.25, material="stable_neo_hookean")
     assert small.n_dofs < stepper.ITERATIVE_MIN_DOFS
     assert small.linear_solver == "preonly+cholesky"
     monkeypatch.setattr(stepper, "ITERATIVE_MIN_DOFS", small.n_dofs)
-    body = clamped_bar(0.25)
+    body = clamped_bar(0.25, material="stable_neo_hookean")
     assert body.linear_solver == "cg+gamg"
     assert body.snes.getKSP().getPC().getType() == "gamg"
     # the rigid-body modes are the Jacobian's near-nullspace: six of them, block size 3
@@ -109,6 +109,21 @@ def test_automatic_choice_follows_the_size(monkeypatch):
     assert A.getBlockSize() == 3 and len(A.getNearNullSpace().getVecs()) == 6
     body.step(0.01)
     assert body.last_stats.krylov_iterations > body.last_stats.newton_iterations
+    assert no_fem_lb_options_left()
+
+
+def test_a_constant_jacobian_stays_direct_until_its_own_limit(monkeypatch):
+    monkeypatch.setattr(stepper, "ITERATIVE_MIN_DOFS", 1)
+    linear = clamped_bar(0.25)  # factorised once: direct below ITERATIVE_MIN_DOFS_CONSTANT
+    assert linear.n_dofs < stepper.ITERATIVE_MIN_DOFS_CONSTANT
+    assert linear.linear_solver == "preonly+cholesky"
+    linear.step(0.01)
+    linear.add_ground(-1.0)  # contact makes the Jacobian change: the choice is made again
+    linear.step(0.01)
+    assert linear.linear_solver == "cg+gamg"
+    assert linear.last_stats.krylov_iterations > linear.last_stats.newton_iterations
+    monkeypatch.setattr(stepper, "ITERATIVE_MIN_DOFS_CONSTANT", 1)
+    assert clamped_bar(0.25).linear_solver == "cg+gamg"
     assert no_fem_lb_options_left()
 
 

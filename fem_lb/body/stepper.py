@@ -31,6 +31,7 @@ __all__ = [
     "DIRECT_DEFAULTS",
     "ITERATIVE_DEFAULTS",
     "ITERATIVE_MIN_DOFS",
+    "ITERATIVE_MIN_DOFS_CONSTANT",
     "MAX_HALVINGS",
     "PREDICTORS",
     "ROUNDING_FLOOR",
@@ -91,8 +92,11 @@ ITERATIVE_DEFAULTS: dict[str, Any] = {
 #: The choices of a body's linear solver (``"auto"``: by size, :data:`ITERATIVE_MIN_DOFS`).
 SOLVERS = ("auto", "direct", "iterative")
 #: ``"auto"`` picks the iterative solver from this many unknowns on (the measured
-#: crossover, BENCHMARKS.md ``scale``).
+#: crossover, BENCHMARKS.md ``scale``) ...
 ITERATIVE_MIN_DOFS = 25000
+#: ... or, for a constant Jacobian (quadratic material, no contact: factorised once), from
+#: this many on (its triangular solves stay cheaper than the Krylov iterations).
+ITERATIVE_MIN_DOFS_CONSTANT = 200000
 #: ``snes_atol`` default = this times the norm of the nodal weight at 1 m/s^2
 #: (residual accuracy of 1e-10 m/s^2 in acceleration)
 ATOL_PER_WEIGHT = 1e-10
@@ -217,10 +221,7 @@ class Stepper:
         self.velocity_tol = velocity_tol
         self.predictor = predictor
         self.solver = solver
-        n_dofs = matrices.n_dofs
-        self.iterative = solver == "iterative" or (
-            solver == "auto" and n_dofs >= ITERATIVE_MIN_DOFS
-        )
+        self.iterative = self.choose_iterative(constant_jacobian=potential.quadratic)
         self.linear_solver = ""
         self.last_stats: StepStats | None = None
         self._stats = StepStats(h=0.0)  # of the step in progress
@@ -252,10 +253,21 @@ class Stepper:
                 op = ReferenceOperator(pot, state, prefix=SNES_PREFIX)
             op.A.setNearNullSpace(self.matrices.near_nullspace)
             op.attach(self.snes)
+            constant = isinstance(op, FastOperator) and op.J_nl is None
+            if self.choose_iterative(constant_jacobian=constant) != self.iterative:
+                self.iterative = not self.iterative
+                self.set_options(self._options)
             pot.dirichlet.impose(state.t, (state.u.x.array, state.u_n.x.array), state.v_n.x.array)
             self._operator = op
             self._revision = pot.revision
         return self._operator
+
+    def choose_iterative(self, *, constant_jacobian: bool) -> bool:
+        """Whether the default linear solver is the iterative one (see ``solver``)."""
+        if self.solver != "auto":
+            return self.solver == "iterative"
+        limit = ITERATIVE_MIN_DOFS_CONSTANT if constant_jacobian else ITERATIVE_MIN_DOFS
+        return self.matrices.n_dofs >= limit
 
     def snes_defaults(self) -> dict[str, Any]:
         """:data:`SNES_DEFAULTS` and the linear solver's defaults, with the body's absolute
