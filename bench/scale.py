@@ -1,19 +1,22 @@
 """Steady-state step cost from 1k to 100k DOFs (the clamped bar with the twisted example),
 the direct / iterative crossover and strong scaling to 2 processes.
 
-Run: ``.venv/bin/python bench/scale.py [--quick] [--repeat N]``. Writes the ``scale``
+Run: ``.venv/bin/python bench/scale.py [--quick] [--repeat N] [--part sizes|scaling]``
+(a part alone keeps the other part of an existing JSON). Writes the ``scale``
 section of BENCHMARKS.md, bench/scale.png and bench/scale.json (the JSON of
 ``fem-lb bench scale``). The scene, the timed window and the errors are defined in
 :mod:`fem_lb.bench.scale`.
 """
 
+import argparse
+import json
 import sys
 
 import numpy as np
 
 import fem_lb  # noqa: F401  (dolfinx_solver first; one BLAS thread)
 from fem_lb.bench.common import Report, markdown_table, new_figure, save_figure
-from fem_lb.bench.scale import TARGETS, TIGHT_OPTIONS
+from fem_lb.bench.scale import PARTS, TARGETS, TIGHT_OPTIONS
 from fem_lb.body.stepper import ITERATIVE_MIN_DOFS
 
 
@@ -138,12 +141,27 @@ def tables(res):
     return "\n\n".join(out)
 
 
+def _merged(res, path, parts):
+    """``res`` with the part not run taken from the JSON at ``path`` (if there is one)."""
+    if len(parts) == 2 or not path.exists():
+        return res
+    old = json.loads(path.read_text())
+    keys = ("scaling",) if "sizes" in parts else ("rows", "crossover", "exponent",
+                                                  "exponent_median")  # fmt: skip
+    return {**res, **{k: old[k] for k in keys if k in old}}
+
+
 def main(argv=None):
-    rep = Report(__file__, argv, description=__doc__, quick="1k and 8k rows only, no scaling",
+    p = argparse.ArgumentParser(add_help=False)
+    p.add_argument("--part", choices=PARTS)
+    known, rest = p.parse_known_args(sys.argv[1:] if argv is None else argv)
+    rep = Report(__file__, rest, description=__doc__, quick="1k and 8k rows only, no scaling",
                  repeat=None, repeat_help="timed steps per row")  # fmt: skip
     from fem_lb.bench.scale import scale_rows
 
-    res = scale_rows(quick=rep.quick, repeat=rep.repeat)
+    parts = PARTS if known.part is None else (known.part,)
+    res = scale_rows(quick=rep.quick, repeat=rep.repeat, parts=parts)
+    res = _merged(res, rep.root / "bench" / "scale.json", parts)
     rep.save(res, {"scale.png": plot})
     head = rep.header(
         "Step cost against size, and strong scaling",

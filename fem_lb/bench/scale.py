@@ -32,6 +32,7 @@ from fem_lb.simulation import Simulation
 
 __all__ = [
     "DT",
+    "PARTS",
     "SCALING_SIZES",
     "SIZES",
     "SURFACE_H",
@@ -50,6 +51,8 @@ SIZES = {"1k": 0.31, "8k": 0.12, "30k": 0.074, "100k": 0.047}
 SCALING_SIZES = {"50k": 0.06, "100k": 0.047}
 #: eigen-surface resolution of every row (the interpolation's cost stays that of Table 1)
 SURFACE_H = 0.1822
+#: the parts of :func:`scale_rows`
+PARTS = ("sizes", "scaling")
 #: time step (s)
 DT = 0.005
 #: targets (one process unless stated)
@@ -188,12 +191,15 @@ def _load() -> list[float]:
     return [round(v, 2) for v in os.getloadavg()]
 
 
-def scale_rows(*, quick: bool = False, repeat: int | None = None) -> dict[str, Any]:
+def scale_rows(
+    *, quick: bool = False, repeat: int | None = None, parts: Sequence[str] = PARTS
+) -> dict[str, Any]:
     """All rows: the sizes (default solver, and the other solver where affordable, each
     with its error against a tight reference) and the strong scaling.
 
     Args:
         quick: Fewer steps; only the 1k and 8k rows, no scaling.
+        parts: Which of :data:`PARTS` to run (the others come back empty).
         repeat: Timed steps per row (default 10, 6 with ``quick``; half as many at 100k
             and in the scaling rows).
     """
@@ -201,6 +207,8 @@ def scale_rows(*, quick: bool = False, repeat: int | None = None) -> dict[str, A
     steps = repeat or (6 if quick else 10)
     warmup = 10 if quick else 20  # the transient from rest: ~17 steps at 30k DOFs
     sizes = {k: v for k, v in SIZES.items() if not quick or k in ("1k", "8k")}
+    if "sizes" not in parts:
+        sizes = {}
     rows, crossover = [], []
     for key, h in sizes.items():
         n = steps if key != "100k" else max(4, steps // 2)  # the 100k reference is costly
@@ -219,7 +227,8 @@ def scale_rows(*, quick: bool = False, repeat: int | None = None) -> dict[str, A
         best = auto[0] if len(auto) == 1 else _auto_row(auto)
         rows.append({**best, "reference_solver": ref["solver"]})
     big = [r for r in rows if r["dofs"] >= 7000]
-    scaling = [] if quick else _scaling(warmup, max(4, steps // 2))
+    run_scaling = "scaling" in parts and not quick
+    scaling = _scaling(warmup, max(4, steps // 2)) if run_scaling else []
     return {
         "rows": rows,
         "crossover": crossover,
