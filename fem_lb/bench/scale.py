@@ -31,7 +31,9 @@ from fem_lb.scene import parse_scene
 from fem_lb.simulation import Simulation
 
 __all__ = [
+    "CACHE_ENV",
     "DT",
+    "ONLY_ENV",
     "PARTS",
     "SCALING_SIZES",
     "SIZES",
@@ -51,6 +53,10 @@ SIZES = {"1k": 0.31, "8k": 0.12, "30k": 0.074, "100k": 0.047}
 SCALING_SIZES = {"50k": 0.06, "100k": 0.047}
 #: eigen-surface resolution of every row (the interpolation's cost stays that of Table 1)
 SURFACE_H = 0.1822
+#: environment variable naming a directory of finished runs (see :func:`run_worker`)
+CACHE_ENV = "FEM_LB_SCALE_CACHE"
+#: environment variable restricting the sizes run (comma-separated keys of :data:`SIZES`)
+ONLY_ENV = "FEM_LB_SCALE_ONLY"
 #: the parts of :func:`scale_rows`
 PARTS = ("sizes", "scaling")
 #: time step (s)
@@ -132,10 +138,23 @@ def run_worker(
     h: float,
     ranks: int,
     *,
-    timeout: float = 1800,
+    timeout: float = 3600,
     **kwargs: Any,
 ) -> dict[str, Any]:
-    """:func:`simulate_bar` in a fresh ``mpiexec -n ranks`` process; its row with ``snaps``."""
+    """:func:`simulate_bar` in a fresh ``mpiexec -n ranks`` process; its row with ``snaps``.
+
+    With ``$FEM_LB_SCALE_CACHE`` set to a directory, a run already there (same arguments)
+    is read back instead of run again, and a new one is stored there: separate processes
+    can then share the rows of one report.
+    """
+    cache = os.environ.get(CACHE_ENV)
+    if cache:
+        key = json.dumps({"h": h, "ranks": ranks, **kwargs}, sort_keys=True)
+        stable = Path(cache) / ("".join(c if c.isalnum() else "_" for c in key)[:240] + ".json")
+        if stable.exists():
+            out = json.loads(stable.read_text())
+            out["snaps"] = [np.array(x) for x in out["snaps"]]
+            return out
     with tempfile.TemporaryDirectory() as tmp:
         npz = os.path.join(tmp, "x.npz")
         cmd = [mpiexec(), "-n", str(ranks), sys.executable, "-m", "fem_lb.bench.scale",
@@ -146,6 +165,10 @@ def run_worker(
         line = [ln for ln in proc.stdout.splitlines() if ln.startswith("{")][-1]
         out = json.loads(line)
         out["snaps"] = list(np.load(npz)["x"])
+    if cache:
+        Path(cache).mkdir(parents=True, exist_ok=True)
+        doc = {**out, "snaps": [x.tolist() for x in out["snaps"]]}
+        stable.write_text(json.dumps(doc))
     return out
 
 
@@ -207,6 +230,9 @@ def scale_rows(
     steps = repeat or (6 if quick else 10)
     warmup = 10 if quick else 20  # the transient from rest: ~17 steps at 30k DOFs
     sizes = {k: v for k, v in SIZES.items() if not quick or k in ("1k", "8k")}
+    only = os.environ.get(ONLY_ENV)
+    if only:
+        sizes = {k: v for k, v in sizes.items() if k in only.split(",")}
     if "sizes" not in parts:
         sizes = {}
     rows, crossover = [], []
