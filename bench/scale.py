@@ -168,7 +168,9 @@ def main(argv=None):
         f" (or `fem-lb bench scale --json PATH`), {res['seconds']:.0f} s",
     )
     body = f"""{head}
-Every row is a fresh process (`python -m fem_lb.bench.scale --worker`); peak MB is its peak
+Every row is a fresh process (`python -m fem_lb.bench.scale --worker`; here run as
+`bench/scale.py --part sizes` and `--part scaling` side by side, sizes split by
+`$FEM_LB_SCALE_ONLY`, sharing finished runs through `$FEM_LB_SCALE_CACHE`); peak MB is its peak
 resident memory (summed over ranks). The machine's 2 cores are shared with other jobs: the
 load averages of each row are beside it, t_tot is wall time, "CPU" the process time of the
 same steps (less sensitive to the load). Compare ratios within one run.
