@@ -93,7 +93,7 @@ ITERATIVE_DEFAULTS: dict[str, Any] = {
 SOLVERS = ("auto", "direct", "iterative")
 #: ``"auto"`` picks the iterative solver from this many unknowns on (the measured
 #: crossover, BENCHMARKS.md ``scale``) ...
-ITERATIVE_MIN_DOFS = 25000
+ITERATIVE_MIN_DOFS = 30000
 #: ... or, for a constant Jacobian (quadratic material, no contact: factorised once), from
 #: this many on (its triangular solves stay cheaper than the Krylov iterations).
 ITERATIVE_MIN_DOFS_CONSTANT = 200000
