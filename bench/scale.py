@@ -81,7 +81,8 @@ def targets_table(res):
     if res["exponent"] is not None:
         p = res["exponent"]
         out.append([f"exponent p of mean t_tot ~ DOFs^p, 8k to 100k: <= {TARGETS['exponent']}",
-                    f"{p:.2f} (median: {res['exponent_median']:.2f})", "", "",
+                    f"{p:.2f} (median: {res['exponent_median']:.2f}; CPU time: "
+                    f"{res['exponent_cpu']:.2f})", "", "",
                     _met(p <= TARGETS["exponent"])])  # fmt: skip
     for s in res["scaling"]:
         ok = s["speedup"] >= TARGETS["speedup_2"]
@@ -147,7 +148,7 @@ def _merged(res, path, parts):
         return res
     old = json.loads(path.read_text())
     keys = ("scaling",) if "sizes" in parts else ("rows", "crossover", "exponent",
-                                                  "exponent_median")  # fmt: skip
+                                                  "exponent_median", "exponent_cpu")  # fmt: skip
     return {**res, **{k: old[k] for k in keys if k in old}}
 
 

@@ -260,6 +260,7 @@ def scale_rows(
         "crossover": crossover,
         "exponent": exponent(big) if len(big) >= 2 else None,
         "exponent_median": exponent(big, "t_tot_median_ms") if len(big) >= 2 else None,
+        "exponent_cpu": exponent(big, "t_cpu_mean_ms") if len(big) >= 2 else None,
         "scaling": scaling,
         "targets": TARGETS,
         "quick": quick,
