@@ -165,6 +165,7 @@ def run_worker(
         line = [ln for ln in proc.stdout.splitlines() if ln.startswith("{")][-1]
         out = json.loads(line)
         out["snaps"] = list(np.load(npz)["x"])
+    out["load"] = _load()  # at the end of the run
     if cache:
         Path(cache).mkdir(parents=True, exist_ok=True)
         doc = {**out, "snaps": [x.tolist() for x in out["snaps"]]}
@@ -245,7 +246,8 @@ def scale_rows(
         for solver in solvers:
             run = run_worker(h, 1, **kw, solver=solver)
             err = _error(run["snaps"], ref["snaps"])
-            run.update(key=key, solver_choice=solver, error_solver=err, load=_load())
+            run.update(key=key, solver_choice=solver, error_solver=err)
+            run.setdefault("load", _load())
             _progress(run)
             run.pop("snaps")
             crossover.append(run)
