@@ -79,11 +79,11 @@ def targets_table(res):
                     f"{r['error_solver']:.1e}", _load(r),
                     _met(r["t_tot_mean_ms"] <= limit)])  # fmt: skip
     if res["exponent"] is not None:
-        p = res["exponent"]
-        out.append([f"exponent p of mean t_tot ~ DOFs^p, 8k to 100k: <= {TARGETS['exponent']}",
-                    f"{p:.2f} (median: {res['exponent_median']:.2f}; CPU time: "
-                    f"{res['exponent_cpu']:.2f})", "", "",
-                    _met(p <= TARGETS["exponent"])])  # fmt: skip
+        p, p_cpu = res["exponent"], res.get("exponent_cpu", res["exponent"])
+        out.append([f"exponent p of mean t_tot ~ DOFs^p, 8k to 100k: <= {TARGETS['exponent']} "
+                    "(judged on the larger of wall and CPU time: the rows ran at other loads)",
+                    f"{p:.2f} (median: {res['exponent_median']:.2f}; CPU time: {p_cpu:.2f})",
+                    "", "", _met(max(p, p_cpu) <= TARGETS["exponent"])])  # fmt: skip
     for s in res["scaling"]:
         ok = s["speedup"] >= TARGETS["speedup_2"]
         out.append([f"strong scaling {s['dofs']} DOFs, {s['model']}: >= {TARGETS['speedup_2']}x",

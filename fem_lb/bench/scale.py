@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import resource
 import statistics
@@ -32,6 +33,7 @@ from fem_lb.simulation import Simulation
 
 __all__ = [
     "CACHE_ENV",
+    "CACHE_ONLY_ENV",
     "DT",
     "ONLY_ENV",
     "PARTS",
@@ -57,6 +59,8 @@ SURFACE_H = 0.1822
 CACHE_ENV = "FEM_LB_SCALE_CACHE"
 #: environment variable restricting the sizes run (comma-separated keys of :data:`SIZES`)
 ONLY_ENV = "FEM_LB_SCALE_ONLY"
+#: environment variable: with a cache, render what it holds and run nothing
+CACHE_ONLY_ENV = "FEM_LB_SCALE_CACHE_ONLY"
 #: the parts of :func:`scale_rows`
 PARTS = ("sizes", "scaling")
 #: time step (s)
@@ -155,6 +159,8 @@ def run_worker(
             out = json.loads(stable.read_text())
             out["snaps"] = [np.array(x) for x in out["snaps"]]
             return out
+        if os.environ.get(CACHE_ONLY_ENV):
+            raise LookupError(f"not in {cache}: {key}")
     with tempfile.TemporaryDirectory() as tmp:
         npz = os.path.join(tmp, "x.npz")
         cmd = [mpiexec(), "-n", str(ranks), sys.executable, "-m", "fem_lb.bench.scale",
@@ -240,20 +246,28 @@ def scale_rows(
     for key, h in sizes.items():
         n = steps if key != "100k" else max(4, steps // 2)  # the 100k reference is costly
         kw = {"warmup": warmup, "steps": n, "every": max(1, n // 4)}
-        ref = run_worker(h, 1, **kw, options=TIGHT_OPTIONS,
-                         body_options={"velocity_tol": None})  # fmt: skip
+        try:
+            ref = run_worker(h, 1, **kw, options=TIGHT_OPTIONS,
+                             body_options={"velocity_tol": None})  # fmt: skip
+        except LookupError:  # cache only: the row without its error
+            ref = None
         solvers = ["auto"] if key == "100k" else ["direct", "iterative"]
         for solver in solvers:
-            run = run_worker(h, 1, **kw, solver=solver)
-            err = _error(run["snaps"], ref["snaps"])
+            try:
+                run = run_worker(h, 1, **kw, solver=solver)
+            except LookupError:
+                continue
+            err = math.nan if ref is None else _error(run["snaps"], ref["snaps"])
             run.update(key=key, solver_choice=solver, error_solver=err)
             run.setdefault("load", _load())
             _progress(run)
             run.pop("snaps")
             crossover.append(run)
         auto = [r for r in crossover if r["key"] == key]
+        if not auto:
+            continue
         best = auto[0] if len(auto) == 1 else _auto_row(auto)
-        rows.append({**best, "reference_solver": ref["solver"]})
+        rows.append({**best, "reference_solver": None if ref is None else ref["solver"]})
     big = [r for r in rows if r["dofs"] >= 7000]
     run_scaling = "scaling" in parts and not quick
     scaling = _scaling(warmup, max(4, steps // 2)) if run_scaling else []
