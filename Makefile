@@ -34,7 +34,10 @@ bench: $(VENV)/.bench
 	$(PY) bench/rates.py
 	$(PY) bench/interp.py
 	$(PY) bench/step.py
+	$(PY) bench/scale.py
 	$(PY) bench/fig14.py
+	$(PY) bench/mesh.py
+	$(PY) bench/table1.py
 
 lint: $(VENV)/.installed
 	$(VENV)/bin/ruff check fem_lb forms meshes tests bench
