@@ -24,11 +24,12 @@ from petsc4py import PETSc
 from fem_lb import io
 from fem_lb.bench.common import machine
 from fem_lb.bench.kernels import KERNELS, run_kernel
+from fem_lb.body import SNES_PREFIX
 from fem_lb.geometry import from_meshio, read_surface
 from fem_lb.meshes.bars import cuboid_bar
-from fem_lb.parallel import on_root
+from fem_lb.parallel import on_root, unused_options
 from fem_lb.render import render_fields
-from fem_lb.scene import load_scene
+from fem_lb.scene import SOLVER_OPTIONS, load_scene
 from fem_lb.simulation import Simulation, demo_scene
 from fem_lb.simulation.interrupt import EXIT_STATUS, StopRequest
 from fem_lb.spectra import LaplaceBeltrami
@@ -131,6 +132,30 @@ def _insert_petsc_options(extra: list[str]) -> None:
     PETSc.Options().insertString(" ".join(extra))
 
 
+def check_options_used(extra: list[str]) -> None:
+    """Refuse ``-fem_lb_*`` command-line options no solver of this run has read, once the
+    set-up and the first solve are done (misspelt, or for a solver the run does not use),
+    with the ``[solver]`` key it most resembles.
+
+    Raises:
+        ValueError: One line naming the options.
+    """
+    unused = unused_options(extra)
+    if not unused:
+        return
+    hints = []
+    for name in unused:
+        key = name.removeprefix("-" + SNES_PREFIX)
+        close = difflib.get_close_matches(key, SOLVER_OPTIONS, n=1) if key != name else []
+        known = close and close[0] != key
+        hints.append(f"{name} (did you mean -{SNES_PREFIX}{close[0]}?)" if known else name)
+        PETSc.Options().delValue(name[1:])  # refused here: PETSc need not warn at exit
+    raise ValueError(
+        f"PETSc option(s) {', '.join(hints)} not used by any solver of this run: misspelt, "
+        "or for a solver this run does not use"
+    )
+
+
 def _is_value(arg: str, args: list[str]) -> bool:
     i = args.index(arg)
     return i > 0 and args[i - 1].startswith("-")
@@ -146,6 +171,7 @@ def cmd_eigs(args) -> int:
     surface = read_surface(args.mesh)
     lb = LaplaceBeltrami(surface, comm, degree=args.degree, lumped=args.lumped)
     spec = lb.solve(args.k, complete_clusters=args.complete_clusters)
+    check_options_used(args.petsc)
     spec.seconds = time.perf_counter() - t0
     summary = {"mesh": str(args.mesh), **spec.to_json()}
     if args.out:
@@ -191,6 +217,7 @@ def cmd_run(args) -> int:
             resume=args.resume,
             checkpoint_every=args.checkpoint_every,
             stop=stop,
+            after_first_step=lambda: check_options_used(args.petsc),
         )
     if summary.interrupted:  # the summary line said so
         return EXIT_STATUS[getattr(signal, summary.signal)]
@@ -299,6 +326,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         _check_unknown(extra, parser)
         _insert_petsc_options(extra)
+        args.petsc = extra
         handler = {
             "eigs": cmd_eigs,
             "run": cmd_run,

@@ -26,6 +26,7 @@ __all__ = [
     "log",
     "on_root",
     "petsc_options",
+    "unused_options",
 ]
 
 log = logging.getLogger("fem_lb")
@@ -148,3 +149,23 @@ def petsc_options(
     finally:
         for name in inserted:
             opts.delValue(name)
+
+
+def unused_options(names: list[str], prefix: str = "fem_lb_") -> list[str]:
+    """The options of ``names`` with ``prefix`` that no PETSc object has read so far.
+
+    Called after a run's set-up (and its first solve), it names command-line options that
+    were misspelt or belong to a solver this run does not use. Local (every rank holds the
+    same options database).
+
+    Args:
+        names: Command-line arguments (``-name`` options; values and others are skipped).
+        prefix: Only options whose name starts with it are checked.
+    """
+    opts = PETSc.Options()
+    out = []
+    for arg in names:
+        name = arg.split("=", 1)[0].lstrip("-")
+        if arg.startswith("-") and name.startswith(prefix) and not opts.used(name):
+            out.append(f"-{name}")
+    return sorted(set(out))

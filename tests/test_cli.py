@@ -333,3 +333,30 @@ def test_misspelt_option_is_refused_before_the_run(tmp_path, capsys):
     assert not out.exists()
     assert main(["eigs", "x.obj", "-k", "3", "--lumpd"]) == 2
     assert "did you mean --lumped?" in capsys.readouterr().err
+
+
+def test_unused_petsc_option_is_refused_at_set_up(tmp_path, capsys):
+    """A ``-fem_lb_*`` option no solver reads (misspelt, or for a solver the run does not
+    use) ends the run after its first step with one line, not silently after all of them;
+    an option that is read runs."""
+    scene = Path(__file__).resolve().parents[1] / "scenes" / "bar_gravity.toml"
+    out = shared_dir(tmp_path) / "out"
+    opts = PETSc.Options()
+    before = opts.getAll()
+    try:
+        code = main(["run", str(scene), "--steps", "5", "--out", str(out),
+                     "-fem_lb_snes_snes_max_itz", "7"])  # fmt: skip
+    finally:
+        opts.delValue("fem_lb_snes_snes_max_itz")
+    assert code == 2
+    line = assert_one_error_line(capsys.readouterr().err, "-fem_lb_snes_snes_max_itz")
+    assert "did you mean -fem_lb_snes_snes_max_it?" in line and "not used" in line
+    assert read_json(out / "summary.json")["steps"] == 1  # stopped after the set-up step
+    assert opts.getAll() == before
+    try:
+        code = main(["run", str(scene), "--steps", "2", "--out", str(out),
+                     "-fem_lb_snes_snes_max_it", "7"])  # fmt: skip
+    finally:
+        opts.delValue("fem_lb_snes_snes_max_it")
+    assert code == 0
+    assert read_json(out / "summary.json")["steps"] == 2

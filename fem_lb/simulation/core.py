@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 import os
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from contextlib import nullcontext
 from typing import Any
 
@@ -330,6 +330,7 @@ class Simulation:
         resume: bool = False,
         checkpoint_every: int | None = None,
         stop: StopRequest | None = None,
+        after_first_step: Callable[[], None] | None = None,
     ) -> RunSummary:
         """Run to ``steps`` steps (default the scene's) and write the scene's output. Collective.
 
@@ -346,6 +347,9 @@ class Simulation:
                 checkpoint_every``; 0: only when the run stops).
             stop: Installed signal handlers to read (the caller's, e.g. the CLI's from
                 before the set-up); default: the run installs its own.
+            after_first_step: Called once after the first step (every solver is set up
+                then), e.g. to refuse command-line options no solver read; what it raises
+                ends the run as a failed step does.
 
         Returns:
             The :class:`RunSummary` (its line is printed on rank 0).
@@ -367,6 +371,7 @@ class Simulation:
         bar = None
         t0 = time.perf_counter()
         error, signum, first = None, 0, len(self.records)
+        bad_input = False
         try:
             with nullcontext(stop) if stop is not None else StopRequest() as stop:
                 stop.reinstall()
@@ -388,6 +393,9 @@ class Simulation:
                     rec = self.step()
                     writer.after_step(rec)
                     bar.update(rec)
+                    if after_first_step is not None:
+                        after_first_step()
+                        after_first_step = None
                     if every and (rec.step - writer.base) % every == 0:
                         write_checkpoint(self, ckpt, digest)
                         saved = len(self.records)
@@ -396,6 +404,7 @@ class Simulation:
                     write_checkpoint(self, ckpt, digest)
         except BaseException as exc:
             error = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
+            bad_input = isinstance(exc, (ValueError, OSError))  # its one line says it all
             raise
         finally:
             recs = self.records[first:]
@@ -416,5 +425,5 @@ class Simulation:
             if writer.locked:
                 summary.files = writer.close(summary)
             if bar is not None:
-                bar.close(summary.line())
+                bar.close(None if bad_input else summary.line())
         return summary

@@ -304,10 +304,12 @@ class _Progress:
         )
         sys.stderr.flush()
 
-    def close(self, line: str) -> None:
+    def close(self, line: str | None) -> None:
+        """End the progress display with ``line`` (``None``: none, the caller reports)."""
         if not self.root:
             return
         if self.enabled:
             sys.stderr.write("\n")
-        sys.stderr.write(line + "\n")
+        if line is not None:
+            sys.stderr.write(line + "\n")
         sys.stderr.flush()
