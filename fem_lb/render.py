@@ -70,8 +70,13 @@ def backend() -> str:
     """``"pyvista"`` when pyvista imports, else ``"matplotlib"``."""
     try:
         import pyvista  # noqa: F401
+        from vtkmodules.vtkCommonCore import vtkLogger, vtkObject
     except Exception:  # noqa: BLE001 - any import failure means: no VTK here
         return "matplotlib"
+    # without a display VTK tries X first and logs a warning before it falls back to
+    # OSMesa: keep VTK's own messages off the user's terminal (errors still show)
+    vtkLogger.SetStderrVerbosity(vtkLogger.VERBOSITY_ERROR)
+    vtkObject.GlobalWarningDisplayOff()
     return "pyvista"
 
 
