@@ -29,6 +29,7 @@ __all__ = [
     "connected_components",
     "from_arrays",
     "from_meshio",
+    "mesh_parts",
     "read_surface",
     "unique_edges",
     "validate",
@@ -74,6 +75,8 @@ class SurfaceMesh:
         volume_vertices: For a boundary surface, the tetrahedral mesh's vertex index of
             each surface vertex (``(n_vertices,)``); ``None`` otherwise.
         input_index: Index in the original point list of each corner vertex.
+        parts: Named parts (a generator's part labels): name -> corner vertex indices
+            (sorted; empty without labels).
     """
 
     points: np.ndarray
@@ -83,6 +86,7 @@ class SurfaceMesh:
     name: str = "<mesh>"
     volume_vertices: np.ndarray | None = None
     input_index: np.ndarray | None = field(default=None, repr=False)
+    parts: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
 
     @property
     def vertices(self) -> np.ndarray:
@@ -243,14 +247,56 @@ def from_arrays(
     return validate(surface) if check else surface
 
 
+def mesh_parts(mesh: meshio.Mesh) -> dict[str, np.ndarray]:
+    """Named parts of a mesh: ``point_data["part"]`` labels named by ``field_data``.
+
+    The convention of the generators (``fem_lb.meshes``): ``field_data[name] = [label, 0]``
+    names the points whose ``point_data["part"]`` is ``label``.
+
+    Args:
+        mesh: The mesh.
+
+    Returns:
+        Part name -> point indices of ``mesh.points`` (sorted; empty parts left out; an
+        empty dict without labels).
+    """
+    labels = (mesh.point_data or {}).get("part")
+    if labels is None:
+        return {}
+    labels = np.asarray(labels).reshape(-1)
+    out = {}
+    for part, v in (mesh.field_data or {}).items():
+        v = np.asarray(v).reshape(-1)
+        if v.size == 2 and int(v[1]) == 0:
+            idx = np.flatnonzero(labels == int(v[0]))
+            if idx.size:
+                out[str(part)] = idx
+    return out
+
+
+def _parts_on(parts: dict[str, np.ndarray], index: np.ndarray) -> dict[str, np.ndarray]:
+    """``parts`` (original point indices) on the rows whose original point is ``index``."""
+    index = np.asarray(index, dtype=np.int64)
+    return {k: np.flatnonzero(np.isin(index, v)) for k, v in parts.items()}
+
+
 def from_meshio(
     mesh: meshio.Mesh, *, name: str = "<meshio>", merge_tol: float = 1e-12
 ) -> SurfaceMesh:
     """Convert a ``meshio.Mesh`` (triangles of order 1-3, or tetrahedra) to a surface.
 
     Lines and points (gmsh annotations) are ignored; tetrahedra give their boundary with
-    the surface->volume vertex map; any other cell type is refused.
+    the surface->volume vertex map; any other cell type is refused. Named parts
+    (:func:`mesh_parts`) are carried to the surface's vertices (:attr:`SurfaceMesh.parts`).
     """
+    surface = _from_meshio(mesh, name, merge_tol)
+    parts = mesh_parts(mesh)
+    if parts:
+        surface.parts = {k: v for k, v in _parts_on(parts, surface.input_index).items() if v.size}
+    return surface
+
+
+def _from_meshio(mesh: meshio.Mesh, name: str, merge_tol: float) -> SurfaceMesh:
     blocks = [(c.type, np.asarray(c.data)) for c in mesh.cells]
     other = sorted({t for t, _ in blocks} - set(TRIANGLE_TYPES) - IGNORED_TYPES - VOLUME_TYPES)
     if other:

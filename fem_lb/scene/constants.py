@@ -35,6 +35,8 @@ __all__ = [
     "OFF",
     "PETSC_KEY_PATTERN",
     "PATH_TYPES",
+    "PARTS_CORRESPONDENCES",
+    "PART_REGION_KINDS",
     "REGION_KINDS",
     "REGISTRATIONS",
     "RESERVED_GENERATOR_PARAMS",
@@ -139,11 +141,21 @@ SOURCE_KEYS = ("mesh", "generator", "params")
 OBJECT_KEYS = (*SOURCE_KEYS, "surface_h", "tet_h", "tet_quality", "mesher")
 EXAMPLE_KEYS = (*SOURCE_KEYS, "deform", "pose", "mode", "rest", "correspondences", "set")
 REST_KEYS = (*SOURCE_KEYS, "deform")
-#: The forms of a region (exactly one is given); correspondences also take an indicator.
+#: The forms of a region (exactly one is given); local regions and correspondences also
+#: take a named part (a generator's part labels), correspondences an indicator too.
 REGION_KINDS = ("box", "vertices")
-CORRESPONDENCE_REGION_KINDS = (*REGION_KINDS, "indicator")
+PART_REGION_KINDS = (*REGION_KINDS, "part")
+CORRESPONDENCE_REGION_KINDS = (*PART_REGION_KINDS, "indicator")
+#: ``correspondences = "parts"``: every part name both meshes have is paired.
+PARTS_CORRESPONDENCES = "parts"
 #: Keys of ``[[regions]]``.
-LOCAL_REGION_KEYS = ("name", *REGION_KINDS, "examples", "local_eigenfunctions", "example_region")
+LOCAL_REGION_KEYS = (
+    "name",
+    *PART_REGION_KINDS,
+    "examples",
+    "local_eigenfunctions",
+    "example_region",
+)
 #: Keys of ``[[triggers]]`` ``when`` and ``then``.
 TRIGGER_WHEN_KEYS = ("centroid_axis", "crosses", "direction")
 TRIGGER_THEN_KEYS = ("example_set",)

@@ -34,6 +34,8 @@ from fem_lb.scene.constants import (
     OBJECT_KEYS,
     OBJECT_MESH_SUFFIXES,
     OFF,
+    PART_REGION_KINDS,
+    PARTS_CORRESPONDENCES,
     PATH_TYPES,
     PETSC_KEY_PATTERN,
     REGION_KINDS,
@@ -80,10 +82,9 @@ __all__ = [
 _PETSC_KEY = re.compile(PETSC_KEY_PATTERN)
 
 
-def _region(t: Table, *, indicator: bool = False) -> Region:
-    """A region from a table that has exactly one of ``box`` / ``vertices`` (/ ``indicator``
-    where allowed: in correspondences)."""
-    kinds = CORRESPONDENCE_REGION_KINDS if indicator else REGION_KINDS
+def _region(t: Table, kinds: tuple[str, ...] = REGION_KINDS) -> Region:
+    """A region from a table that has exactly one of ``kinds`` (``box`` / ``vertices``;
+    ``part`` in local regions and correspondences, ``indicator`` in correspondences)."""
     has = [k for k in kinds if k in t]
     if len(has) != 1:
         names = " or ".join(repr(k) for k in kinds)
@@ -98,6 +99,11 @@ def _region(t: Table, *, indicator: bool = False) -> Region:
         except SceneError as exc:
             raise t.error(f"indicator: {exc}") from None
         return Region(indicator=path)
+    if has[0] == "part":
+        part = t.str_("part")
+        if not part.strip():
+            raise t.error("part must be a nonempty part name")
+        return Region(part=part)
     if has[0] == "vertices":
         path = t.resolve("vertices", t.str_("vertices"), None)
         try:
@@ -116,9 +122,8 @@ def _region(t: Table, *, indicator: bool = False) -> Region:
     return Region(box=(lo, hi))
 
 
-def _region_table(parent: Table, key: str, *, indicator: bool = False) -> Region:
-    kinds = CORRESPONDENCE_REGION_KINDS if indicator else REGION_KINDS
-    return _region(parent.table(key, kinds), indicator=indicator)
+def _region_table(parent: Table, key: str, kinds: tuple[str, ...] = REGION_KINDS) -> Region:
+    return _region(parent.table(key, kinds), kinds)
 
 
 def _generator_params(t: Table, name: str, *, volume: bool) -> FrozenMap:
@@ -256,18 +261,25 @@ def _example(ctx: Context, where: str, data: Any) -> Example:
     elif "rest" in t:
         raise t.error("'rest' is only used with mode = 'relative'")
     corr = []
-    for i, item in enumerate(t.array("correspondences", [])):
+    given = t.get("correspondences", None)
+    by_parts = given == PARTS_CORRESPONDENCES
+    if isinstance(given, str) and not by_parts:
+        raise t.error(
+            f"correspondences must be {PARTS_CORRESPONDENCES!r} or an array of "
+            f"{{object = region, example = region}} tables, got {given!r}"
+        )
+    for i, item in enumerate([] if by_parts else t.array("correspondences", [])):
         ct = Table(ctx, f"{where}.correspondences[{i}]", item, ("object", "example"))
         corr.append(
             Correspondence(
-                _region_table(ct, "object", indicator=True),
-                _region_table(ct, "example", indicator=True),
+                _region_table(ct, "object", CORRESPONDENCE_REGION_KINDS),
+                _region_table(ct, "example", CORRESPONDENCE_REGION_KINDS),
             )
         )
     name = t.field(Example, "set")
     if not name:
         raise t.error("set must be a nonempty string")
-    return Example(src, mode, rest, tuple(corr), name)
+    return Example(src, mode, rest, tuple(corr), name, by_parts)
 
 
 def _local_region(
@@ -275,7 +287,7 @@ def _local_region(
 ) -> LocalRegion:
     t = Table(ctx, where, data, LOCAL_REGION_KEYS)
     name = t.field(LocalRegion, "name")
-    region = _region(t)
+    region = _region(t, PART_REGION_KINDS)
     raw = t.get("examples", DEFAULT_SET)
     if n_examples == 0:
         raise t.error("local regions need [[examples]]")
@@ -297,7 +309,9 @@ def _local_region(
         examples = indices = tuple(raw)
     else:
         raise t.type_error("examples", "a set name or a nonempty array of integers", raw)
-    example_region = _region_table(t, "example_region") if "example_region" in t else None
+    example_region = None
+    if "example_region" in t:
+        example_region = _region_table(t, "example_region", PART_REGION_KINDS)
     local = t.field(LocalRegion, "local_eigenfunctions")
     return LocalRegion(name, region, examples, indices, local, example_region)
 

@@ -34,6 +34,8 @@ from fem_lb.scene.constants import (
     MESH_ORDERS,
     OBJECT_MESH_SUFFIXES,
     OFF,
+    PART_REGION_KINDS,
+    PARTS_CORRESPONDENCES,
     PATH_TYPES,
     PETSC_KEY_PATTERN,
     REGION_KINDS,
@@ -249,6 +251,11 @@ def _region_keys(kinds: tuple[str, ...]) -> dict[str, Any]:
             "type": "string",
             "description": ".npy or text file of one non-negative value per vertex",
         },
+        "part": {
+            "type": "string",
+            "minLength": 1,
+            "description": "a named part of the mesh (a generator's part labels)",
+        },
     }
     return {k: props[k] for k in kinds}
 
@@ -272,7 +279,10 @@ def _example() -> dict[str, Any]:
         "deform": deform,
         "mode": _key(Example, "mode"),
         "rest": rest,
-        "correspondences": {"type": "array", "items": corr},
+        "correspondences": {
+            "anyOf": [{"type": "array", "items": corr}, {"const": PARTS_CORRESPONDENCES}],
+            "description": "region pairs, or 'parts': every part name both meshes have",
+        },
         "set": {**_key(Example, "set"), "minLength": 1},
     }
     extra["pose"] = {
@@ -305,12 +315,12 @@ def _local_region() -> dict[str, Any]:
     }
     props = {
         "name": _key(LocalRegion, "name"),
-        **_region_keys(REGION_KINDS),
+        **_region_keys(PART_REGION_KINDS),
         "examples": examples,
         "local_eigenfunctions": _key(LocalRegion, "local_eigenfunctions"),
-        "example_region": {"$ref": "#/definitions/region"},
+        "example_region": {"$ref": "#/definitions/part_region"},
     }
-    return _table(props, ("name",), oneOf=_each_required(REGION_KINDS))
+    return _table(props, ("name",), oneOf=_each_required(PART_REGION_KINDS))
 
 
 def _solver() -> dict[str, Any]:
@@ -446,6 +456,7 @@ def json_schema() -> dict[str, Any]:
         "definitions": {
             "vec3": {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3},
             "region": _region(REGION_KINDS),
+            "part_region": _region(PART_REGION_KINDS),
             "indicator_region": _region(CORRESPONDENCE_REGION_KINDS),
             "deform": _deform(),
         },

@@ -22,6 +22,7 @@ from fem_lb.registration import check_indicator_values
 from fem_lb.scene.constants import (
     EXAMPLE_MODES,
     GENERATORS,
+    PARTS_CORRESPONDENCES,
     RESERVED_GENERATOR_PARAMS,
     SceneError,
     Vec3,
@@ -244,18 +245,23 @@ class ObjectSpec:
 @dataclass(frozen=True)
 class Region:
     """A vertex selection: a box in rest coordinates or a vertex-index file; in
-    correspondences also an indicator file (real per-vertex values, a soft region).
+    correspondences also an indicator file (real per-vertex values, a soft region); in
+    correspondences and local regions also a named part of the mesh.
 
     Attributes:
         box: ``((xmin, ymin, zmin), (xmax, ymax, zmax))`` or ``None``.
         vertices: Resolved path of a text file of 0-based vertex indices, or ``None``.
         indicator: Resolved path of a ``.npy`` or text file of one non-negative value per
             vertex, or ``None`` (only in ``correspondences``).
+        part: Name of a part of the mesh (a generator's part labels, ``head``,
+            ``left_arm``, ...), or ``None`` (only in ``correspondences`` and
+            ``[[regions]]``).
     """
 
     box: tuple[Vec3, Vec3] | None = None
     vertices: Path | None = None
     indicator: Path | None = None
+    part: str | None = None
 
     def contains(self, points: np.ndarray) -> np.ndarray:
         """Boolean mask of the ``(N, 3)`` points inside the box (bounds included).
@@ -301,6 +307,8 @@ class Region:
             return {"box": [list(self.box[0]), list(self.box[1])]}
         if self.indicator is not None:
             return {"indicator": self.indicator.as_posix()}
+        if self.part is not None:
+            return {"part": self.part}
         return {"vertices": self.vertices.as_posix()}
 
     def describe(self) -> str:
@@ -309,6 +317,8 @@ class Region:
             return f"box {format_vec(self.box[0])}..{format_vec(self.box[1])}"
         if self.indicator is not None:
             return f"indicator {self.indicator.name}"
+        if self.part is not None:
+            return f"part {self.part!r}"
         return f"vertices {self.vertices.name}"
 
 
@@ -339,6 +349,9 @@ class Example:
         rest: The rest shape of a relative example, else ``None``.
         correspondences: Region pairs object <-> example.
         set: Example-set name.
+        by_parts: ``correspondences = "parts"``: every part name that the object's and
+            the example's meshes both have is paired (with the automatic regions inside
+            the parts); ``correspondences`` is then empty.
     """
 
     source: MeshSource
@@ -346,6 +359,7 @@ class Example:
     rest: MeshSource | None = None
     correspondences: tuple[Correspondence, ...] = ()
     set: str = DEFAULT_SET
+    by_parts: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         """The example table."""
@@ -355,6 +369,8 @@ class Example:
             out["rest"] = self.rest.to_dict()
         if self.correspondences:
             out["correspondences"] = [c.to_dict() for c in self.correspondences]
+        elif self.by_parts:
+            out["correspondences"] = PARTS_CORRESPONDENCES
         out["set"] = self.set
         return out
 

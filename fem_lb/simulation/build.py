@@ -97,7 +97,7 @@ def object_numbering(scene: Scene, n_points: int) -> ObjectNumbering:
     src = scene.object.source
     if src.path is None or not _object_files(scene):
         return ObjectNumbering(n_points, None, src.describe())
-    _, _, kept, n_file = _tet_mesh(src)
+    _, _, kept, n_file, _ = _tet_mesh(src)
     return ObjectNumbering(n_file, kept, str(src.path))
 
 
@@ -227,6 +227,7 @@ def build_shape_space(
     *,
     cache_dir: CacheDir = None,
     user_surface: SurfaceMesh | None = None,
+    object_parts: Mapping[str, np.ndarray] | None = None,
 ) -> ShapeSpaceSetup:
     """The object's eigenpairs, basis, examples and interpolator. Collective.
 
@@ -240,6 +241,8 @@ def build_shape_space(
         user_surface: The user's own surface of a surface-file object
             (:attr:`~fem_lb.simulation.mesh_sources.ObjectMesh.surface`): the eigen-surface,
             coupled to the tets by the barycentric map (as ``surface_h``).
+        object_parts: The object's named parts (name -> tet-mesh vertices,
+            :attr:`~fem_lb.simulation.mesh_sources.ObjectMesh.parts`).
 
     Raises:
         ValueError: Meshes too coarse for ``m``, bad regions or correspondences.
@@ -247,8 +250,10 @@ def build_shape_space(
     if not scene.examples:
         return ShapeSpaceSetup()
     if scene.shape_space.transfer == "volumetric":
-        return _volume_space(scene, comm, points, tets, boundary, cache_dir)
-    return _surface_space(scene, comm, points, tets, boundary, cache_dir, user_surface)
+        return _volume_space(scene, comm, points, tets, boundary, cache_dir, object_parts)
+    return _surface_space(
+        scene, comm, points, tets, boundary, cache_dir, user_surface, object_parts
+    )
 
 
 def _volume_space(
@@ -258,6 +263,7 @@ def _volume_space(
     tets: np.ndarray,
     boundary: SurfaceMesh,
     cache_dir: CacheDir,
+    object_parts: Mapping[str, np.ndarray] | None = None,
 ) -> ShapeSpaceSetup:
     """:func:`build_shape_space` on the eigenfunctions of the tet mesh (Sec. 5.3, last
     paragraph): coefficients with the volume mass, the target energy on the tet boundary,
@@ -291,7 +297,9 @@ def _volume_space(
         boundary_triangles=np.asarray(boundary.corner_triangles, dtype=np.int64),
     )
     basis = VolumeBasis(None, None, spectrum, ss.m, mesh=mesh)
-    factory = ExampleFactory(sc, comm, points, tets, boundary, spectrum, basis, None, cache_dir)
+    factory = ExampleFactory(
+        sc, comm, points, tets, boundary, spectrum, basis, None, cache_dir, object_parts
+    )
     examples, regs, interp = _global_examples(sc, basis, factory, shell=basis.shell)
     return ShapeSpaceSetup(boundary, None, spectrum, basis, examples, regs, interpolator=interp)
 
@@ -304,6 +312,7 @@ def _surface_space(
     boundary: SurfaceMesh,
     cache_dir: CacheDir,
     user_surface: SurfaceMesh | None = None,
+    object_parts: Mapping[str, np.ndarray] | None = None,
 ) -> ShapeSpaceSetup:
     """:func:`build_shape_space` on the eigen-surface (the tet boundary, the user's surface
     of a surface-file object, or the ``surface_h`` mesh of the object's generator), global
@@ -333,7 +342,9 @@ def _surface_space(
             file_index = np.full(numbering.n_file, -1, dtype=np.int64)
             file_index[numbering.kept] = index_of
             index_of = file_index
-    factory = ExampleFactory(sc, comm, points, tets, surface, spectrum, basis, index_of, cache_dir)
+    factory = ExampleFactory(
+        sc, comm, points, tets, surface, spectrum, basis, index_of, cache_dir, object_parts
+    )
     if not sc.regions:
         examples, regs, interp = _global_examples(sc, basis, factory)
         return ShapeSpaceSetup(
@@ -434,7 +445,8 @@ def _regional(
                 f"{where}: vertex files need the tet boundary as eigen-surface "
                 "(no surface_h); use a box"
             )
-        idx = _region_on(r.region, surface.vertices, index_of, where)
+        idx = _region_on(r.region, surface.vertices, index_of, where, factory.surface_parts,
+                         "the object's eigen-surface")  # fmt: skip
         label = f"{sc.name} region {r.name}"
         if r.local_eigenfunctions:
             region = LocalRegion(surface, idx, ss.m, comm=comm, lumped=ss.lumped, name=label)

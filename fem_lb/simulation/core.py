@@ -138,6 +138,7 @@ class Simulation:
             self.body.surface,
             cache_dir=cache_dir,
             user_surface=self.object_mesh.surface,
+            object_parts=self.object_mesh.parts,
         )
         self.control: ExampleControl | None = None
         if self.space.interpolator is not None:

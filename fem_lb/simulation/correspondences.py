@@ -9,12 +9,14 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from fem_lb.geometry import SurfaceMesh
-from fem_lb.registration import Indicator, automatic_correspondences
+from fem_lb.parallel import log
+from fem_lb.registration import AlignmentError, Indicator, automatic_correspondences
 from fem_lb.scene import Example as SceneExample
 from fem_lb.scene import MeshSource, Region, Scene
 
@@ -22,6 +24,7 @@ __all__ = [
     "VOLUME_BAR_GROUPS",
     "bar_correspondences",
     "bar_regions",
+    "parts_on_surface",
     "surface_correspondences",
     "volume_correspondences",
 ]
@@ -121,12 +124,48 @@ def bar_regions(
     return out
 
 
-def _region_on(region: Region, x: np.ndarray, index_of: np.ndarray | None, what: str) -> np.ndarray:
+def parts_on_surface(
+    surface: SurfaceMesh, parts: Mapping[str, np.ndarray] | None
+) -> dict[str, np.ndarray]:
+    """Named parts on a surface's vertices: its own (:attr:`SurfaceMesh.parts`), else the
+    tet mesh's ``parts`` (name -> tet-mesh vertices) through ``volume_vertices``.
+
+    Args:
+        surface: The surface (a tet boundary carries ``volume_vertices``).
+        parts: Part name -> tet-mesh vertex indices, or ``None``.
+    """
+    if surface.parts or not parts or surface.volume_vertices is None:
+        return dict(surface.parts)
+    vv = np.asarray(surface.volume_vertices, dtype=np.int64)
+    out = {k: np.flatnonzero(np.isin(vv, v)) for k, v in parts.items()}
+    return {k: v for k, v in out.items() if v.size}
+
+
+def _part_names(parts: Mapping[str, np.ndarray]) -> str:
+    return ", ".join(sorted(parts)) if parts else "none"
+
+
+def _region_on(
+    region: Region,
+    x: np.ndarray,
+    index_of: np.ndarray | None,
+    what: str,
+    parts: Mapping[str, np.ndarray] | None = None,
+    mesh: str = "the mesh",
+) -> np.ndarray:
     """Vertex indices of a scene region on a surface with rest vertices ``x``.
 
-    ``index_of`` maps the file's vertex numbering to the surface's (``-1``: not a vertex).
+    ``index_of`` maps the file's vertex numbering to the surface's (``-1``: not a vertex);
+    ``parts``: the mesh's named parts (name -> rows), ``mesh`` names it in messages.
     """
-    if region.box is not None:
+    if region.part is not None:
+        parts = parts or {}
+        if region.part not in parts:
+            raise ValueError(
+                f"{what}: no part {region.part!r} on {mesh} (its parts: {_part_names(parts)})"
+            )
+        idx = np.asarray(parts[region.part], dtype=np.int64)
+    elif region.box is not None:
         idx = np.flatnonzero(region.contains(x))
     else:
         raw = region.indices()
@@ -192,6 +231,7 @@ class _Side:
         files: Whether vertex/indicator files can be used on this mesh.
         triangles: Surface triangles (area weights of the automatic alignment), ``None``
             for volume vertices.
+        parts: Named parts: name -> rows.
     """
 
     x: np.ndarray
@@ -201,6 +241,7 @@ class _Side:
     mesh: str
     files: bool = True
     triangles: np.ndarray | None = None
+    parts: Mapping[str, np.ndarray] = field(default_factory=dict)
 
 
 def surface_correspondences(
@@ -212,6 +253,7 @@ def surface_correspondences(
     base: SurfaceMesh,
     rest_src: MeshSource,
     where: str,
+    object_parts: Mapping[str, np.ndarray] | None = None,
 ) -> list[RegionPair]:
     """Region pairs of a scene example on the eigen-surfaces (surface registration).
 
@@ -229,10 +271,12 @@ def surface_correspondences(
         base: The example's undeformed surface.
         rest_src: The source of ``base``.
         where: Where the example is, in messages.
+        object_parts: Named parts of the eigen-surface (name -> vertices), ``None``: none.
 
     Raises:
-        ValueError: A region that selects nothing, a file that does not fit its mesh, an
-            example that needs correspondences and has none.
+        ValueError: A region that selects nothing, a file that does not fit its mesh, a
+            part that one mesh does not have, an example that needs correspondences and
+            has none.
     """
     obj_side = _Side(
         surface.vertices,
@@ -242,6 +286,7 @@ def surface_correspondences(
         "the object's tet mesh",
         files=index_of is not None,
         triangles=surface.corner_triangles,
+        parts=dict(object_parts or {}),
     )
     if base.input_index is None:
         rows, n_file = np.arange(base.n_vertices), base.n_vertices
@@ -255,6 +300,7 @@ def surface_correspondences(
         n_file,
         "the example's mesh",
         triangles=base.corner_triangles,
+        parts=base.parts,
     )
     return _region_pairs(scene, ex, obj_side, ex_side, rest_src, where)
 
@@ -268,6 +314,8 @@ def volume_correspondences(
     n_file: int,
     rest_src: MeshSource,
     where: str,
+    object_parts: Mapping[str, np.ndarray] | None = None,
+    example_parts: Mapping[str, np.ndarray] | None = None,
 ) -> list[RegionPair]:
     """Region pairs of a scene example on the tet meshes (volumetric registration).
 
@@ -276,20 +324,25 @@ def volume_correspondences(
     undeformed tet mesh ``base_pts`` (files number the mesh file's ``n_file`` points;
     ``used``: the file number of every point kept, ``None`` if all were). Bar generators
     without ``correspondences``: :func:`bar_correspondences` of the volume vertices, sectors
-    in :data:`VOLUME_BAR_GROUPS` parts of the length.
+    in :data:`VOLUME_BAR_GROUPS` parts of the length. ``object_parts`` and
+    ``example_parts``: named parts (name -> volume vertices of each mesh).
 
     Raises:
         ValueError: As :func:`surface_correspondences`.
     """
     n = len(points)
-    obj_side = _Side(points, None, np.arange(n), n, "the object's tet mesh")
+    obj_side = _Side(
+        points, None, np.arange(n), n, "the object's tet mesh", parts=dict(object_parts or {})
+    )
     index_of = None
     rows = np.arange(len(base_pts))
     if used is not None:
         index_of = np.full(n_file, -1, dtype=np.int64)
         index_of[used] = rows
         rows = np.asarray(used, dtype=np.int64)
-    ex_side = _Side(base_pts, index_of, rows, n_file, "the example's tet mesh")
+    ex_side = _Side(
+        base_pts, index_of, rows, n_file, "the example's tet mesh", parts=dict(example_parts or {})
+    )
     return _region_pairs(scene, ex, obj_side, ex_side, rest_src, where, groups=VOLUME_BAR_GROUPS)
 
 
@@ -324,16 +377,63 @@ def _region_pairs(
                         _indicator_on(region, side.rows, side.n_file, f"{w}: {what}", side.mesh)
                     )
                 else:
-                    pair.append(
-                        _region_on(region, side.x, side.index_of, f"{where} {what} region {j}")
-                    )
+                    w_region = f"{where} {what} region {j}"
+                    pair.append(_region_on(region, side.x, side.index_of, w_region, side.parts,
+                                           side.mesh))  # fmt: skip
             out.append(tuple(pair))
         return out
+    if ex.by_parts:
+        return _part_pairs(obj_side, ex_side, where)
     if _is_bar(obj_src) and _is_bar(rest_src):
         return bar_correspondences(obj_side.x, obj_src, ex_side.x, rest_src, groups=groups)
     pairs, _ = automatic_correspondences(
         obj_side.x, ex_side.x, obj_side.triangles, ex_side.triangles, name=where
     )
+    return pairs
+
+
+def _part_pairs(obj_side: _Side, ex_side: _Side, where: str) -> list[RegionPair]:
+    """``correspondences = "parts"``: the parts of the same name paired as a whole, with the
+    automatic regions inside them (:func:`fem_lb.registration.automatic_correspondences`;
+    the parts alone where the shapes cannot be aligned). Names on one mesh only are logged
+    in one line.
+
+    Raises:
+        ValueError: A mesh without parts, or no part name in common (one line).
+    """
+    po, pe = obj_side.parts, ex_side.parts
+    w = f"{where}: correspondences = 'parts'"
+    for parts, mesh in ((po, obj_side.mesh), (pe, ex_side.mesh)):
+        if not parts:
+            raise ValueError(f"{w}: {mesh} has no named parts (a generator's part labels)")
+    shared = sorted(set(po) & set(pe))
+    if not shared:
+        raise ValueError(
+            f"{w}: no part name in common (the object's: {_part_names(po)}; the example's: "
+            f"{_part_names(pe)})"
+        )
+    only_o, only_e = sorted(set(po) - set(pe)), sorted(set(pe) - set(po))
+    if only_o or only_e:
+        log.info(
+            "%s: parts without a namesake, not paired: object %s; example %s",
+            w,
+            ", ".join(only_o) or "none",
+            ", ".join(only_e) or "none",
+        )
+    parts_o, parts_e = {k: po[k] for k in shared}, {k: pe[k] for k in shared}
+    try:
+        pairs, _ = automatic_correspondences(
+            obj_side.x,
+            ex_side.x,
+            obj_side.triangles,
+            ex_side.triangles,
+            name=where,
+            parts_obj=parts_o,
+            parts_ex=parts_e,
+        )
+    except AlignmentError as exc:
+        log.info("%s: the parts alone (%s)", w, str(exc).split(": ", 1)[-1])
+        pairs = [(np.asarray(parts_o[k]), np.asarray(parts_e[k])) for k in shared]
     return pairs
 
 

@@ -14,13 +14,14 @@ from __future__ import annotations
 
 import dataclasses
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from mpi4py import MPI
 
-from fem_lb.geometry import SurfaceMesh, TetMesh, from_meshio, read_surface
+from fem_lb.geometry import SurfaceMesh, TetMesh, from_meshio, mesh_parts, read_surface
 from fem_lb.registration import Registration, register, register_region
 from fem_lb.scene import Deform, MeshSource, ObjectSpec, Scene
 from fem_lb.scene import Example as SceneExample
@@ -37,6 +38,7 @@ from fem_lb.simulation.correspondences import (
     _file_index,
     _region_on,
     _section_scale,
+    parts_on_surface,
     surface_correspondences,
     volume_correspondences,
 )
@@ -82,16 +84,18 @@ def object_mesh(
 
 def _tet_mesh(
     source: MeshSource, comm: MPI.Intracomm | None = None, cache_dir: CacheDir = None
-) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, int]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, int, dict[str, np.ndarray]]:
     """:func:`object_mesh`, with the file's vertex number of every point (``None`` when no
-    point was dropped) and the file's number of points (of a surface file: its tets')."""
+    point was dropped), the file's number of points (of a surface file: its tets') and the
+    named parts (name -> points)."""
     if source.generator is not None:
         mesh = source.function(**source.kwargs(), volume=True)
     else:
         mesh = read_mesh_arrays(source.path)
     if not any(c.type == "tetra" for c in mesh.cells):  # a surface: tetrahedralized
         obj = read_object(source, comm, cache_dir)
-        return obj.points, obj.tets, None, len(obj.points)
+        return obj.points, obj.tets, None, len(obj.points), obj.parts
+    parts = mesh_parts(mesh)
     tets = np.concatenate(
         [np.asarray(c.data, dtype=np.int64) for c in mesh.cells if c.type == "tetra"]
     )
@@ -102,9 +106,11 @@ def _tet_mesh(
         new = np.full(points.shape[0], -1, dtype=np.int64)
         new[used] = np.arange(used.size)
         points, tets = points[used], new[tets]
+        parts = {k: new[v][new[v] >= 0] for k, v in parts.items()}
     else:
         used = None
-    return np.ascontiguousarray(points), np.ascontiguousarray(tets), used, n_file
+    parts = {k: v for k, v in parts.items() if v.size}
+    return np.ascontiguousarray(points), np.ascontiguousarray(tets), used, n_file, parts
 
 
 def _source_surface(source: MeshSource, name: str) -> SurfaceMesh:
@@ -214,6 +220,9 @@ class ExampleFactory:
         index_of: Tet-mesh vertex -> eigen-surface vertex (``-1``: interior), ``None`` when
             the eigen-surface is a separate mesh (or volumetric).
         cache_dir: Registration cache (:data:`CacheDir`).
+        object_parts: The object's named parts (name -> tet-mesh vertices), ``None``: none;
+            on the eigen-surface through
+            :func:`~fem_lb.simulation.correspondences.parts_on_surface`.
 
     Attributes:
         region_registrations: ``(region name, example index, Registration or None)`` of
@@ -231,8 +240,11 @@ class ExampleFactory:
         basis: ShapeBasis | VolumeBasis,
         index_of: np.ndarray | None,
         cache_dir: CacheDir = None,
+        object_parts: Mapping[str, np.ndarray] | None = None,
     ):
         self.scene = scene
+        self.object_parts = dict(object_parts or {})
+        self.surface_parts = parts_on_surface(surface, self.object_parts)
         self.comm = comm
         self.points = points
         self.tets = tets
@@ -332,6 +344,7 @@ class ExampleFactory:
             g.base,
             g.rest_src,
             g.where,
+            self.surface_parts,
         )
 
     def _volume_example(self, i: int) -> tuple[Example, Registration | None]:
@@ -342,7 +355,9 @@ class ExampleFactory:
         where = f"{sc.path}: [examples[{i}]]"
         name = f"example {i} ({ex.source.describe()})"
         rest_src = ex.rest if ex.mode == "relative" else ex.source
-        base_pts, base_tets, used, n_file = _tet_mesh(rest_src, self.comm, self._tet_cache)
+        base_pts, base_tets, used, n_file, ex_parts = _tet_mesh(
+            rest_src, self.comm, self._tet_cache
+        )
         scale = rest_src.deform if _is_scale(rest_src.deform) else None
         src_pts = base_pts
         if ex.mode == "relative" and _mesh_key(ex.source) != _mesh_key(rest_src):
@@ -387,8 +402,9 @@ class ExampleFactory:
         reg = None
         if ss.registration != "none":
             corr = volume_correspondences(
-                sc, ex, self.points, base_pts, used, n_file, rest_src, where
-            )
+                sc, ex, self.points, base_pts, used, n_file, rest_src, where,
+                self.object_parts, ex_parts,
+            )  # fmt: skip
             reg = self._register(self.basis.surface, self.spectrum, mesh, spec, corr)
             spec = reg.spectrum
         basis = VolumeBasis(None, None, spec, ss.m, mesh=mesh)
@@ -419,13 +435,14 @@ class ExampleFactory:
                 c = region.rest_coefficients + (c - region.coefficients(geo.rest))
             return c
         spec = r.example_region if r.example_region is not None else r.region
-        if spec.box is None and r.example_region is None:
+        if spec.vertices is not None and r.example_region is None:
             raise ValueError(
                 f"{where}: example {i} is on another mesh than the object's; a vertex-file "
                 "region needs 'example_region' (the region on the example's mesh)"
             )
         base = geo.base
-        ex_idx = _region_on(spec, base.vertices, _file_index(base), f"{where}: example {i}")
+        ex_idx = _region_on(spec, base.vertices, _file_index(base), f"{where}: example {i}",
+                            base.parts, "the example's mesh")  # fmt: skip
         label = f"{region.name}, {geo.name}"
         if isinstance(region, MaskedRegion):
             example, reg = self.example(i)  # registered global basis

@@ -15,7 +15,7 @@ manifold lying on the tet boundary, else the tet boundary is (the report says wh
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +30,7 @@ from fem_lb.geometry import (
     cached_tetrahedralize,
     default_cache_dir,
     from_arrays,
+    mesh_parts,
     read_mesh,
     validate,
 )
@@ -64,6 +65,8 @@ class ObjectMesh:
         vertex_of_input: Cleaned vertex of every file vertex (``-1``: unreferenced).
         report: The :class:`~fem_lb.geometry.TetReport` (``None`` for tets).
         note: Why the user surface is not the eigen-surface (empty when it is).
+        parts: Named parts of a generator or tet file (its part labels,
+            :func:`fem_lb.geometry.mesh_parts`): name -> tet-mesh vertex indices.
     """
 
     points: np.ndarray
@@ -74,6 +77,7 @@ class ObjectMesh:
     vertex_of_input: np.ndarray | None = None
     report: TetReport | None = None
     note: str = ""
+    parts: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 def read_mesh_arrays(path: str | os.PathLike) -> meshio.Mesh:
@@ -128,8 +132,10 @@ def read_object(
     tets = [np.asarray(c.data, dtype=np.int64) for c in mesh.cells if c.type == "tetra"]
     points = np.asarray(mesh.points, dtype=np.float64)[:, :3]
     if tets:
-        points, tets = _used(points, np.concatenate(tets))
-        return ObjectMesh(points, tets)
+        kept, tets = _used(points, np.concatenate(tets))
+        parts = {k: np.flatnonzero(np.isin(kept, v)) for k, v in mesh_parts(mesh).items()}
+        parts = {k: v for k, v in parts.items() if v.size}
+        return ObjectMesh(np.ascontiguousarray(points[kept]), tets, parts=parts)
     tri = _triangles(mesh, name)
     result = cached_tetrahedralize(
         points,
@@ -171,12 +177,13 @@ def read_object(
 
 
 def _used(points: np.ndarray, tets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(kept points, tets renumbered)``: the points some tet uses, in order."""
     used = np.unique(tets)
     if used.size != points.shape[0]:
         new = np.full(points.shape[0], -1, dtype=np.int64)
         new[used] = np.arange(used.size)
-        points, tets = points[used], new[tets]
-    return np.ascontiguousarray(points), np.ascontiguousarray(tets)
+        tets = new[tets]
+    return used, np.ascontiguousarray(tets)
 
 
 def _tet_boundary(points: np.ndarray, tets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
