@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fem_lb.geometry import SurfaceMesh
-from fem_lb.parallel import log
+from fem_lb.parallel import default_comm, info
 from fem_lb.registration import AlignmentError, Indicator, automatic_correspondences
 from fem_lb.scene import Example as SceneExample
 from fem_lb.scene import MeshSource, Region, Scene
@@ -414,7 +414,8 @@ def _part_pairs(obj_side: _Side, ex_side: _Side, where: str) -> list[RegionPair]
         )
     only_o, only_e = sorted(set(po) - set(pe)), sorted(set(pe) - set(po))
     if only_o or only_e:
-        log.info(
+        info(
+            default_comm(None),
             "%s: parts without a namesake, not paired: object %s; example %s",
             w,
             ", ".join(only_o) or "none",
@@ -432,7 +433,7 @@ def _part_pairs(obj_side: _Side, ex_side: _Side, where: str) -> list[RegionPair]
             parts_ex=parts_e,
         )
     except AlignmentError as exc:
-        log.info("%s: the parts alone (%s)", w, str(exc).split(": ", 1)[-1])
+        info(default_comm(None), "%s: the parts alone (%s)", w, str(exc).split(": ", 1)[-1])
         pairs = [(np.asarray(parts_o[k]), np.asarray(parts_e[k])) for k in shared]
     return pairs
 

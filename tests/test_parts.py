@@ -1,0 +1,187 @@
+"""Named parts (issue 9 item 3, last bullet): a generator's part labels reach the surfaces
+and tet meshes, a scene pairs parts by name (``correspondences = "parts"`` or
+``{part = ...}`` regions) and a local region may be a part; a part missing on one side is
+refused in one line. Serial and ``mpiexec -n 2`` (spectra, registrations and simulations
+on ``COMM_WORLD``; shapes built on every rank).
+"""
+
+from __future__ import annotations
+
+import logging
+import tomllib
+
+import meshio
+import numpy as np
+import pytest
+from mpi4py import MPI
+from scipy.spatial import cKDTree
+
+from fem_lb.geometry import boundary_of_tetrahedra, from_arrays, from_meshio, mesh_parts
+from fem_lb.meshes import BEAR_PARTS, gummy_bear
+from fem_lb.registration import automatic_correspondences, register
+from fem_lb.scene import MeshSource, SceneError, parse_scene
+from fem_lb.scene.fields import FrozenMap
+from fem_lb.simulation import Simulation
+from fem_lb.simulation.correspondences import parts_on_surface, surface_correspondences
+from fem_lb.simulation.mesh_sources import read_object
+from fem_lb.spectra import eigenpairs
+
+from _mpi_helpers import shared_dir
+
+COMM = MPI.COMM_WORLD
+M = 14
+#: Arms raised by this many degrees in the example (from hanging 40 degrees below the
+#: horizontal to 50 above): a pose the extrinsic regions follow less well.
+ARMS_UP = 90.0
+
+
+def test_parts_follow_the_cleaning_and_the_tet_boundary():
+    """Labels are carried through merged and unreferenced points (``input_index``), and a
+    generator's tet-mesh parts land on its boundary exactly where the surface's parts are."""
+    pts = np.array([[9, 9, 9], [0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [1, 0, 0]], float)
+    m = meshio.Mesh(pts, [("triangle", np.array([[1, 2, 3], [5, 4, 3]]))])
+    m.point_data["part"] = np.array([0, 0, 1, 0, 1, 1])
+    m.field_data = {"left": np.array([0, 0]), "right": np.array([1, 0]), "set": np.array([7, 2])}
+    s = from_meshio(m)
+    assert mesh_parts(m).keys() == {"left", "right"}  # [7, 2]: a gmsh group, not a part
+    assert s.n_vertices == 4  # point 0 unused, point 5 merged into point 2
+    assert {k: s.vertices[v].tolist() for k, v in s.parts.items()} == {
+        "left": [[0, 0, 0], [0, 1, 0]],
+        "right": [[1, 0, 0], [1, 1, 0]],
+    }
+    surf = from_meshio(gummy_bear(h=0.12), name="bear")
+    assert sorted(surf.parts) == sorted(BEAR_PARTS)
+    labels = np.concatenate(list(surf.parts.values()))
+    assert np.array_equal(np.sort(labels), np.arange(surf.n_vertices))  # a partition
+    obj = read_object(MeshSource(generator="gummy_bear", params=FrozenMap({"h": 0.12})))
+    assert sorted(obj.parts) == sorted(BEAR_PARTS)
+    boundary = boundary_of_tetrahedra(obj.points, obj.tets)
+    on_boundary = parts_on_surface(boundary, obj.parts)
+    tree = cKDTree(boundary.vertices)
+    for name, idx in surf.parts.items():
+        d, j = tree.query(surf.vertices[idx])
+        assert d.max() < 1e-12 and np.array_equal(np.sort(j), on_boundary[name]), name
+
+
+def _bear_scene(d, example: str, extra: str = "", corr: str = 'correspondences = "parts"'):
+    return parse_scene(
+        tomllib.loads(
+            '[object]\ngenerator = "gummy_bear"\nparams = { h = 0.12 }\n'
+            "[shape_space]\nm = 6\n"
+            f"[[examples]]\n{example}\n{corr}\n{extra}"
+            "[time]\nh = 0.005\nsteps = 2\n"
+        ),
+        d / "bear.toml",
+    )
+
+
+def test_parts_paired_by_name_beat_the_automatic_regions(tmp_path, caplog):
+    """The gummy bear (h 0.1) against itself meshed at h 0.08 with both arms raised by 90
+    degrees, x1.5 and moved: per-mode correlation after registration (through the nearest
+    vertex of the example with its arms turned back) with ``correspondences = "parts"`` is
+    at least the automatic regions' on the worst mode and on average (measured 0.914 and
+    0.978 against 0.909 and 0.965); the parts come first, whole, by name; parts on one side
+    only are logged in one line."""
+    d = shared_dir(tmp_path)
+    obj = from_meshio(gummy_bear(h=0.1), name="bear")
+    ex0 = from_meshio(gummy_bear(arms_up=ARMS_UP, h=0.08), name="bear, arms up")
+    ex = from_arrays(1.5 * ex0.vertices + np.array([1.0, 2.0, 0.5]), ex0.triangles)
+    ex.parts = {**ex0.parts, "hat": ex0.parts["head"][:3]}
+    unposed = ex0.vertices.copy()
+    for side, name in ((1.0, "left_arm"), (-1.0, "right_arm")):  # the arms turned back
+        i, pivot = ex0.parts[name], np.array([side * 0.15, 0.0, 0.58])
+        t = np.radians(side * ARMS_UP)
+        R = np.array([[np.cos(t), 0.0, -np.sin(t)], [0.0, 1.0, 0.0], [np.sin(t), 0.0, np.cos(t)]])
+        unposed[i] = (ex0.vertices[i] - pivot) @ R + pivot
+    d_back, truth = cKDTree(unposed).query(obj.vertices)
+    assert d_back.mean() < 0.03  # the turned-back bear lies on the object (size 1)
+    scene = _bear_scene(d, 'generator = "gummy_bear"')
+    where = f"{scene.path}: [examples[0]]"
+    object_parts = {**obj.parts, "scarf": obj.parts["body"][:3]}
+    with caplog.at_level(logging.INFO, logger="fem_lb"):
+        pairs = surface_correspondences(
+            scene, scene.examples[0], obj, None, 0, ex, scene.examples[0].source, where,
+            object_parts,
+        )  # fmt: skip
+    if COMM.rank == 0:
+        lines = [r.getMessage() for r in caplog.records if "namesake" in r.getMessage()]
+        assert lines == [
+            f"{where}: correspondences = 'parts': parts without a namesake, not paired: "
+            "object scarf; example hat"
+        ]
+    for k, name in enumerate(sorted(BEAR_PARTS)):
+        assert np.array_equal(pairs[k][0], obj.parts[name])
+        assert np.array_equal(pairs[k][1], ex0.parts[name])
+    auto, _ = automatic_correspondences(
+        obj.vertices, ex.vertices, obj.corner_triangles, ex.corner_triangles
+    )
+    s_obj = eigenpairs(obj, M, complete_clusters=True, comm=COMM)
+    s_ex = eigenpairs(ex, M + 8, complete_clusters=True, comm=COMM)
+    c = {}
+    for label, p in (("parts", pairs), ("automatic", auto)):
+        reg = register(obj, s_obj, ex, s_ex, p, m=M, cache=False, vertex_map=truth, comm=COMM)
+        c[label] = reg.transfer_correlation
+    text = " ".join(f"{k}: min {v.min():.3f} mean {v.mean():.3f}" for k, v in c.items())
+    if COMM.rank == 0:
+        print(f"\nbear <- bear with arms up {ARMS_UP:g} deg: {text}")
+    assert c["parts"].min() >= c["automatic"].min() and c["parts"].min() >= 0.9, text
+    assert c["parts"].mean() >= c["automatic"].mean() + 0.005, text
+
+
+def test_a_missing_part_is_refused_in_one_line(tmp_path):
+    """``correspondences = "parts"`` with an example without parts, a ``{part = ...}`` that
+    one mesh does not have, a ``[[regions]]`` part the object does not have: one line each,
+    naming the scene file and the part; bad values are parse errors."""
+    d = shared_dir(tmp_path)
+    bar = 'generator = "cuboid_bar"\nparams = { h = 0.25 }'
+    with pytest.raises(
+        ValueError,
+        match=r"^\S+bear\.toml: \[examples\[0\]\]: correspondences = 'parts': the example's "
+        r"mesh has no named parts",
+    ):
+        Simulation(_bear_scene(d, bar), COMM, cache_dir=False)
+    pair = "correspondences = [{object = {part = 'tail'}, example = {part = 'head'}}]"
+    with pytest.raises(
+        ValueError,
+        match=r"^\S+bear\.toml: \[examples\[0\]\] object region 0: no part 'tail' on the "
+        r"object's tet mesh \(its parts: body, head, left_arm, left_leg, right_arm, right_leg\)$",
+    ):
+        posed = 'generator = "gummy_bear"\nparams = { h = 0.12, arms_up = 30.0 }'
+        Simulation(_bear_scene(d, posed, corr=pair), COMM, cache_dir=False)
+    region = '[[regions]]\nname = "tail"\npart = "tail"\n'
+    with pytest.raises(
+        ValueError,
+        match=r"^\S+bear\.toml: region 'tail': no part 'tail' on the object's eigen-surface",
+    ):
+        Simulation(_bear_scene(d, 'generator = "gummy_bear"\nparams = { h = 0.12 }', region, ""),
+                   COMM, cache_dir=False)  # fmt: skip
+    for corr, msg in (
+        ('correspondences = "all"', r"correspondences must be 'parts' or an array"),
+        ("correspondences = [{object = {part = ''}, example = {part = 'a'}}]", "part must be"),
+        (
+            "correspondences = [{object = {part = 'a', box = [[0,0,0],[1,1,1]]}, "
+            "example = {part = 'a'}}]",
+            r"a region needs exactly one of 'box' or 'vertices' or 'part' or 'indicator' \(box "
+            "and part given",
+        ),
+    ):
+        with pytest.raises(SceneError, match=r"^\S+bear\.toml: \[examples\[0\]\S*\] " + msg):
+            _bear_scene(d, bar, corr=corr)
+
+
+def test_a_local_region_may_be_a_part(tmp_path):
+    """``[[regions]] part = "left_arm"`` selects exactly the arm's vertices of the
+    eigen-surface (the tet boundary); the example on the object's mesh projects on it."""
+    d = shared_dir(tmp_path)
+    region = '[[regions]]\nname = "arm"\npart = "left_arm"\n'
+    scene = _bear_scene(d, 'generator = "gummy_bear"\nparams = { h = 0.12 }', region, "")
+    assert scene.regions[0].region.part == "left_arm"
+    assert scene.regions[0].to_dict()["part"] == "left_arm"
+    sim = Simulation(scene, COMM, cache_dir=False, progress=False)
+    arm = sim.space.regions["arm"]
+    surf = from_meshio(gummy_bear(h=0.12))
+    x_arm = surf.vertices[surf.parts["left_arm"]]
+    assert arm.vertices.size == x_arm.shape[0]
+    assert cKDTree(sim.space.surface.vertices[arm.vertices]).query(x_arm)[0].max() < 1e-12
+    sim.step()
+    assert np.abs(sim.displacement()).max() < 1e-3  # the example is the rest shape
