@@ -32,6 +32,7 @@ from fem_lb.simulation.checks import (
     ObjectNumbering,
     check_obstacles,
     check_pose_order,
+    check_rest_drift,
     check_tet_mesh,
     check_time,
     region_vertices,
@@ -401,7 +402,10 @@ def _check_registered(
         basis.surface, basis.eigenvectors, basis.mass, example.basis.surface,
         example.basis.eigenvectors[:, :m],
     )  # fmt: skip
-    check_registration(reg, f"{scene.path}: [examples[{i}]]", alignment=corr)
+    where = f"{scene.path}: [examples[{i}]]"
+    check_registration(reg, where, alignment=corr)
+    if not example.relative:
+        check_rest_drift(basis, example.basis, where)
 
 
 def _check_pose(scene: Scene, factory: ExampleFactory, i: int) -> None:

@@ -8,11 +8,14 @@ same error (no collective is left waiting).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from fem_lb.control import barycentric_map
 from fem_lb.geometry import tet_components, unique_edges
 from fem_lb.parallel import default_comm, info
+from fem_lb.registration import AlignmentError, align_shapes, vertex_weights
 from fem_lb.scene import Region, Scene
 from fem_lb.scene.fields import MAX_STEPS
 
@@ -20,13 +23,17 @@ __all__ = [
     "OVERLAP_RTOL",
     "POSE_ORDER_FAR",
     "POSE_ORDER_SPREAD",
+    "REST_DRIFT_BOUND",
     "ObjectNumbering",
     "check_obstacles",
     "check_pose_order",
+    "check_rest_drift",
     "check_tet_mesh",
     "check_time",
     "pose_order_spread",
     "region_vertices",
+    "rest_drift",
+    "shape_gap",
 ]
 
 
@@ -44,6 +51,111 @@ POSE_ORDER_SPREAD = 0.3
 #: ... nor one where more than this fraction of the edges change by over a factor 2 about
 #: the median change.
 POSE_ORDER_FAR = 0.15
+
+
+#: The body may be moved by an example's rest shape by at most this fraction of its size
+#: more than the two shapes differ (an example equal to the object's rest shape keeps it
+#: at rest within the discretisation difference).
+REST_DRIFT_BOUND = 0.02
+
+
+def _boundary(mesh: Any) -> tuple[np.ndarray, np.ndarray]:
+    """``(vertices, triangles)`` of a surface mesh, or of a tet mesh's boundary."""
+    rows = getattr(mesh, "boundary_rows", None)
+    if rows is not None:
+        return np.asarray(mesh.vertices)[rows], np.asarray(mesh.boundary_triangles)
+    return np.asarray(mesh.vertices), np.asarray(mesh.corner_triangles)
+
+
+def _similarity(p: np.ndarray, q: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """``(s, R, t)`` minimising ``|s p R + t - q|`` (Umeyama; rows are points)."""
+    pc, qc = p.mean(axis=0), q.mean(axis=0)
+    a, b = p - pc, q - qc
+    u, sig, vt = np.linalg.svd(a.T @ b)
+    d = np.sign(np.linalg.det(u @ vt)) or 1.0
+    D = np.diag([1.0, 1.0, d])
+    R = u @ D @ vt
+    s = float(np.sum(sig * np.diag(D)) / max(np.sum(a * a), 1e-300))
+    return s, R, qc - s * pc @ R
+
+
+def shape_gap(obj_mesh: Any, ex_mesh: Any, iterations: int = 8) -> float | None:
+    """How far two shapes differ after a similarity alignment: the largest distance of a
+    boundary vertex of either to the other's boundary surface, over the object's size.
+
+    The automatic alignment (:func:`~fem_lb.registration.align_shapes`), refined by
+    ``iterations`` steps of similarity ICP to the closest surface points (so that two
+    meshes of one shape differ by their discretisation only).
+
+    Args:
+        obj_mesh: The object's mesh (a surface, or a :class:`~fem_lb.geometry.TetMesh`).
+        ex_mesh: The example's mesh.
+        iterations: Refinement steps.
+
+    Returns:
+        The gap, or ``None`` where the shapes cannot be aligned
+        (:class:`~fem_lb.registration.AlignmentError`).
+    """
+    xo, to = _boundary(obj_mesh)
+    xe, te = _boundary(ex_mesh)
+    try:
+        al = align_shapes(xo, xe, vertex_weights(xo, to), vertex_weights(xe, te))
+    except AlignmentError:
+        return None
+    ye = al.map(xe)
+    for _ in range(iterations):
+        q = barycentric_map(xo, ye, te) @ ye  # closest example points of the object's
+        s, R, t = _similarity(q, xo)
+        ye = s * ye @ R + t
+    d_o = np.linalg.norm(barycentric_map(xo, ye, te) @ ye - xo, axis=1).max()
+    d_e = np.linalg.norm(barycentric_map(ye, xo, to) @ xo - ye, axis=1).max()
+    return float(max(d_o, d_e)) / float(np.ptp(xo, axis=0).max())
+
+
+def rest_drift(basis: Any, example_basis: Any) -> float:
+    """The displacement an example's *rest* shape asks of the body, over its size: the
+    largest vertex displacement of Eq. 9 with the example basis's rest coefficients.
+
+    Args:
+        basis: The object's :class:`~fem_lb.shape_space.ShapeBasis` (or volume basis).
+        example_basis: The example's registered basis (at least ``basis.m`` modes).
+    """
+    e = example_basis.rest_coefficients[: basis.m]
+    u = basis.displacement(e - basis.rest_coefficients)
+    return float(np.linalg.norm(u, axis=1).max()) / float(np.ptp(basis.x_rest, axis=0).max())
+
+
+def check_rest_drift(
+    basis: Any, example_basis: Any, where: str, *, bound: float = REST_DRIFT_BOUND
+) -> tuple[float, float] | None:
+    """Refuse an absolute example whose rest shape would move the body more than ``bound``
+    of its size beyond what the shapes differ (:func:`rest_drift` against
+    :func:`shape_gap`): an example equal to the object's rest shape must keep it at rest.
+    Skipped where the shapes cannot be aligned.
+
+    Returns:
+        ``(drift, gap)``, or ``None`` where skipped.
+
+    Raises:
+        ValueError: One line naming the example, both numbers and what to do.
+    """
+    gap = shape_gap(basis.surface, example_basis.surface)
+    if gap is None:
+        return None
+    drift = rest_drift(basis, example_basis)
+    if drift > bound + gap:
+        volumetric = getattr(basis.surface, "boundary_rows", None) is not None
+        hint = (
+            "refine both tet meshes (tet_h, the generator's h) or use transfer = 'surface'"
+            if volumetric
+            else "refine both meshes or give correspondences"
+        )
+        raise ValueError(
+            f"{where}: the example's rest shape would move the body {100 * drift:.2g} % of "
+            f"its size, but the shapes differ by {100 * gap:.2g} % (bound {100 * bound:g} % "
+            f"more): the registration does not carry the rest shape over; {hint}"
+        )
+    return drift, gap
 
 
 def check_time(scene: Scene) -> None:
