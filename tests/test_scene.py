@@ -533,7 +533,8 @@ def test_indicator_correspondences(tmp):
     both = text.replace(
         '{indicator = "obj.npy"}', '{indicator = "obj.npy", box = [[0,0,0],[1,1,1]]}'
     )
-    bad(tmp, both, r"exactly one of 'box' or 'vertices' or 'part' or 'indicator' \(box and indicator given")
+    kinds = "'box' or 'vertices' or 'part' or 'indicator'"
+    bad(tmp, both, rf"exactly one of {kinds} \(box and indicator given")
     # only correspondences take indicators
     bad(tmp, BAR + '[[dirichlet]]\nregion = {indicator = "obj.npy"}\n', r"valid keys")
 

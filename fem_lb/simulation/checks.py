@@ -22,11 +22,15 @@ from fem_lb.scene.fields import MAX_STEPS
 __all__ = [
     "OVERLAP_RTOL",
     "POSE_ORDER_FAR",
+    "POSED_GAP",
+    "POSED_SPECTRUM_RTOL",
     "POSE_ORDER_SPREAD",
     "REST_DRIFT_BOUND",
+    "SAME_SHAPE_GAP",
     "ObjectNumbering",
     "check_obstacles",
     "check_pose_order",
+    "check_posed_file",
     "check_rest_drift",
     "check_tet_mesh",
     "check_time",
@@ -34,6 +38,7 @@ __all__ = [
     "region_vertices",
     "rest_drift",
     "shape_gap",
+    "spectrum_difference",
 ]
 
 
@@ -57,6 +62,10 @@ POSE_ORDER_FAR = 0.15
 #: more than the two shapes differ (an example equal to the object's rest shape keeps it
 #: at rest within the discretisation difference).
 REST_DRIFT_BOUND = 0.02
+#: Two shapes that differ by at most this fraction of the size after a similarity
+#: alignment (:func:`shape_gap`) are one shape (meshes of one shape: 0.02-0.3 %; a cylinder
+#: and a square bar: 4.7 %).
+SAME_SHAPE_GAP = 0.01
 
 
 def _boundary(mesh: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -126,24 +135,30 @@ def rest_drift(basis: Any, example_basis: Any) -> float:
 
 
 def check_rest_drift(
-    basis: Any, example_basis: Any, where: str, *, bound: float = REST_DRIFT_BOUND
+    basis: Any,
+    example_basis: Any,
+    where: str,
+    *,
+    bound: float = REST_DRIFT_BOUND,
+    same: float = SAME_SHAPE_GAP,
 ) -> tuple[float, float] | None:
-    """Refuse an absolute example whose rest shape would move the body more than ``bound``
-    of its size beyond what the shapes differ (:func:`rest_drift` against
-    :func:`shape_gap`): an example equal to the object's rest shape must keep it at rest.
-    Skipped where the shapes cannot be aligned.
+    """Refuse an absolute example of the object's own shape (after alignment the two differ
+    by at most ``same`` of the size, :func:`shape_gap`) whose rest shape would move the body
+    more than ``bound`` of its size (:func:`rest_drift`): an example equal to the object's
+    rest shape must keep it at rest. Skipped for other shapes (their rest shape is a
+    shape change the body should follow) and where the shapes cannot be aligned.
 
     Returns:
         ``(drift, gap)``, or ``None`` where skipped.
 
     Raises:
-        ValueError: One line naming the example, both numbers and what to do.
+        ValueError: One line naming the example, the drift and what to do.
     """
     gap = shape_gap(basis.surface, example_basis.surface)
-    if gap is None:
+    if gap is None or gap > same:
         return None
     drift = rest_drift(basis, example_basis)
-    if drift > bound + gap:
+    if drift > bound:
         volumetric = getattr(basis.surface, "boundary_rows", None) is not None
         hint = (
             "refine both tet meshes (tet_h, the generator's h) or use transfer = 'surface'"
@@ -151,11 +166,73 @@ def check_rest_drift(
             else "refine both meshes or give correspondences"
         )
         raise ValueError(
-            f"{where}: the example's rest shape would move the body {100 * drift:.2g} % of "
-            f"its size, but the shapes differ by {100 * gap:.2g} % (bound {100 * bound:g} % "
-            f"more): the registration does not carry the rest shape over; {hint}"
+            f"{where}: the example has the object's shape (they differ by {100 * gap:.2g} % "
+            f"of the size after alignment), but its rest shape would move the body "
+            f"{100 * drift:.2g} % (bound {100 * bound:g} %): the registration does not carry "
+            f"the rest shape over; {hint}"
         )
     return drift, gap
+
+
+#: A single-file example whose normalised spectrum matches the object's within this
+#: (median relative difference over the modes; other meshes of one shape: 0.4-1.3 %, its
+#: twists and bends up to 90 degrees: 0.3-2.7 %, a cylinder for a square bar: 12.5 %) ...
+POSED_SPECTRUM_RTOL = 0.03
+#: ... and whose shape differs from it by more than this after alignment (:func:`shape_gap`;
+#: twists and bends of 20 degrees and more: 2.3 % and more) is the object posed.
+POSED_GAP = 0.015
+
+
+def spectrum_difference(obj_scaled: np.ndarray, ex_scaled: np.ndarray) -> float:
+    """Median relative difference of two scale-normalised spectra (``lambda * area``, or
+    ``lambda * volume^(2/3)``) over their non-zero modes (as many as both have).
+
+    Args:
+        obj_scaled: The object's normalised eigenvalues.
+        ex_scaled: The example's.
+    """
+
+    def nonzero(v: np.ndarray) -> np.ndarray:
+        v = np.sort(np.asarray(v, dtype=np.float64))
+        return v[v > 1e-8 * max(float(v.max()), 1e-300)]
+
+    a, b = nonzero(obj_scaled), nonzero(ex_scaled)
+    n = min(a.size, b.size)
+    if n == 0:
+        return float("inf")
+    return float(np.median(np.abs(b[:n] - a[:n]) / a[:n]))
+
+
+def check_posed_file(
+    obj_scaled: np.ndarray,
+    ex_scaled: np.ndarray,
+    obj_mesh: Any,
+    ex_mesh: Any,
+    where: str,
+    path: Any,
+) -> None:
+    """Refuse a single-file example, with automatic correspondences, that is the object
+    posed: its spectrum is the object's (:func:`spectrum_difference` within
+    :data:`POSED_SPECTRUM_RTOL`: intrinsically the same shape) but its shape is not
+    (:func:`shape_gap` above :data:`POSED_GAP`). The automatic regions pair points that lie
+    close after a rigid alignment, so they register the posed eigenfunctions onto the rest
+    ones and the pose is lost (a 90-degree twist guided the bar to 3.6 degrees).
+
+    Raises:
+        ValueError: One line naming the example's file, asking for its rest shape.
+    """
+    diff = spectrum_difference(obj_scaled, ex_scaled)
+    if diff > POSED_SPECTRUM_RTOL:
+        return
+    gap = shape_gap(obj_mesh, ex_mesh)
+    if gap is None or gap <= POSED_GAP:
+        return
+    raise ValueError(
+        f"{where}: {path} looks like the object posed (its spectrum is the object's within "
+        f"{100 * diff:.2g} %, its shape differs by {100 * gap:.2g} % of the size after "
+        "alignment): automatic correspondences would undo the pose; give its rest shape "
+        "(mesh = the rest file, pose = this file) or correspondences"
+    )
 
 
 def check_time(scene: Scene) -> None:

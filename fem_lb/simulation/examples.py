@@ -21,7 +21,14 @@ from typing import Any
 import numpy as np
 from mpi4py import MPI
 
-from fem_lb.geometry import SurfaceMesh, TetMesh, from_meshio, mesh_parts, read_surface
+from fem_lb.geometry import (
+    SurfaceMesh,
+    TetMesh,
+    from_meshio,
+    mesh_parts,
+    read_surface,
+    tet_volumes,
+)
 from fem_lb.registration import Registration, register, register_region
 from fem_lb.scene import Deform, MeshSource, ObjectSpec, Scene
 from fem_lb.scene import Example as SceneExample
@@ -34,6 +41,7 @@ from fem_lb.shape_space import (
     ShapeBasis,
     VolumeBasis,
 )
+from fem_lb.simulation.checks import check_posed_file
 from fem_lb.simulation.correspondences import (
     _file_index,
     _region_on,
@@ -128,6 +136,21 @@ def _posed(surface: SurfaceMesh, source: MeshSource, name: str, deform: Deform |
         return surface
     pts = deformed(surface.points, deform, source, _length(source))
     return dataclasses.replace(surface, points=pts, name=name)
+
+
+def _single_file(ex: SceneExample) -> bool:
+    """Whether an example is one mesh file, absolute, without a pose file, a deform (but a
+    scale) or correspondences: its rest shape is unknown, and the automatic correspondences
+    are computed on the file as it is."""
+    src = ex.source
+    return (
+        src.path is not None
+        and src.pose is None
+        and (src.deform is None or _is_scale(src.deform))
+        and ex.mode == "absolute"
+        and not ex.correspondences
+        and not ex.by_parts
+    )
 
 
 def _is_scale(deform: Deform | None) -> bool:
@@ -328,6 +351,12 @@ class ExampleFactory:
         )
         reg = None
         if ss.registration != "none":
+            if _single_file(self.scene.examples[i]):
+                check_posed_file(
+                    np.asarray(self.spectrum.eigenvalues) * self.surface.area(),
+                    np.asarray(spec.eigenvalues) * g.basis_surface.area(),
+                    self.surface, g.basis_surface, g.where, self.scene.examples[i].source.path,
+                )  # fmt: skip
             corr = self._correspondences(i, g)
             reg = self._register(self.surface, self.spectrum, g.basis_surface, spec, corr)
             spec = reg.spectrum
@@ -401,6 +430,14 @@ class ExampleFactory:
         mesh = TetMesh(basis_pts, base_tets, name)
         reg = None
         if ss.registration != "none":
+            if _single_file(ex):
+                meshes = ((self.points, self.tets), (basis_pts, base_tets))
+                volume = [float(np.abs(tet_volumes(p, t)).sum()) ** (2.0 / 3.0) for p, t in meshes]
+                check_posed_file(
+                    np.asarray(self.spectrum.eigenvalues) * volume[0],
+                    np.asarray(spec.eigenvalues) * volume[1],
+                    self.basis.surface, mesh, where, ex.source.path,
+                )  # fmt: skip
             corr = volume_correspondences(
                 sc, ex, self.points, base_pts, used, n_file, rest_src, where,
                 self.object_parts, ex_parts,
