@@ -23,7 +23,7 @@ STEPS = 3
 #: coarse mesh size per generator (the scene's own size where it is coarser)
 COARSE_H = {"cuboid_bar": 0.5, "cylinder_bar": 0.4, "cross": 0.2, "round_stool": 0.1,
             "square_stool": 0.1, "sports_car": 0.25, "letter_e": 0.12, "letter_g": 0.12,
-            "digit_0": 0.12}  # fmt: skip
+            "digit_0": 0.12, "gummy_bear": 0.12}  # fmt: skip
 
 
 def coarsen(source: dict) -> None:

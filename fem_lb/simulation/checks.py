@@ -76,6 +76,10 @@ def _boundary(mesh: Any) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(mesh.vertices), np.asarray(mesh.corner_triangles)
 
 
+#: Object boundary vertices (at most about) of the ICP refinement of :func:`shape_gap`.
+_GAP_SAMPLES = 2000
+
+
 def _similarity(p: np.ndarray, q: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
     """``(s, R, t)`` minimising ``|s p R + t - q|`` (Umeyama; rows are points)."""
     pc, qc = p.mean(axis=0), q.mean(axis=0)
@@ -112,9 +116,10 @@ def shape_gap(obj_mesh: Any, ex_mesh: Any, iterations: int = 8) -> float | None:
     except AlignmentError:
         return None
     ye = al.map(xe)
+    sample = xo[:: max(1, len(xo) // _GAP_SAMPLES)]
     for _ in range(iterations):
-        q = barycentric_map(xo, ye, te) @ ye  # closest example points of the object's
-        s, R, t = _similarity(q, xo)
+        q = barycentric_map(sample, ye, te) @ ye  # closest example points of the object's
+        s, R, t = _similarity(q, sample)
         ye = s * ye @ R + t
     d_o = np.linalg.norm(barycentric_map(xo, ye, te) @ ye - xo, axis=1).max()
     d_e = np.linalg.norm(barycentric_map(ye, xo, to) @ xo - ye, axis=1).max()
