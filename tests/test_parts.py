@@ -80,7 +80,7 @@ def test_parts_paired_by_name_beat_the_automatic_regions(tmp_path, caplog):
     degrees, x1.5 and moved: per-mode correlation after registration (through the nearest
     vertex of the example with its arms turned back) with ``correspondences = "parts"`` is
     at least the automatic regions' on the worst mode and on average (measured 0.914 and
-    0.978 against 0.909 and 0.965); the parts come first, whole, by name; parts on one side
+    0.978 against 0.909 and 0.966); the parts come first, whole, by name; parts on one side
     only are logged in one line."""
     d = shared_dir(tmp_path)
     obj = from_meshio(gummy_bear(h=0.1), name="bear")
