@@ -8,25 +8,37 @@ same error (no collective is left waiting).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from fem_lb.control import barycentric_map
 from fem_lb.geometry import tet_components, unique_edges
 from fem_lb.parallel import default_comm, info
+from fem_lb.registration import AlignmentError, align_shapes, vertex_weights
 from fem_lb.scene import Region, Scene
 from fem_lb.scene.fields import MAX_STEPS
 
 __all__ = [
     "OVERLAP_RTOL",
     "POSE_ORDER_FAR",
+    "POSED_GAP",
+    "POSED_SPECTRUM_RTOL",
     "POSE_ORDER_SPREAD",
+    "REST_DRIFT_BOUND",
+    "SAME_SHAPE_GAP",
     "ObjectNumbering",
     "check_obstacles",
     "check_pose_order",
+    "check_posed_file",
+    "check_rest_drift",
     "check_tet_mesh",
     "check_time",
     "pose_order_spread",
     "region_vertices",
+    "rest_drift",
+    "shape_gap",
+    "spectrum_difference",
 ]
 
 
@@ -44,6 +56,188 @@ POSE_ORDER_SPREAD = 0.3
 #: ... nor one where more than this fraction of the edges change by over a factor 2 about
 #: the median change.
 POSE_ORDER_FAR = 0.15
+
+
+#: The body may be moved by an example's rest shape by at most this fraction of its size
+#: more than the two shapes differ (an example equal to the object's rest shape keeps it
+#: at rest within the discretisation difference).
+REST_DRIFT_BOUND = 0.02
+#: Two shapes that differ by at most this fraction of the size after a similarity
+#: alignment (:func:`shape_gap`) are one shape (meshes of one shape: 0.02-0.3 %; a cylinder
+#: and a square bar: 4.7 %).
+SAME_SHAPE_GAP = 0.01
+
+
+def _boundary(mesh: Any) -> tuple[np.ndarray, np.ndarray]:
+    """``(vertices, triangles)`` of a surface mesh, or of a tet mesh's boundary."""
+    rows = getattr(mesh, "boundary_rows", None)
+    if rows is not None:
+        return np.asarray(mesh.vertices)[rows], np.asarray(mesh.boundary_triangles)
+    return np.asarray(mesh.vertices), np.asarray(mesh.corner_triangles)
+
+
+#: Object boundary vertices (at most about) of the ICP refinement of :func:`shape_gap`.
+_GAP_SAMPLES = 2000
+
+
+def _similarity(p: np.ndarray, q: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """``(s, R, t)`` minimising ``|s p R + t - q|`` (Umeyama; rows are points)."""
+    pc, qc = p.mean(axis=0), q.mean(axis=0)
+    a, b = p - pc, q - qc
+    u, sig, vt = np.linalg.svd(a.T @ b)
+    d = np.sign(np.linalg.det(u @ vt)) or 1.0
+    D = np.diag([1.0, 1.0, d])
+    R = u @ D @ vt
+    s = float(np.sum(sig * np.diag(D)) / max(np.sum(a * a), 1e-300))
+    return s, R, qc - s * pc @ R
+
+
+def shape_gap(obj_mesh: Any, ex_mesh: Any, iterations: int = 8) -> float | None:
+    """How far two shapes differ after a similarity alignment: the largest distance of a
+    boundary vertex of either to the other's boundary surface, over the object's size.
+
+    The automatic alignment (:func:`~fem_lb.registration.align_shapes`), refined by
+    ``iterations`` steps of similarity ICP to the closest surface points (so that two
+    meshes of one shape differ by their discretisation only).
+
+    Args:
+        obj_mesh: The object's mesh (a surface, or a :class:`~fem_lb.geometry.TetMesh`).
+        ex_mesh: The example's mesh.
+        iterations: Refinement steps.
+
+    Returns:
+        The gap, or ``None`` where the shapes cannot be aligned
+        (:class:`~fem_lb.registration.AlignmentError`).
+    """
+    xo, to = _boundary(obj_mesh)
+    xe, te = _boundary(ex_mesh)
+    try:
+        al = align_shapes(xo, xe, vertex_weights(xo, to), vertex_weights(xe, te))
+    except AlignmentError:
+        return None
+    ye = al.map(xe)
+    sample = xo[:: max(1, len(xo) // _GAP_SAMPLES)]
+    for _ in range(iterations):
+        q = barycentric_map(sample, ye, te) @ ye  # closest example points of the object's
+        s, R, t = _similarity(q, sample)
+        ye = s * ye @ R + t
+    d_o = np.linalg.norm(barycentric_map(xo, ye, te) @ ye - xo, axis=1).max()
+    d_e = np.linalg.norm(barycentric_map(ye, xo, to) @ xo - ye, axis=1).max()
+    return float(max(d_o, d_e)) / float(np.ptp(xo, axis=0).max())
+
+
+def rest_drift(basis: Any, example_basis: Any) -> float:
+    """The displacement an example's *rest* shape asks of the body, over its size: the
+    largest vertex displacement of Eq. 9 with the example basis's rest coefficients.
+
+    Args:
+        basis: The object's :class:`~fem_lb.shape_space.ShapeBasis` (or volume basis).
+        example_basis: The example's registered basis (at least ``basis.m`` modes).
+    """
+    e = example_basis.rest_coefficients[: basis.m]
+    u = basis.displacement(e - basis.rest_coefficients)
+    return float(np.linalg.norm(u, axis=1).max()) / float(np.ptp(basis.x_rest, axis=0).max())
+
+
+def check_rest_drift(
+    basis: Any,
+    example_basis: Any,
+    where: str,
+    *,
+    bound: float = REST_DRIFT_BOUND,
+    same: float = SAME_SHAPE_GAP,
+) -> tuple[float, float] | None:
+    """Refuse an absolute example of the object's own shape (after alignment the two differ
+    by at most ``same`` of the size, :func:`shape_gap`) whose rest shape would move the body
+    more than ``bound`` of its size (:func:`rest_drift`): an example equal to the object's
+    rest shape must keep it at rest. Skipped for other shapes (their rest shape is a
+    shape change the body should follow) and where the shapes cannot be aligned.
+
+    Returns:
+        ``(drift, gap)``, or ``None`` where skipped.
+
+    Raises:
+        ValueError: One line naming the example, the drift and what to do.
+    """
+    gap = shape_gap(basis.surface, example_basis.surface)
+    if gap is None or gap > same:
+        return None
+    drift = rest_drift(basis, example_basis)
+    if drift > bound:
+        volumetric = getattr(basis.surface, "boundary_rows", None) is not None
+        hint = (
+            "refine both tet meshes (tet_h, the generator's h) or use transfer = 'surface'"
+            if volumetric
+            else "refine both meshes or give correspondences"
+        )
+        raise ValueError(
+            f"{where}: the example has the object's shape (they differ by {100 * gap:.2g} % "
+            f"of the size after alignment), but its rest shape would move the body "
+            f"{100 * drift:.2g} % (bound {100 * bound:g} %): the registration does not carry "
+            f"the rest shape over; {hint}"
+        )
+    return drift, gap
+
+
+#: A single-file example whose normalised spectrum matches the object's within this
+#: (median relative difference over the modes; other meshes of one shape: 0.4-1.3 %, its
+#: twists and bends up to 90 degrees: 0.3-2.7 %, a cylinder for a square bar: 12.5 %) ...
+POSED_SPECTRUM_RTOL = 0.03
+#: ... and whose shape differs from it by more than this after alignment (:func:`shape_gap`;
+#: twists and bends of 20 degrees and more: 2.3 % and more) is the object posed.
+POSED_GAP = 0.015
+
+
+def spectrum_difference(obj_scaled: np.ndarray, ex_scaled: np.ndarray) -> float:
+    """Median relative difference of two scale-normalised spectra (``lambda * area``, or
+    ``lambda * volume^(2/3)``) over their non-zero modes (as many as both have).
+
+    Args:
+        obj_scaled: The object's normalised eigenvalues.
+        ex_scaled: The example's.
+    """
+
+    def nonzero(v: np.ndarray) -> np.ndarray:
+        v = np.sort(np.asarray(v, dtype=np.float64))
+        return v[v > 1e-8 * max(float(v.max()), 1e-300)]
+
+    a, b = nonzero(obj_scaled), nonzero(ex_scaled)
+    n = min(a.size, b.size)
+    if n == 0:
+        return float("inf")
+    return float(np.median(np.abs(b[:n] - a[:n]) / a[:n]))
+
+
+def check_posed_file(
+    obj_scaled: np.ndarray,
+    ex_scaled: np.ndarray,
+    obj_mesh: Any,
+    ex_mesh: Any,
+    where: str,
+    path: Any,
+) -> None:
+    """Refuse a single-file example, with automatic correspondences, that is the object
+    posed: its spectrum is the object's (:func:`spectrum_difference` within
+    :data:`POSED_SPECTRUM_RTOL`: intrinsically the same shape) but its shape is not
+    (:func:`shape_gap` above :data:`POSED_GAP`). The automatic regions pair points that lie
+    close after a rigid alignment, so they register the posed eigenfunctions onto the rest
+    ones and the pose is lost (a 90-degree twist guided the bar to 3.6 degrees).
+
+    Raises:
+        ValueError: One line naming the example's file, asking for its rest shape.
+    """
+    diff = spectrum_difference(obj_scaled, ex_scaled)
+    if diff > POSED_SPECTRUM_RTOL:
+        return
+    gap = shape_gap(obj_mesh, ex_mesh)
+    if gap is None or gap <= POSED_GAP:
+        return
+    raise ValueError(
+        f"{where}: {path} looks like the object posed (its spectrum is the object's within "
+        f"{100 * diff:.2g} %, its shape differs by {100 * gap:.2g} % of the size after "
+        "alignment): automatic correspondences would undo the pose; give its rest shape "
+        "(mesh = the rest file, pose = this file) or correspondences"
+    )
 
 
 def check_time(scene: Scene) -> None:
