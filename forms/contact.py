@@ -13,7 +13,21 @@ with gap functions (positive = separated)
   :math:`g = \\mathbf n\\cdot\\mathbf x - d` (constraint :math:`\\mathbf n\\cdot\\mathbf x
   \\ge d`; ``normal`` is normalised internally), see :func:`plane_gap`;
 * kinematic sphere (centre :math:`\\mathbf c`, radius :math:`r`, both Constants moved by
-  the caller): :math:`g = |\\mathbf x - \\mathbf c| - r`, see :func:`sphere_gap`.
+  the caller): :math:`g = |\\mathbf x - \\mathbf c| - r`, see :func:`sphere_gap`;
+* kinematic torus (centre :math:`\\mathbf c`, unit axis :math:`\\mathbf a`, major radius
+  :math:`R`, minor radius :math:`r`): with :math:`\\mathbf d = \\mathbf x - \\mathbf c`,
+  :math:`d_\\parallel = \\mathbf a\\cdot\\mathbf d`, :math:`\\mathbf d_\\perp = \\mathbf d -
+  d_\\parallel\\mathbf a`: :math:`g = \\sqrt{(|\\mathbf d_\\perp| - R)^2 + d_\\parallel^2} - r`,
+  see :func:`torus_gap`;
+* kinematic oriented box (centre :math:`\\mathbf c`, rotation :math:`\\mathbf Q` from the
+  box frame to the world, half-extents :math:`\\mathbf b`): the exact signed distance
+  :math:`g = |\\max(\\mathbf q, 0)| + \\min(\\max_k q_k, 0)` with
+  :math:`\\mathbf q = |\\mathbf Q^T(\\mathbf x - \\mathbf c)| - \\mathbf b` (componentwise),
+  see :func:`box_gap`.
+
+Norms that vanish somewhere (the torus axis, the box's inside) are taken through
+:func:`_safe_norm`, whose derivative is finite everywhere (zero where the norm is zero), so
+no NaN reaches the assembled forms.
 
 Penalty :math:`\\phi_\\kappa` (:func:`penalty_density`):
 
@@ -79,6 +93,10 @@ __all__ = [
     "plane_gap",
     "sphere_contact_energy",
     "sphere_gap",
+    "torus_contact_energy",
+    "torus_gap",
+    "box_contact_energy",
+    "box_gap",
 ]
 
 
@@ -89,6 +107,13 @@ def _position(u: Expr) -> Expr:
 
 def _unit(n: Expr) -> Expr:
     return n / ufl.sqrt(ufl.dot(n, n))
+
+
+def _safe_norm(v: Expr) -> Expr:
+    """:math:`|\\mathbf v|` with a finite derivative where :math:`\\mathbf v = 0` (there: 0)."""
+    s = ufl.dot(v, v)
+    positive = ufl.gt(s, 0.0)
+    return ufl.conditional(positive, ufl.sqrt(ufl.conditional(positive, s, 1.0)), 0.0)
 
 
 def plane_gap(u: Expr, normal: Expr, offset: ScalarLike) -> Expr:
@@ -126,6 +151,54 @@ def sphere_gap(u: Expr, center: Expr, radius: ScalarLike) -> Expr:
     """
     d = _position(u) - center
     return ufl.sqrt(ufl.dot(d, d)) - radius
+
+
+def torus_gap(
+    u: Expr, center: Expr, axis: Expr, major_radius: ScalarLike, minor_radius: ScalarLike
+) -> Expr:
+    """Signed distance to a solid torus (a ring, e.g. a hoop to fly through).
+
+    .. math:: g = \\sqrt{(|\\mathbf d_\\perp| - R)^2 + d_\\parallel^2} - r, \\qquad
+        \\mathbf d = \\mathbf X + \\mathbf u - \\mathbf c,\\ d_\\parallel = \\hat{\\mathbf a}
+        \\cdot\\mathbf d,\\ \\mathbf d_\\perp = \\mathbf d - d_\\parallel\\hat{\\mathbf a} .
+
+    Args:
+        u: Displacement.
+        center: Torus centre :math:`\\mathbf c` (vector Constant).
+        axis: Symmetry axis :math:`\\mathbf a` (vector Constant, normalised here).
+        major_radius: :math:`R`, centre to the tube's core circle (Constant).
+        minor_radius: :math:`r < R`, the tube's radius (Constant).
+
+    Returns:
+        Scalar UFL expression, positive outside the tube.
+    """
+    a = _unit(axis)
+    d = _position(u) - center
+    along = ufl.dot(a, d)
+    ring = ufl.as_vector([_safe_norm(d - along * a) - major_radius, along])
+    return _safe_norm(ring) - minor_radius
+
+
+def box_gap(u: Expr, center: Expr, rotation: Expr, half_extents: Expr) -> Expr:
+    """Exact signed distance to an oriented box (e.g. a crushing plate).
+
+    .. math:: g = |\\max(\\mathbf q, 0)| + \\min(\\max_k q_k, 0), \\qquad
+        \\mathbf q = |\\mathbf Q^T(\\mathbf X + \\mathbf u - \\mathbf c)| - \\mathbf b .
+
+    Args:
+        u: Displacement.
+        center: Box centre :math:`\\mathbf c` (vector Constant).
+        rotation: :math:`\\mathbf Q`, box frame to world (3x3 Constant, orthogonal).
+        half_extents: :math:`\\mathbf b > 0` (vector Constant).
+
+    Returns:
+        Scalar UFL expression, positive outside the box, minus the depth inside.
+    """
+    local = ufl.dot(ufl.transpose(rotation), _position(u) - center)
+    q = [abs(local[k]) - half_extents[k] for k in range(3)]
+    outside = _safe_norm(ufl.as_vector([ufl.max_value(qk, 0.0) for qk in q]))
+    deepest = ufl.max_value(q[0], ufl.max_value(q[1], q[2]))
+    return outside + ufl.min_value(deepest, 0.0)
 
 
 def penalty_density(
@@ -289,6 +362,82 @@ def sphere_contact_energy(
     return penalty_density(sphere_gap(u, center, radius), kappa, smoothing_width) * ds
 
 
+def torus_contact_energy(
+    u: Expr,
+    center: Expr,
+    axis: Expr,
+    major_radius: ScalarLike,
+    minor_radius: ScalarLike,
+    kappa: ScalarLike,
+    *,
+    smoothing_width: ScalarLike | None = None,
+    quadrature_degree: int | None = 2,
+    vertex_quadrature: bool = False,
+    subdomain_data: object | None = None,
+    subdomain_id: int | tuple[int, ...] | None = None,
+) -> ufl.Form:
+    """Frictionless penalty contact with a kinematic torus (:func:`torus_gap`).
+
+    Args:
+        u: Displacement Function.
+        center: Torus centre (vector Constant, moved by the caller).
+        axis: Symmetry axis (vector Constant).
+        major_radius: :math:`R` (Constant).
+        minor_radius: :math:`r` (Constant).
+        kappa: Penalty stiffness :math:`\\kappa` (Constant, Pa/m).
+        smoothing_width: ``None`` (quadratic) or :math:`\\epsilon` (C2 penalty).
+        quadrature_degree: Facet quadrature degree (default 2).
+        vertex_quadrature: Node-based (lumped) penalty via the facet-vertex rule.
+        subdomain_data: Optional facet MeshTags restricting the candidate surface.
+        subdomain_id: Tag value(s) in ``subdomain_data``.
+
+    Returns:
+        A rank-0 UFL form.
+    """
+    ds = _facet_measure(u, quadrature_degree, vertex_quadrature, subdomain_data, subdomain_id)
+    gap = torus_gap(u, center, axis, major_radius, minor_radius)
+    return penalty_density(gap, kappa, smoothing_width) * ds
+
+
+def box_contact_energy(
+    u: Expr,
+    center: Expr,
+    rotation: Expr,
+    half_extents: Expr,
+    kappa: ScalarLike,
+    *,
+    smoothing_width: ScalarLike | None = None,
+    quadrature_degree: int | None = 2,
+    vertex_quadrature: bool = False,
+    subdomain_data: object | None = None,
+    subdomain_id: int | tuple[int, ...] | None = None,
+) -> ufl.Form:
+    """Frictionless penalty contact with a kinematic oriented box (:func:`box_gap`).
+
+    The body's boundary is kept outside the box. A box thinner than the penetration of an
+    impact can be passed through; keep its smallest half-extent above
+    :math:`v\\sqrt{m/(\\kappa A_c)}` (module docstring).
+
+    Args:
+        u: Displacement Function.
+        center: Box centre (vector Constant, moved by the caller).
+        rotation: Box frame to world (3x3 Constant).
+        half_extents: Half-extents (vector Constant).
+        kappa: Penalty stiffness :math:`\\kappa` (Constant, Pa/m).
+        smoothing_width: ``None`` (quadratic) or :math:`\\epsilon` (C2 penalty).
+        quadrature_degree: Facet quadrature degree (default 2).
+        vertex_quadrature: Node-based (lumped) penalty via the facet-vertex rule.
+        subdomain_data: Optional facet MeshTags restricting the candidate surface.
+        subdomain_id: Tag value(s) in ``subdomain_data``.
+
+    Returns:
+        A rank-0 UFL form.
+    """
+    ds = _facet_measure(u, quadrature_degree, vertex_quadrature, subdomain_data, subdomain_id)
+    gap = box_gap(u, center, rotation, half_extents)
+    return penalty_density(gap, kappa, smoothing_width) * ds
+
+
 def plane_friction_energy(
     u: Expr,
     u_n: Expr,
@@ -352,11 +501,16 @@ _V = ufl.FunctionSpace(_mesh, _p1)
 _u, _u_n = ufl.Coefficient(_V), ufl.Coefficient(_V)
 _n, _c = ufl.Constant(_mesh, shape=(3,)), ufl.Constant(_mesh, shape=(3,))
 _d, _r, _kappa = ufl.Constant(_mesh), ufl.Constant(_mesh), ufl.Constant(_mesh)
+_a, _b, _Q = ufl.Constant(_mesh, shape=(3,)), ufl.Constant(_mesh, shape=(3,)), ufl.Constant(
+    _mesh, shape=(3, 3)
+)
 _mu_f, _eps_s, _eps = ufl.Constant(_mesh), ufl.Constant(_mesh), ufl.Constant(_mesh)
 _Pi = (
     plane_contact_energy(_u, _n, _d, _kappa)
     + sphere_contact_energy(_u, _c, _r, _kappa, smoothing_width=_eps)
     + plane_friction_energy(_u, _u_n, _u_n, _n, _d, _kappa, _mu_f, _eps_s)
+    + torus_contact_energy(_u, _c, _a, _d, _r, _kappa)
+    + box_contact_energy(_u, _c, _Q, _b, _kappa)
 )
 _R = ufl.derivative(_Pi, _u, ufl.TestFunction(_V))
 _J = ufl.derivative(_R, _u, ufl.TrialFunction(_V))

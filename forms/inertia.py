@@ -51,6 +51,7 @@ __all__ = [
     "body_force_energy",
     "gravity_energy",
     "inertia_energy",
+    "patch_indicator",
     "traction_energy",
     "velocity_update",
 ]
@@ -198,6 +199,24 @@ def body_force_energy(
     )
     density = ufl.dot(force, u) if indicator is None else indicator * ufl.dot(force, u)
     return -scale * density * dx
+
+
+def patch_indicator(indicator: Expr, tol: float = 1e-9) -> Expr:
+    """1 on the boundary facets whose vertices all have the P1 ``indicator`` 1, else 0.
+
+    A P1 indicator of selected vertices is below 1 inside every facet that has an
+    unselected vertex, so at the (interior) facet quadrature points this is exactly the
+    patch of fully selected facets: a traction on it integrates to traction times the
+    patch's area.
+
+    Args:
+        indicator: Scalar P1 Function, 1 at the selected vertices, 0 elsewhere.
+        tol: How far below 1 still counts as 1.
+
+    Returns:
+        A scalar UFL expression (use it as the ``indicator`` of :func:`traction_energy`).
+    """
+    return ufl.conditional(ufl.gt(indicator, 1.0 - tol), 1.0, 0.0)
 
 
 def traction_energy(

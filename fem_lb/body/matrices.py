@@ -16,7 +16,7 @@ import ufl
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from fem_lb.forms import control
+from fem_lb.forms import control, inertia
 from fem_lb.parallel import allreduce
 
 __all__ = ["ConstantMatrices"]
@@ -143,11 +143,14 @@ class ConstantMatrices:
 
     @staticmethod
     def facet_weights(chi: dolfinx.fem.Function) -> np.ndarray:
-        """Owned nodal weights :math:`\\int_{\\partial\\Omega}\\chi\\phi_i\\,dA` (degree 2)."""
+        """Owned nodal weights :math:`\\int_{\\gamma}\\phi_i\\,dA` on the patch
+        :math:`\\gamma` of boundary facets fully selected by ``chi``
+        (:func:`fem_lb.forms.inertia.patch_indicator`; degree 2)."""
         Q = chi.function_space
         q = ufl.TestFunction(Q)
         ds = ufl.ds(domain=Q.mesh, metadata={"quadrature_degree": 2})
-        b = dolfinx.fem.petsc.assemble_vector(dolfinx.fem.form(chi * q * ds))
+        patch = inertia.patch_indicator(chi)
+        b = dolfinx.fem.petsc.assemble_vector(dolfinx.fem.form(patch * q * ds))
         b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         w = b.array_r.copy()
         b.destroy()

@@ -130,8 +130,9 @@ class FastOperator(Operator):
     Residual :math:`\\mathbf C\\mathbf x - \\mathbf r + \\mathbf R_{nl}(\\mathbf x)` and
     Jacobian :math:`\\mathbf C + \\mathbf J_{nl}(\\mathbf x)` with
     :math:`\\mathbf C = \\rho(w + a_m/h)\\mathbf M_1 + \\mathbf K + (a_k/h)\\mathbf K_{lin}
-    + \\alpha\\mathbf K_c` (:math:`w = 1/h^2`; rebuilt only when :math:`h`, :math:`\\alpha` or
-    the damping change). The Jacobian is reused while the residual norm contracts by the
+    + \\alpha\\mathbf K_c + \\mathbf S` (:math:`w = 1/h^2`; :math:`\\mathbf S` the diagonal of the
+    active handle springs; rebuilt only when :math:`h`, :math:`\\alpha`, the damping or the
+    active springs change). The Jacobian is reused while the residual norm contracts by the
     refresh ratio. In serial :math:`\\mathbf J_{nl}` goes through :class:`BlockCSRJacobian`.
 
     Args:
@@ -156,6 +157,12 @@ class FastOperator(Operator):
             else matrices.facet_weights(d.indicator)
             for d in potential.drags
         ]
+        # handle springs: diagonal k/V chi_i m_i (the vertex rule of forms.spring)
+        self.spring_weights = [
+            sp.stiffness / sp.volume * sp.indicator.x.array[: matrices.n_owned]
+            * matrices.nodal_mass
+            for sp in potential.springs
+        ]  # fmt: skip
         nl = potential.nonlinear_energy()
         self.R_nl: dolfinx.fem.Form | None = None
         self.J_nl: dolfinx.fem.Form | None = None
@@ -191,7 +198,8 @@ class FastOperator(Operator):
     def _update_constant_matrix(self, w: float) -> None:
         """``C`` and its Dirichlet version ``C_bc``, if ``(w, alpha, damping)`` changed."""
         pot, mats = self.potential, self.matrices
-        key = (w, pot.alpha, pot.damping)
+        active = tuple(sp.scale.value != 0.0 for sp in pot.springs)
+        key = (w, pot.alpha, pot.damping, active)
         if key == self._C_key:
             return
         a_m, a_k = pot.damping if (pot.damping is not None and w > 0) else (0.0, 0.0)
@@ -205,6 +213,12 @@ class FastOperator(Operator):
             C.axpy(a_k * wd, mats.damping_stiffness, SAME)
         if pot.alpha is not None:
             C.axpy(pot.alpha, mats.control, SAME)
+        if any(active):
+            diag = C.createVecLeft()
+            weights = sum(s for s, on in zip(self.spring_weights, active, strict=True) if on)
+            diag.array_w[:] = np.repeat(weights, 3)
+            C.setDiagonal(diag, addv=PETSc.InsertMode.ADD_VALUES)
+            diag.destroy()
         C.copy(self.C_bc, SAME)
         if self.bcs:  # collective, on every rank alike
             rows = pot.dirichlet.global_rows.astype(PETSc.IntType)
@@ -215,7 +229,7 @@ class FastOperator(Operator):
         """``C`` for this ``h`` and the step's right-hand side
         :math:`\\mathbf r = \\rho\\mathbf M_1(w\\tilde{\\mathbf u} + a_m\\mathbf u_n/h)
         + a_k\\mathbf K_{lin}\\mathbf u_n/h + \\alpha\\mathbf K_c\\mathbf u_{target}
-        + \\mathbf f_{ext} - \\mathbf R(\\mathbf 0)`; returns :math:`\\|\\mathbf r\\|`."""
+        + \\mathbf S(\\mathbf u_0 + \\mathbf d) + \\mathbf f_{ext} - \\mathbf R(\\mathbf 0)`; returns :math:`\\|\\mathbf r\\|`."""
         pot, mats, state = self.potential, self.matrices, self.state
         w = 0.0 if h is None else 1.0 / h**2
         self._update_constant_matrix(w)
@@ -245,6 +259,10 @@ class FastOperator(Operator):
             if d.scale.value != 0.0:
                 load += d.scale.value * weights[:, None] * d.force.value[None, :]
         rhs.array_w[:] += load.ravel()
+        for sp, weights in zip(pot.springs, self.spring_weights, strict=True):
+            if sp.scale.value != 0.0:  # S (u_0 + d(t))
+                target = sp.anchor.x.array[: 3 * n].reshape(-1, 3) + sp.offset.value[None, :]
+                rhs.array_w[:] += (weights[:, None] * target).ravel()
         if mats.rest_residual is not None:
             rhs.axpy(-1.0, mats.rest_residual)
         return rhs.norm()

@@ -18,17 +18,20 @@ import numpy as np
 import ufl
 
 from fem_lb.body.dirichlet import Prescribed
-from fem_lb.forms import contact, control, damping, elasticity, inertia
+from fem_lb.forms import contact, control, damping, elasticity, inertia, spring
 
 __all__ = [
     "DEFAULT_DT",
     "DEFAULT_KAPPA",
     "DEFAULT_SLIP_VELOCITY",
     "MATERIALS",
+    "Box",
     "Drag",
     "Plane",
     "Potential",
     "Sphere",
+    "Spring",
+    "Torus",
 ]
 
 #: Default time step (s).
@@ -83,6 +86,78 @@ class Sphere:
 
 
 @dataclass(frozen=True)
+class Torus:
+    """A kinematic torus obstacle (centre evaluated at the end of each step).
+
+    Attributes:
+        center: Centre (vector Constant); ``center_fn``: ``t -> centre``.
+        axis: Symmetry axis (unit vector Constant).
+        major_radius: :math:`R` (Constant); ``minor_radius``: :math:`r` (Constant).
+        kappa: Penalty stiffness (Constant).
+        kwargs: Keywords of :func:`fem_lb.forms.contact.torus_contact_energy`.
+    """
+
+    center: Constant
+    axis: Constant
+    major_radius: Constant
+    minor_radius: Constant
+    kappa: Constant
+    center_fn: Callable[[float], np.ndarray]
+    kwargs: Mapping[str, Any]
+
+
+@dataclass(frozen=True)
+class Box:
+    """A kinematic oriented box obstacle (centre evaluated at the end of each step).
+
+    Attributes:
+        center: Centre (vector Constant); ``center_fn``: ``t -> centre``.
+        rotation: Box frame to world (3x3 Constant).
+        half_extents: Half-extents (vector Constant).
+        kappa: Penalty stiffness (Constant).
+        kwargs: Keywords of :func:`fem_lb.forms.contact.box_contact_energy`.
+    """
+
+    center: Constant
+    rotation: Constant
+    half_extents: Constant
+    kappa: Constant
+    center_fn: Callable[[float], np.ndarray]
+    kwargs: Mapping[str, Any]
+
+
+@dataclass(frozen=True)
+class Spring:
+    """A spring from a region to a moving handle (:func:`fem_lb.forms.spring.spring_energy`).
+
+    Attributes:
+        indicator: Scalar P1 Function, 1 at the region's vertices.
+        anchor: Displacement at attachment (vector Function).
+        offset: Handle minus the region's mean position at attachment (vector Constant).
+        stiffness: Total stiffness :math:`k` (N/m, float); ``stiffness_c`` its Constant.
+        volume: Region volume :math:`V_\\chi` (float); ``volume_c`` its Constant.
+        mean: The region's mean position at attachment (3-vector).
+        handle_fn: ``t -> handle position``.
+        scale: 0/1 Constant of the time window, set each step.
+        t_start: Start of the window.
+        t_end: End of the window.
+    """
+
+    indicator: dolfinx.fem.Function
+    anchor: dolfinx.fem.Function
+    offset: Constant
+    stiffness: float
+    stiffness_c: Constant
+    volume: float
+    volume_c: Constant
+    mean: np.ndarray
+    handle_fn: Callable[[float], np.ndarray]
+    scale: Constant
+    t_start: float
+    t_end: float
+
+
+@dataclass(frozen=True)
 class Drag:
     """A dead load on a region, switched on in :math:`t_{start} \\le t < t_{end}`.
 
@@ -93,7 +168,9 @@ class Drag:
         force_fn: ``t -> force``.
         t_start: Start of the window.
         t_end: End of the window.
-        kind: ``"body"`` (per rest volume) or ``"traction"`` (per rest area).
+        kind: ``"body"`` (per rest volume) or ``"traction"`` (per rest area, on the
+            boundary facets whose vertices are all selected:
+            :func:`fem_lb.forms.inertia.patch_indicator`).
     """
 
     indicator: dolfinx.fem.Function
@@ -132,7 +209,8 @@ class Potential:
         rho_c, rho_inertia, dt: Constants :math:`\\rho`, the inertia's :math:`\\rho` (0 in a
             static solve) and :math:`h`.
         gravity: Constant :math:`\\mathbf g`, or ``None``.
-        planes, spheres, drags: The obstacles and loads, in the order added.
+        planes, spheres, tori, boxes, drags, springs: The obstacles and loads, in the
+            order added.
         dirichlet: The :class:`~fem_lb.body.dirichlet.Prescribed` vertices.
         damping: Rayleigh coefficients ``(a_m, a_k)`` or ``None``; ``damping_m``,
             ``damping_k`` their Constants.
@@ -174,7 +252,10 @@ class Potential:
         self.gravity: Constant | None = None
         self.planes: list[Plane] = []
         self.spheres: list[Sphere] = []
+        self.tori: list[Torus] = []
+        self.boxes: list[Box] = []
         self.drags: list[Drag] = []
+        self.springs: list[Spring] = []
         self.dirichlet = Prescribed(V, node_vertex, n_vertices, name)
         self.damping: tuple[float, float] | None = None
         self.damping_m = self.const(0.0)
@@ -260,6 +341,111 @@ class Potential:
         self.spheres.append(sphere)
         self.revision += 1
 
+    def add_torus(
+        self,
+        center_fn: Callable[[float], Sequence[float]],
+        axis: Sequence[float],
+        major_radius: float,
+        minor_radius: float,
+        kappa: float,
+        kwargs: Mapping[str, Any],
+        t: float,
+    ) -> None:
+        """A kinematic torus, its centre ``center_fn(t)`` now (``0 < r < R``)."""
+        a = self.vec_const(axis, "torus axis").value.copy()
+        if not np.any(a):
+            raise ValueError(f"{self.name}: torus axis must be nonzero")
+        if not (0 < minor_radius < major_radius and math.isfinite(major_radius)):
+            raise ValueError(
+                f"{self.name}: torus radii need 0 < minor < major, got {minor_radius}, "
+                f"{major_radius}"
+            )
+        self._check_kappa(kappa)
+        torus = Torus(
+            self.vec_const(center_fn(t), "torus centre"),
+            self.vec_const(a / np.linalg.norm(a), "torus axis"),
+            self.const(major_radius),
+            self.const(minor_radius),
+            self.const(kappa),
+            center_fn,
+            dict(kwargs),
+        )
+        self.tori.append(torus)
+        self.revision += 1
+
+    def add_box(
+        self,
+        center_fn: Callable[[float], Sequence[float]],
+        half_extents: Sequence[float],
+        rotation: np.ndarray,
+        kappa: float,
+        kwargs: Mapping[str, Any],
+        t: float,
+    ) -> None:
+        """A kinematic oriented box, its centre ``center_fn(t)`` now; ``rotation`` (3x3,
+        orthogonal) takes the box frame to the world."""
+        b = self.vec_const(half_extents, "box half-extents")
+        if not (b.value > 0).all():
+            raise ValueError(f"{self.name}: box half-extents must be > 0")
+        Q = np.asarray(rotation, dtype=np.float64)
+        if Q.shape != (3, 3) or not np.allclose(Q.T @ Q, np.eye(3), atol=1e-10):
+            raise ValueError(f"{self.name}: box rotation must be an orthogonal 3x3 matrix")
+        self._check_kappa(kappa)
+        box = Box(
+            self.vec_const(center_fn(t), "box centre"),
+            Constant(self.mesh, Q.copy()),
+            b,
+            self.const(kappa),
+            center_fn,
+            dict(kwargs),
+        )
+        self.boxes.append(box)
+        self.revision += 1
+
+    def _check_kappa(self, kappa: float) -> None:
+        if not (math.isfinite(kappa) and kappa > 0):
+            raise ValueError(f"{self.name}: penalty kappa must be > 0, got {kappa}")
+
+    def _vertex_integral(self, integrand: ufl.core.expr.Expr) -> np.ndarray | float:
+        """:math:`\\int` ``integrand`` :math:`dX` on the vertex rule (global)."""
+        dx = ufl.Measure(
+            "dx", domain=self.mesh, metadata={"quadrature_rule": "vertex", "quadrature_degree": 1}
+        )
+        local = dolfinx.fem.assemble_scalar(dolfinx.fem.form(integrand * dx))
+        return self.mesh.comm.allreduce(local)
+
+    def add_spring(
+        self,
+        indicator: np.ndarray,
+        handle_fn: Callable[[float], Sequence[float]],
+        stiffness: float,
+        t_start: float,
+        t_end: float,
+        t: float,
+    ) -> None:
+        """A spring of total stiffness ``stiffness`` (N/m) from the local nodes where
+        ``indicator`` (local P1 values) is 1 to the handle ``handle_fn(t)``, attached in
+        the current displacement (:mod:`fem_lb.forms.spring`)."""
+        if not (math.isfinite(stiffness) and stiffness > 0):
+            raise ValueError(f"{self.name}: spring stiffness must be > 0, got {stiffness}")
+        chi = dolfinx.fem.Function(self.Q, name="spring_region")
+        chi.x.array[:] = indicator
+        volume = float(self._vertex_integral(chi))
+        if not volume > 0:
+            raise ValueError(f"{self.name}: a spring region holds no vertex")
+        x = ufl.SpatialCoordinate(self.mesh) + self.u
+        mean = np.array([self._vertex_integral(chi * x[k]) for k in range(3)]) / volume
+        anchor = dolfinx.fem.Function(self.V, name="spring_anchor")
+        anchor.x.array[:] = self.u.x.array
+        handle = self.vec_const(handle_fn(t), "spring handle").value
+        sp = Spring(
+            chi, anchor, self.vec_const(handle - mean, "spring offset"), float(stiffness),
+            self.const(stiffness), volume, self.const(volume), mean, handle_fn,
+            self.const(0.0), float(t_start), float(t_end),
+        )  # fmt: skip
+        self.springs.append(sp)
+        self.revision += 1
+
     def add_drag(
         self,
         indicator: np.ndarray,
@@ -335,8 +521,9 @@ class Potential:
 
         ``"elasticity"`` and ``"inertia"`` always; then, only when added, ``"damping"``,
         ``"gravity"``, ``"ground"``, ``"walls"``, ``"friction"`` (a plane with
-        :math:`\\mu_f > 0`), ``"spheres"``, ``"forces"`` (drags), ``"dirichlet"``
-        (prescribed vertices) and ``"control"`` (:math:`W_p`).
+        :math:`\\mu_f > 0`), ``"spheres"``, ``"tori"``, ``"boxes"``, ``"forces"``
+        (drags), ``"springs"`` (handle springs), ``"dirichlet"`` (prescribed vertices) and
+        ``"control"`` (:math:`W_p`).
         """
         kinds = {p.kind for p in self.planes}
         checks = (
@@ -346,7 +533,10 @@ class Potential:
             ("walls", "walls" in kinds),
             ("friction", any(p.friction > 0 for p in self.planes)),
             ("spheres", bool(self.spheres)),
+            ("tori", bool(self.tori)),
+            ("boxes", bool(self.boxes)),
             ("forces", bool(self.drags)),
+            ("springs", bool(self.springs)),
             ("dirichlet", bool(self.dirichlet.fixed.any())),
             ("control", self.alpha is not None),
         )
@@ -369,9 +559,12 @@ class Potential:
                 p.friction_c.value = 0.0 if static else p.friction
                 p.slip_c.value = p.slip_velocity * (1.0 if static else h)
         self.dirichlet.set_time(t_next)
-        for s in self.spheres:
+        for s in (*self.spheres, *self.tori, *self.boxes):
             s.center.value[:] = np.asarray(s.center_fn(t_next), dtype=np.float64)
         t_mid = t_next if static else t_next - 0.5 * h
+        for sp in self.springs:
+            sp.offset.value[:] = np.asarray(sp.handle_fn(t_next), dtype=np.float64) - sp.mean
+            sp.scale.value = 1.0 if sp.t_start <= t_mid < sp.t_end else 0.0
         for d in self.drags:
             d.force.value[:] = np.asarray(d.force_fn(t_next), dtype=np.float64)
             d.scale.value = 1.0 if d.t_start <= t_mid < d.t_end else 0.0
@@ -397,8 +590,16 @@ class Potential:
         if self.gravity is not None:
             Pi += inertia.gravity_energy(u, self.rho_c, self.gravity)
         for d in self.drags:
-            energy = inertia.body_force_energy if d.kind == "body" else inertia.traction_energy
-            Pi += energy(u, d.force, scale=d.scale, indicator=d.indicator)
+            if d.kind == "body":
+                Pi += inertia.body_force_energy(u, d.force, scale=d.scale, indicator=d.indicator)
+            else:
+                patch = inertia.patch_indicator(d.indicator)
+                Pi += inertia.traction_energy(u, d.force, scale=d.scale, indicator=patch)
+        for sp in self.springs:
+            Pi += spring.spring_energy(
+                u, sp.indicator, sp.anchor, sp.offset, sp.stiffness_c, sp.volume_c,
+                scale=sp.scale,
+            )  # fmt: skip
         if self.alpha is not None:
             Pi += control.control_energy(
                 u, self.u_target, self.control_mu, self.control_lmbda, self.alpha_c
@@ -409,13 +610,26 @@ class Potential:
         return Pi
 
     def contact_energy(self) -> ufl.Form | None:
-        """Penalty energy of all planes and spheres, ``None`` without obstacles."""
+        """Penalty energy of all planes, spheres, tori and boxes, ``None`` without
+        obstacles."""
         terms = [
             contact.plane_contact_energy(self.u, p.normal, p.offset, p.kappa, **p.kwargs)
             for p in self.planes
         ] + [
             contact.sphere_contact_energy(self.u, s.center, s.radius, s.kappa, **s.kwargs)
             for s in self.spheres
+        ]
+        terms += [
+            contact.torus_contact_energy(
+                self.u, s.center, s.axis, s.major_radius, s.minor_radius, s.kappa, **s.kwargs
+            )
+            for s in self.tori
+        ]
+        terms += [
+            contact.box_contact_energy(
+                self.u, b.center, b.rotation, b.half_extents, b.kappa, **b.kwargs
+            )
+            for b in self.boxes
         ]
         return sum(terms[1:], terms[0]) if terms else None
 

@@ -365,6 +365,88 @@ class SoftBody:
         self.potential.add_sphere(fn, radius, kappa, kwargs, self.t)
         return self
 
+    def add_torus_obstacle(
+        self,
+        center_fn: Callable[[float], Sequence[float]] | Sequence[float],
+        axis: Sequence[float],
+        major_radius: float,
+        minor_radius: float,
+        kappa: float,
+        **kwargs,
+    ) -> SoftBody:
+        """Kinematic torus on a prescribed path, frictionless penalty contact
+        (:func:`fem_lb.forms.contact.torus_gap`).
+
+        Args:
+            center_fn: ``t -> centre`` (evaluated at the end time of every step), or a
+                fixed centre.
+            axis: Symmetry axis (nonzero; normalised).
+            major_radius: :math:`R`, centre to the tube's core circle.
+            minor_radius: :math:`r`, the tube's radius (``0 < r < R``).
+            kappa: Penalty stiffness (Pa/m).
+            **kwargs: As in :meth:`add_wall`.
+        """
+        fn = center_fn if callable(center_fn) else _constant_in_time(center_fn)
+        self.potential.add_torus(fn, axis, major_radius, minor_radius, kappa, kwargs, self.t)
+        return self
+
+    def add_box_obstacle(
+        self,
+        center_fn: Callable[[float], Sequence[float]] | Sequence[float],
+        half_extents: Sequence[float],
+        kappa: float,
+        *,
+        rotation: np.ndarray | None = None,
+        **kwargs,
+    ) -> SoftBody:
+        """Kinematic rigid oriented box (a plate) on a prescribed path, frictionless penalty
+        contact that keeps the body outside it (:func:`fem_lb.forms.contact.box_gap`).
+
+        Args:
+            center_fn: ``t -> centre`` (evaluated at the end time of every step), or a
+                fixed centre.
+            half_extents: Half-extents along the box's axes (all > 0).
+            kappa: Penalty stiffness (Pa/m).
+            rotation: 3x3 orthogonal matrix from the box's frame to the world (default
+                the identity: axis-aligned).
+            **kwargs: As in :meth:`add_wall`.
+        """
+        fn = center_fn if callable(center_fn) else _constant_in_time(center_fn)
+        Q = np.eye(3) if rotation is None else np.asarray(rotation, dtype=np.float64)
+        self.potential.add_box(fn, half_extents, Q, kappa, kwargs, self.t)
+        return self
+
+    def add_spring(
+        self,
+        vertices: VertexSelection,
+        handle: Callable[[float], Sequence[float]] | Sequence[float],
+        stiffness: float,
+        t_start: float = 0.0,
+        t_end: float = math.inf,
+    ) -> SoftBody:
+        """A spring that drags a region toward a moving handle (the paper's red lines),
+        active while :math:`t_{start} \\le t < t_{end}` (at the midpoint of each step).
+
+        Each selected vertex is pulled toward its position at this call translated by the
+        handle's offset from the region's mean position then
+        (:mod:`fem_lb.forms.spring`): a rigidly carried region feels the total force
+        :math:`k(\\mathbf h(t) - \\bar{\\mathbf x})`, spread by rest volume. Assembled
+        into the constant matrix of the fast operator (it is quadratic).
+
+        Args:
+            vertices: Selection, see :meth:`vertex_mask`.
+            handle: Handle position ``t -> h(t)`` (m; evaluated at the end of each step), or
+                a fixed point.
+            stiffness: Total stiffness :math:`k > 0` (N/m).
+            t_start: Start of the window.
+            t_end: End of the window.
+        """
+        mask = self.vertex_mask(vertices)
+        indicator = mask[self.vertex_order.node_vertex].astype(np.float64)
+        fn = handle if callable(handle) else _constant_in_time(handle)
+        self.potential.add_spring(indicator, fn, stiffness, t_start, t_end, self.t)
+        return self
+
     def add_drag(
         self,
         vertices: VertexSelection,
@@ -387,7 +469,8 @@ class SoftBody:
                 ``t -> force`` (evaluated at the end of each step).
             t_start: Start of the window.
             t_end: End of the window.
-            kind: ``"body"`` or ``"traction"`` (boundary facets only).
+            kind: ``"body"`` or ``"traction"`` (on the boundary facets whose vertices are
+                all selected, :func:`~fem_lb.forms.inertia.patch_indicator`).
         """
         mask = self.vertex_mask(vertices)
         indicator = mask[self.vertex_order.node_vertex].astype(np.float64)
