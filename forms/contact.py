@@ -501,8 +501,10 @@ _V = ufl.FunctionSpace(_mesh, _p1)
 _u, _u_n = ufl.Coefficient(_V), ufl.Coefficient(_V)
 _n, _c = ufl.Constant(_mesh, shape=(3,)), ufl.Constant(_mesh, shape=(3,))
 _d, _r, _kappa = ufl.Constant(_mesh), ufl.Constant(_mesh), ufl.Constant(_mesh)
-_a, _b, _Q = ufl.Constant(_mesh, shape=(3,)), ufl.Constant(_mesh, shape=(3,)), ufl.Constant(
-    _mesh, shape=(3, 3)
+_a, _b, _Q = (
+    ufl.Constant(_mesh, shape=(3,)),
+    ufl.Constant(_mesh, shape=(3,)),
+    ufl.Constant(_mesh, shape=(3, 3)),
 )
 _mu_f, _eps_s, _eps = ufl.Constant(_mesh), ufl.Constant(_mesh), ufl.Constant(_mesh)
 _Pi = (

@@ -229,7 +229,8 @@ class FastOperator(Operator):
         """``C`` for this ``h`` and the step's right-hand side
         :math:`\\mathbf r = \\rho\\mathbf M_1(w\\tilde{\\mathbf u} + a_m\\mathbf u_n/h)
         + a_k\\mathbf K_{lin}\\mathbf u_n/h + \\alpha\\mathbf K_c\\mathbf u_{target}
-        + \\mathbf S(\\mathbf u_0 + \\mathbf d) + \\mathbf f_{ext} - \\mathbf R(\\mathbf 0)`; returns :math:`\\|\\mathbf r\\|`."""
+        + \\mathbf S(\\mathbf u_0 + \\mathbf d) + \\mathbf f_{ext} - \\mathbf R(\\mathbf 0)`;
+        returns :math:`\\|\\mathbf r\\|`."""
         pot, mats, state = self.potential, self.matrices, self.state
         w = 0.0 if h is None else 1.0 / h**2
         self._update_constant_matrix(w)
