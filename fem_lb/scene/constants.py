@@ -24,6 +24,7 @@ __all__ = [
     "EXAMPLE_KEYS",
     "EXAMPLE_MESH_SUFFIXES",
     "EXAMPLE_MODES",
+    "FORCE_KINDS",
     "FULL_NEWTON",
     "GENERATORS",
     "INTERPOLATIONS",
@@ -87,6 +88,8 @@ NO_REGISTRATION = "none"
 REGISTRATIONS = (NO_REGISTRATION, *METHODS)
 #: ``[[examples]] mode`` values.
 EXAMPLE_MODES = ("absolute", "relative")
+#: ``[[forces]] kind`` values: per rest volume, or per rest area on boundary facets.
+FORCE_KINDS = ("body", "traction")
 #: ``[[triggers]] when.direction`` values.
 TRIGGER_DIRECTIONS = ("up", "down", "either")
 #: Coordinate axes (``[[triggers]] when.centroid_axis``).
@@ -121,17 +124,32 @@ SECTIONS = (
     "regions",
     "time",
     "solver",
+    "initial",
     "gravity",
     "ground",
     "walls",
     "spheres",
+    "tori",
+    "boxes",
     "forces",
+    "springs",
     "dirichlet",
     "triggers",
     "output",
 )
 #: Sections that are arrays of tables (``[[name]]``).
-ARRAY_SECTIONS = ("examples", "regions", "walls", "spheres", "forces", "dirichlet", "triggers")
+ARRAY_SECTIONS = (
+    "examples",
+    "regions",
+    "walls",
+    "spheres",
+    "tori",
+    "boxes",
+    "forces",
+    "springs",
+    "dirichlet",
+    "triggers",
+)
 #: Keys of a mesh source (``[object]``, ``[[examples]]``, ``rest``): ``mesh`` or ``generator``
 #: (with ``params``).
 SOURCE_KEYS = ("mesh", "generator", "params")
@@ -145,9 +163,9 @@ CORRESPONDENCE_REGION_KINDS = (*REGION_KINDS, "indicator")
 #: Keys of ``[[regions]]``.
 LOCAL_REGION_KEYS = ("name", *REGION_KINDS, "examples", "local_eigenfunctions", "example_region")
 #: Keys of ``[[triggers]]`` ``when`` and ``then``.
-TRIGGER_WHEN_KEYS = ("centroid_axis", "crosses", "direction")
+TRIGGER_WHEN_KEYS = ("centroid_axis", "crosses", "direction", "from_set")
 TRIGGER_THEN_KEYS = ("example_set",)
-#: ``[[spheres]] path`` types.
+#: ``path`` types of ``[[spheres]]``, ``[[tori]]``, ``[[boxes]]`` and ``[[springs]]``.
 PATH_TYPES = ("linear", "keyframes")
 #: Element orders a generator's ``order`` parameter takes (the object's: 1).
 MESH_ORDERS = (1, 2, 3)

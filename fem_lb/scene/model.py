@@ -21,11 +21,15 @@ from fem_lb.scene.constants import (
     TRANSFERS,
 )
 from fem_lb.scene.environment import (
+    Box,
     Dirichlet,
     Force,
     Gravity,
     Ground,
+    Initial,
     Sphere,
+    Spring,
+    Torus,
     Trigger,
     Wall,
 )
@@ -206,6 +210,10 @@ class Scene:
             ``None`` when the scene does not set it (the body's default).
         velocity_tol: ``[solver] velocity_tol``: a float, ``"none"`` (no increment test),
             or ``None`` when the scene does not set it (the body's default).
+        initial: Initial placement and velocity, or ``None`` (at rest, in place).
+        tori: Kinematic tori.
+        boxes: Kinematic boxes (plates).
+        springs: Handle springs (drags to a moving point).
     """
 
     path: Path = field(compare=False)
@@ -226,6 +234,10 @@ class Scene:
     output: Output
     refresh_ratio: float | str | None = None
     velocity_tol: float | str | None = None
+    initial: Initial | None = None
+    tori: tuple[Torus, ...] = ()
+    boxes: tuple[Box, ...] = ()
+    springs: tuple[Spring, ...] = ()
 
     @property
     def name(self) -> str:
@@ -251,12 +263,16 @@ class Scene:
         """Names of the terms/features the scene switches on, in assembly order."""
         terms = ["elasticity", "inertia"]
         checks = [
+            ("initial", self.initial is not None),
             ("damping", self.material.damped),
             ("gravity", self.gravity is not None),
             ("ground", self.ground is not None),
             ("walls", bool(self.walls)),
             ("spheres", bool(self.spheres)),
+            ("tori", bool(self.tori)),
+            ("boxes", bool(self.boxes)),
             ("forces", bool(self.forces)),
+            ("springs", bool(self.springs)),
             ("dirichlet", bool(self.dirichlet)),
             ("examples", bool(self.examples)),
             ("local_regions", bool(self.regions)),
@@ -290,7 +306,16 @@ class Scene:
                 g = self.ground
                 friction = f", mu_f={g.friction:g}" if g.friction > 0 else ", frictionless"
                 active.append(f"ground z>={g.height:g} (kappa={g.kappa:g}{friction})")
-            elif term in ("walls", "spheres", "forces", "dirichlet", "triggers"):
+            elif term == "initial":
+                i = self.initial
+                active.append(
+                    f"initial v={format_vec(i.velocity)} w={format_vec(i.angular_velocity)}"
+                    f" translate={format_vec(i.translate)}"
+                    + (f" rotate {i.rotate.degrees:g} deg" if i.rotate is not None else "")
+                )
+            elif term in (
+                "walls", "spheres", "tori", "boxes", "forces", "springs", "dirichlet", "triggers"
+            ):  # fmt: skip
                 active.append(f"{term} x{len(getattr(self, term))}")
             elif term == "examples":
                 sets = ", ".join(f"{k} x{len(v)}" for k, v in self.example_sets.items())
@@ -302,7 +327,8 @@ class Scene:
                 active.append(f"local regions {', '.join(r.name for r in self.regions)}")
             else:
                 active.append(term)
-        all_optional = ("gravity", "ground", "walls", "spheres", "forces", "dirichlet")
+        all_optional = ("initial", "gravity", "ground", "walls", "spheres", "tori", "boxes")
+        all_optional += ("forces", "springs", "dirichlet")
         all_optional += ("examples", "local_regions", "triggers")
         inactive = [t for t in all_optional if t not in self.active_terms()]
         lines.append("  active: " + "; ".join(active))
@@ -341,6 +367,8 @@ class Scene:
                 out["solver"]["refresh_ratio"] = self.refresh_ratio
             if self.velocity_tol is not None:
                 out["solver"]["velocity_tol"] = self.velocity_tol
+        if self.initial is not None:
+            out["initial"] = self.initial.to_dict()
         if self.gravity is not None:
             out["gravity"] = {"g": list(self.gravity.g)}
         if self.ground is not None:
@@ -349,10 +377,19 @@ class Scene:
                 del out["ground"]["slip_velocity"]
         if self.walls:
             out["walls"] = [_plain(w) for w in self.walls]
+            for w, table in zip(self.walls, out["walls"], strict=True):
+                if w.friction == 0.0:
+                    del table["slip_velocity"]
         if self.spheres:
             out["spheres"] = [s.to_dict() for s in self.spheres]
+        if self.tori:
+            out["tori"] = [s.to_dict() for s in self.tori]
+        if self.boxes:
+            out["boxes"] = [s.to_dict() for s in self.boxes]
         if self.forces:
             out["forces"] = [f.to_dict() for f in self.forces]
+        if self.springs:
+            out["springs"] = [s.to_dict() for s in self.springs]
         if self.dirichlet:
             out["dirichlet"] = [d.to_dict() for d in self.dirichlet]
         if self.triggers:

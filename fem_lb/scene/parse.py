@@ -46,13 +46,18 @@ from fem_lb.scene.constants import (
     SceneError,
 )
 from fem_lb.scene.environment import (
+    Box,
     Dirichlet,
     Force,
     Gravity,
     Ground,
+    Initial,
     KeyframePath,
     LinearPath,
+    Rotation,
     Sphere,
+    Spring,
+    Torus,
     Trigger,
     Wall,
 )
@@ -370,21 +375,31 @@ def _ground(ctx: Context, data: Any) -> Ground:
     return ground
 
 
-def _sphere(ctx: Context, where: str, data: Any) -> Sphere:
-    t = Table(ctx, where, data, keys_of(Sphere))
-    radius, kappa = t.field(Sphere, "radius"), t.field(Sphere, "kappa")
+def _wall(ctx: Context, where: str, data: Any) -> Wall:
+    t = Table(ctx, where, data, keys_of(Wall))
+    wall = Wall(**t.fields(Wall))
+    if "slip_velocity" in t and wall.friction == 0.0:
+        raise t.error("slip_velocity needs friction > 0")
+    return wall
+
+
+def _path(t: Table) -> LinearPath | KeyframePath:
+    """The ``path`` of an obstacle or handle table."""
+    ctx, where = t.ctx, t.where
     pdata = t.get("path", REQUIRED)
     kind = pdata.get("type") if isinstance(pdata, dict) else None
     linear, keyframes = PATH_TYPES
     if kind == linear:
         p = t.table("path", ("type", *keys_of(LinearPath)))
-        path: LinearPath | KeyframePath = LinearPath(**p.fields(LinearPath))
-    elif kind == keyframes:
+        return LinearPath(**p.fields(LinearPath))
+    if kind == keyframes:
         p = t.table("path", ("type", *keys_of(KeyframePath)))
         times = p.array("times")
         if not times or not all(is_number(x) for x in times):
             raise p.type_error("times", "a nonempty array of floats", times)
         times_f = tuple(float(x) for x in times)
+        if not all(math.isfinite(x) for x in times_f):
+            raise p.error(f"times must be finite, got {list(times_f)}")
         if any(not b > a for a, b in zip(times_f, times_f[1:], strict=False)):
             raise p.error(f"times must be strictly increasing, got {list(times_f)}")
         positions = p.array("positions")
@@ -392,23 +407,63 @@ def _sphere(ctx: Context, where: str, data: Any) -> Sphere:
             raise p.error(
                 f"positions: {len(positions)} entries for {len(times_f)} times (must match)"
             )
-        path = KeyframePath(
+        return KeyframePath(
             times_f, tuple(p.vec3_value(f"positions[{i}]", x) for i, x in enumerate(positions))
         )
-    elif isinstance(pdata, dict) and "type" not in pdata:
+    if isinstance(pdata, dict) and "type" not in pdata:
         raise ctx.error(f"{where}.path", "missing required key 'type' ('linear' or 'keyframes')")
-    elif isinstance(pdata, dict):
+    if isinstance(pdata, dict):
         raise ctx.error(f"{where}.path", f"type must be 'linear' or 'keyframes', got {shown(kind)}")
-    else:
-        raise t.type_error("path", "a table", pdata)
-    return Sphere(radius, path, kappa)
+    raise t.type_error("path", "a table", pdata)
+
+
+def _rotation(t: Table, key: str) -> Rotation | None:
+    """The optional ``{axis, degrees}`` table ``key``."""
+    r = t.table(key, keys_of(Rotation), default=None)
+    return None if r is None else Rotation(**r.fields(Rotation))
+
+
+def _sphere(ctx: Context, where: str, data: Any) -> Sphere:
+    t = Table(ctx, where, data, keys_of(Sphere))
+    radius, kappa = t.field(Sphere, "radius"), t.field(Sphere, "kappa")
+    return Sphere(radius, _path(t), kappa)
+
+
+def _torus(ctx: Context, where: str, data: Any) -> Torus:
+    t = Table(ctx, where, data, keys_of(Torus))
+    major = t.field(Torus, "major_radius")
+    minor = t.field(Torus, "minor_radius", lt=major)
+    return Torus(major, minor, _path(t), t.field(Torus, "axis"), t.field(Torus, "kappa"))
+
+
+def _box(ctx: Context, where: str, data: Any) -> Box:
+    t = Table(ctx, where, data, keys_of(Box))
+    half = t.field(Box, "half_extents")
+    if not all(x > 0 for x in half):
+        raise t.error(f"half_extents must be > 0, got {list(half)}")
+    return Box(half, _path(t), _rotation(t, "rotate"), t.field(Box, "kappa"))
+
+
+def _initial(ctx: Context, data: Any) -> Initial:
+    t = Table(ctx, "initial", data, keys_of(Initial))
+    names = ("velocity", "angular_velocity", "translate")
+    return Initial(**t.fields(Initial, names), rotate=_rotation(t, "rotate"))
+
+
+def _spring(ctx: Context, where: str, data: Any) -> Spring:
+    t = Table(ctx, where, data, keys_of(Spring))
+    t_start = t.field(Spring, "t_start")
+    t_end = t.field(Spring, "t_end", gt=t_start)
+    region = _region_table(t, "region")
+    return Spring(region, t.field(Spring, "stiffness"), _path(t), t_start, t_end)
 
 
 def _force(ctx: Context, where: str, data: Any) -> Force:
     t = Table(ctx, where, data, keys_of(Force))
     t_start = t.field(Force, "t_start")
     t_end = t.field(Force, "t_end", gt=t_start)
-    return Force(_region_table(t, "region"), t.field(Force, "force"), t_start, t_end)
+    region = _region_table(t, "region")
+    return Force(region, t.field(Force, "force"), t_start, t_end, t.field(Force, "kind"))
 
 
 def _dirichlet(ctx: Context, where: str, data: Any) -> Dirichlet:
@@ -428,7 +483,14 @@ def _trigger(ctx: Context, where: str, data: Any, sets: dict[str, tuple[int, ...
             + (", ".join(sorted(sets)) or "none (no [[examples]])")
         )
     axis, crosses = w.field(Trigger, "centroid_axis"), w.field(Trigger, "crosses")
-    return Trigger(axis, crosses, name, w.field(Trigger, "direction"))
+    from_set = w.field(Trigger, "from_set")
+    if from_set is not None and from_set not in sets:
+        raise w.error(
+            f"from_set {from_set!r} is not an example set; sets: {', '.join(sorted(sets))}"
+        )
+    if from_set == name:
+        raise w.error(f"from_set {from_set!r} is the set the trigger switches to")
+    return Trigger(axis, crosses, name, w.field(Trigger, "direction"), from_set)
 
 
 def _output(ctx: Context, data: Any, stem: str) -> Output:
@@ -494,7 +556,8 @@ def parse_scene(data: Mapping[str, Any], path: str | Path) -> Scene:
     solver, refresh_ratio, velocity_tol = _solver(ctx, data.get("solver", {}))
     gravity = _flat(ctx, "gravity", data["gravity"], Gravity) if "gravity" in data else None
     ground = _ground(ctx, data["ground"]) if "ground" in data else None
-    walls = tuple(_flat(ctx, w, d, Wall) for w, d in items("walls"))
+    walls = tuple(_wall(ctx, w, d) for w, d in items("walls"))
+    initial = _initial(ctx, data["initial"]) if "initial" in data else None
     return Scene(
         path=path.resolve(),
         object=obj,
@@ -508,12 +571,16 @@ def parse_scene(data: Mapping[str, Any], path: str | Path) -> Scene:
         ground=ground,
         walls=walls,
         spheres=tuple(_sphere(ctx, w, d) for w, d in items("spheres")),
+        tori=tuple(_torus(ctx, w, d) for w, d in items("tori")),
+        boxes=tuple(_box(ctx, w, d) for w, d in items("boxes")),
         forces=tuple(_force(ctx, w, d) for w, d in items("forces")),
+        springs=tuple(_spring(ctx, w, d) for w, d in items("springs")),
         dirichlet=tuple(_dirichlet(ctx, w, d) for w, d in items("dirichlet")),
         triggers=tuple(_trigger(ctx, w, d, sets) for w, d in items("triggers")),
         output=_output(ctx, data.get("output", {}), path.stem),
         refresh_ratio=refresh_ratio,
         velocity_tol=velocity_tol,
+        initial=initial,
     )
 
 

@@ -43,12 +43,17 @@ from fem_lb.scene.constants import (
     TRIGGER_WHEN_KEYS,
 )
 from fem_lb.scene.environment import (
+    Box,
     Dirichlet,
     Force,
     Gravity,
     Ground,
+    Initial,
     LinearPath,
+    Rotation,
     Sphere,
+    Spring,
+    Torus,
     Trigger,
     Wall,
 )
@@ -336,7 +341,8 @@ def _solver() -> dict[str, Any]:
     }
 
 
-def _sphere() -> dict[str, Any]:
+def _path() -> dict[str, Any]:
+    """A centre or handle ``path``: linear or keyframes."""
     linear, keyframes = PATH_TYPES
     paths = [
         _flat(LinearPath),
@@ -351,16 +357,54 @@ def _sphere() -> dict[str, Any]:
     for kind, p in zip((linear, keyframes), paths, strict=True):
         p["properties"] = {"type": {"const": kind}, **p["properties"]}
         p["required"] = ["type", *p["required"]]
-    path = {
+    return {
         "type": "object",
         "required": ["type"],
         "properties": {"type": {"enum": list(PATH_TYPES)}},
         "oneOf": paths,
     }
+
+
+def _rotation() -> dict[str, Any]:
+    return _flat(Rotation, description="rotation {axis, degrees} (right-hand rule)")
+
+
+def _sphere() -> dict[str, Any]:
     return _table(
-        {"radius": _key(Sphere, "radius"), "kappa": _key(Sphere, "kappa"), "path": path},
+        {"radius": _key(Sphere, "radius"), "kappa": _key(Sphere, "kappa"), "path": _path()},
         ("radius", "path"),
     )
+
+
+def _torus() -> dict[str, Any]:
+    props = {k: _key(Torus, k) for k in ("major_radius", "minor_radius", "axis", "kappa")}
+    return _table({**props, "path": _path()}, ("major_radius", "minor_radius", "path"))
+
+
+def _box() -> dict[str, Any]:
+    half = {
+        "type": "array",
+        "items": {"type": "number", "exclusiveMinimum": 0},
+        "minItems": 3,
+        "maxItems": 3,
+        "description": _text(field_docs(Box)["half_extents"]),
+    }
+    props = {"half_extents": half, "path": _path(), "rotate": _rotation()}
+    props["kappa"] = _key(Box, "kappa")
+    return _table(props, ("half_extents", "path"))
+
+
+def _initial() -> dict[str, Any]:
+    out = _flat(Initial, ("velocity", "angular_velocity", "translate"))
+    out["properties"]["rotate"] = _rotation()
+    return out
+
+
+def _spring() -> dict[str, Any]:
+    out = _on_region(Spring, skip=("path",))
+    out["properties"]["path"] = _path()
+    out["required"] = [*out["required"], "path"]
+    return out
 
 
 def _trigger() -> dict[str, Any]:
@@ -369,9 +413,10 @@ def _trigger() -> dict[str, Any]:
     return _table({"when": when, "then": then}, ("when", "then"))
 
 
-def _on_region(cls: type) -> dict[str, Any]:
-    """A table of a ``region`` and scalar keys, fields of ``cls``."""
-    out = _flat(cls, tuple(n for n in cls.__dataclass_fields__ if n != "region"))
+def _on_region(cls: type, skip: tuple[str, ...] = ()) -> dict[str, Any]:
+    """A table of a ``region`` and scalar keys, fields of ``cls`` (but ``skip``)."""
+    names = tuple(n for n in cls.__dataclass_fields__ if n != "region" and n not in skip)
+    out = _flat(cls, names)
     out["properties"] = {"region": {"$ref": "#/definitions/region"}, **out["properties"]}
     out["required"] = ["region", *out.get("required", [])]
     return out
@@ -401,13 +446,14 @@ def json_schema() -> dict[str, Any]:
         "required": ["transfer"],
     }
     shape_space["then"] = {"not": {"required": ["kernel_radius"]}}
-    ground = _flat(Ground)
-    ground["dependencies"] = {
+    slip_needs_friction = {
         "slip_velocity": {
             "required": ["friction"],
             "properties": {"friction": {"exclusiveMinimum": 0}},
         }
     }
+    ground = _flat(Ground, dependencies=slip_needs_friction)
+    wall = _flat(Wall, dependencies=slip_needs_friction)
     output = _flat(Output, ("vtx", "png", "csv", "every", "checkpoint_every"))
     dir_doc = "output directory, relative to the working directory at run time"
     output["properties"] = {
@@ -426,11 +472,15 @@ def json_schema() -> dict[str, Any]:
         "regions": _array(_local_region()),
         "time": _flat(Time, **{"not": {"required": ["duration", "steps"]}}),
         "solver": _solver(),
+        "initial": _initial(),
         "gravity": _flat(Gravity),
         "ground": ground,
-        "walls": _array(_flat(Wall)),
+        "walls": _array(wall),
         "spheres": _array(_sphere()),
+        "tori": _array(_torus()),
+        "boxes": _array(_box()),
         "forces": _array(_on_region(Force)),
+        "springs": _array(_spring()),
         "dirichlet": _array(_on_region(Dirichlet)),
         "triggers": _array(_trigger()),
         "output": output,

@@ -23,7 +23,7 @@ from mpi4py import MPI
 
 from fem_lb.body import SoftBody
 from fem_lb.control import SurfaceCoupling
-from fem_lb.geometry import SurfaceMesh, TetMesh, from_meshio
+from fem_lb.geometry import SurfaceMesh, TetMesh, from_meshio, tet_volumes
 from fem_lb.interpolation import ExampleInterpolator, RegionalInterpolator
 from fem_lb.registration import Registration, alignment_correlation, check_registration
 from fem_lb.scene import OFF, Region, Scene
@@ -45,6 +45,7 @@ __all__ = [
     "build_body",
     "build_shape_space",
     "check_scene",
+    "initial_state",
     "object_numbering",
 ]
 
@@ -86,6 +87,7 @@ def check_scene(scene: Scene) -> None:
 def _object_files(scene: Scene) -> list[Region]:
     """The scene's vertex-file regions on the object."""
     regions = [f.region for f in scene.forces] + [d.region for d in scene.dirichlet]
+    regions += [s.region for s in scene.springs]
     regions += [r.region for r in scene.regions]
     regions += [c.object for ex in scene.examples for c in ex.correspondences]
     return [r for r in regions if r.vertices is not None]
@@ -112,6 +114,21 @@ def _selected(
     return region_vertices(region, numbering, where)
 
 
+def initial_state(
+    scene: Scene, points: np.ndarray, tets: np.ndarray
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The scene's ``[initial]`` placement: ``(positions, velocities)`` of every vertex
+    (:meth:`~fem_lb.scene.Initial.place` about the volume-weighted centroid), or ``None``
+    without ``[initial]``."""
+    if scene.initial is None:
+        return None
+    vol = np.abs(tet_volumes(points, tets))
+    weights = np.bincount(
+        np.asarray(tets).ravel(), weights=np.repeat(vol / 4.0, 4), minlength=len(points)
+    )
+    return scene.initial.place(points, weights)
+
+
 def build_body(
     scene: Scene,
     comm: MPI.Intracomm,
@@ -131,12 +148,14 @@ def build_body(
 
     Raises:
         ValueError: The set-up checks of :mod:`fem_lb.simulation.checks` (an exploded tet
-            mesh, a body inside an obstacle, a vertex file past the mesh), a
-            ``[[dirichlet]]`` or ``[[forces]]`` region that holds no vertex.
+            mesh, a body inside an obstacle where ``[initial]`` places it, a vertex file
+            past the mesh), a ``[[dirichlet]]``, ``[[forces]]`` or ``[[springs]]`` region
+            that holds no vertex.
     """
     sc, mat = scene, scene.material
     check_tet_mesh(points, tets, sc.object.source.describe())
-    check_obstacles(sc, points, tets)
+    start = initial_state(sc, points, tets)
+    check_obstacles(sc, points if start is None else start[0], tets)
     numbering = object_numbering(sc, len(points))
     extra = dict(options or {})
     for key in ("refresh_ratio", "velocity_tol"):  # [solver] keys of the body: "none"
@@ -156,6 +175,8 @@ def build_body(
         max_halvings=sc.time.max_halvings,
         **extra,
     )
+    if start is not None:  # before the springs: they attach where the body starts
+        body.set_state(start[0] - points, start[1])
     if mat.damped:
         body.add_damping(mat.mass_damping, mat.stiffness_damping)
     if sc.gravity is not None:
@@ -164,15 +185,28 @@ def build_body(
         g = sc.ground
         body.add_ground(g.height, g.kappa, friction=g.friction, slip_velocity=g.slip_velocity)
     for w in sc.walls:
-        body.add_wall(w.normal, w.offset, w.kappa)
+        body.add_wall(
+            w.normal, w.offset, w.kappa, friction=w.friction, slip_velocity=w.slip_velocity
+        )
     for s in sc.spheres:
         body.add_sphere_obstacle(s.path.position, s.radius, s.kappa)
+    for s in sc.tori:
+        body.add_torus_obstacle(s.path.position, s.axis, s.major_radius, s.minor_radius, s.kappa)
+    for b in sc.boxes:
+        rotation = None if b.rotate is None else b.rotate.matrix()
+        body.add_box_obstacle(b.path.position, b.half_extents, b.kappa, rotation=rotation)
     for i, f in enumerate(sc.forces):
         where = f"{sc.path}: [[forces]] {i}"
         mask = body.vertex_mask(_selected(f.region, points, numbering, where))
         if not mask.any():
             raise ValueError(f"{where}: region {f.region.describe()} holds no vertex")
-        body.add_drag(mask, f.force, f.t_start, f.t_end)
+        body.add_drag(mask, f.force, f.t_start, f.t_end, kind=f.kind)
+    for i, sp in enumerate(sc.springs):
+        where = f"{sc.path}: [[springs]] {i}"
+        mask = body.vertex_mask(_selected(sp.region, points, numbering, where))
+        if not mask.any():
+            raise ValueError(f"{where}: region {sp.region.describe()} holds no vertex")
+        body.add_spring(mask, sp.path.position, sp.stiffness, sp.t_start, sp.t_end)
     for i, d in enumerate(sc.dirichlet):  # at t = 0: value + velocity t (later entries win)
         where = f"{sc.path}: [[dirichlet]] {i}"
         mask = body.vertex_mask(_selected(d.region, points, numbering, where))

@@ -69,10 +69,26 @@ def _contains(points: np.ndarray, tets: np.ndarray, c: np.ndarray) -> bool:
     return bool(((lam >= 0).all(axis=1) & (lam.sum(axis=1) <= 1)).any())
 
 
+def _torus_gap(x: np.ndarray, c: np.ndarray, axis: np.ndarray, R: float, r: float) -> np.ndarray:
+    """:func:`fem_lb.forms.contact.torus_gap` at the points ``x``."""
+    a = axis / np.linalg.norm(axis)
+    d = x - c
+    along = d @ a
+    radial = np.linalg.norm(d - along[:, None] * a, axis=1)
+    return np.hypot(radial - R, along) - r
+
+
+def _box_gap(x: np.ndarray, c: np.ndarray, Q: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """:func:`fem_lb.forms.contact.box_gap` at the points ``x``."""
+    q = np.abs((x - c) @ Q) - half
+    return np.linalg.norm(np.maximum(q, 0.0), axis=1) + np.minimum(q.max(axis=1), 0.0)
+
+
 def check_obstacles(scene: Scene, points: np.ndarray, tets: np.ndarray) -> None:
-    """Refuse a body that starts inside the ground, a wall or a sphere (deeper than
-    :data:`OVERLAP_RTOL` times its size, at a vertex or a tet centroid; or a sphere centre
-    inside the body): the penalty would shoot it out.
+    """Refuse a body that starts inside the ground, a wall, a sphere, a torus or a box
+    (deeper than :data:`OVERLAP_RTOL` times its size, at a vertex or a tet centroid; or a
+    sphere centre inside the body): the penalty would shoot it out. ``points``: where the
+    body starts (its ``[initial]`` placement).
 
     Raises:
         ValueError: Naming the scene, the obstacle, the depth and a position that fits.
@@ -107,6 +123,23 @@ def check_obstacles(scene: Scene, points: np.ndarray, tets: np.ndarray) -> None:
             raise ValueError(
                 f"{where} the body starts {max(depth, 0.0):.3g} m inside [[spheres]] {i} (centre "
                 f"{np.round(c, 4).tolist()} at t = 0, radius {s.radius:g}); move the sphere"
+            )
+    obstacles = [
+        ("tori", s.path.position(0.0), _torus_gap(samples, s.path.position(0.0),
+         np.asarray(s.axis), s.major_radius, s.minor_radius))
+        for s in scene.tori
+    ]  # fmt: skip
+    for b in scene.boxes:
+        Q = np.eye(3) if b.rotate is None else b.rotate.matrix()
+        c = b.path.position(0.0)
+        obstacles.append(("boxes", c, _box_gap(samples, c, Q, np.asarray(b.half_extents))))
+    for i, (kind, c, gap) in enumerate(obstacles):
+        depth = float(-gap.min())
+        if depth > tol:
+            n = i if kind == "tori" else i - len(scene.tori)
+            raise ValueError(
+                f"{where} the body starts {depth:.3g} m inside [[{kind}]] {n} (centre "
+                f"{np.round(c, 4).tolist()} at t = 0); move it"
             )
 
 

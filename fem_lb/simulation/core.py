@@ -291,12 +291,10 @@ class Simulation:
             return None
         switched = None
         axis = {"x": 0, "y": 1, "z": 2}
-        for trig in self.scene.triggers:
-            a, b, v = c_old[axis[trig.centroid_axis]], c_new[axis[trig.centroid_axis]], trig.crosses
-            up = a < v <= b
-            down = a > v >= b
-            fire = {"up": up, "down": down, "either": up or down}[trig.direction]
-            if fire and self.interpolator.current_set != trig.example_set:
+        for trig in self.scene.triggers:  # in file order; a chain may advance twice
+            k = axis[trig.centroid_axis]
+            v = trig.crosses
+            if trig.fires(c_old[k], c_new[k], self.interpolator.current_set):
                 self.interpolator.use_set(trig.example_set)
                 switched = trig.example_set
                 self.switches.append((len(self.records) + 1, switched))
