@@ -525,8 +525,14 @@ def test_terms_name_only_what_was_added():
     assert body.terms == ("elasticity", "inertia", "damping", "gravity", "ground", "walls",
                           "friction")  # fmt: skip
     assert body.damping == (0.0, 1e-3)
+    body.add_torus_obstacle((5.0, 0.0, 0.0), (0.0, 0.0, 1.0), 0.5, 0.1, 1e6)
+    body.add_spring(lambda p: p[:, 0] > 0.9, (1.0, 0.0, 0.0), 10.0)
+    assert body.terms[-3:] == ("friction", "tori", "springs")
+    body.add_box_obstacle((0.0, 0.0, -5.0), (1.0, 1.0, 0.1), 1e6)
+    assert body.terms == ("elasticity", "inertia", "damping", "gravity", "ground", "walls",
+                          "friction", "tori", "boxes", "springs")  # fmt: skip
     body.add_dirichlet(lambda p: p[:, 0] < 1e-9).add_control(1.0)
-    assert body.terms[-2:] == ("dirichlet", "control")
+    assert body.terms[-3:] == ("springs", "dirichlet", "control")
     body.step(0.005)
     with pytest.raises(AttributeError):
         body.terms = ()
