@@ -17,7 +17,7 @@ a region displaced rigidly by :math:`\\boldsymbol\\delta` from its target stores
 :math:`\\frac k2|\\boldsymbol\\delta|^2` and is pulled by the total force
 :math:`-k\\boldsymbol\\delta`, i.e. the spring :math:`\\frac k2|\\bar{\\mathbf x} -
 \\mathbf h(t)|^2` of the region's (volume-weighted) mean position, with the force spread by
-rest volume. Why per vertex and not on the mean alone: docs/design/environment.md.
+rest volume. Why per vertex and not on the mean alone: docs/design/scene.md.
 ``scale`` is the time-window switch (0/1 Constant set by the caller), as for the drags in
 :mod:`fem_lb.forms.inertia`.
 

@@ -3,7 +3,6 @@ chains, wall friction and traction drags, from the forms to the scene files."""
 
 import math
 
-import fem_lb  # noqa: F401  (first: dolfinx_solver before dolfinx)
 import dolfinx.fem
 import numpy as np
 import pytest
@@ -328,7 +327,7 @@ kappa = {kappa}
     bottom = 0.15 - travel
     height = float(x[:, 2].max() - x[:, 2].min())
     strain = (0.3 - height) / 0.3
-    assert 0.1 < strain < 0.2
+    assert 0.15 < strain < 0.25  # the travel 0.06 over the height 0.3
     sigma = 3.0 * E * strain  # nu = 0.3 stiffens a laterally free block less than this
     penetration = float(x[:, 2].max()) - bottom
     assert penetration > 0.0 and penetration < sigma / kappa
@@ -401,21 +400,38 @@ then = {{example_set = "A"}}
         ("[initial]\nvelocity = [1, 2]\n", r"\[initial\] velocity: expected an array of 3"),
         ("[initial]\nrotate = {axis = [0, 0, 0], degrees = 5}\n", "axis must be nonzero"),
         ("[initial]\nspin = [0, 0, 1]\n", "unknown key 'spin'"),
-        ("[[tori]]\nmajor_radius = 1\nminor_radius = 1\npath = {type = 'linear', "
-         "start = [0, 0, 0]}\n", "minor_radius must be < 1"),  # fmt: skip
+        (
+            "[[tori]]\nmajor_radius = 1\nminor_radius = 1\npath = {type = 'linear', "
+            "start = [0, 0, 0]}\n",
+            "minor_radius must be < 1",
+        ),
         ("[[tori]]\nmajor_radius = 1\nminor_radius = 0.1\n", "missing required key 'path'"),
-        ("[[boxes]]\nhalf_extents = [1, 0, 1]\npath = {type = 'linear', start = [0, 0, 9]}\n",
-         "half_extents must be > 0"),  # fmt: skip
-        ("[[boxes]]\nhalf_extents = [1, 1, 1]\npath = {type = 'keyframes', times = [0, 0], "
-         "positions = [[0, 0, 9], [0, 0, 8]]}\n", "strictly increasing"),  # fmt: skip
-        ("[[springs]]\nregion = {box = [[0, 0, 0], [1, 1, 1]]}\nstiffness = 0\n"
-         "path = {type = 'linear', start = [0, 0, 0]}\n", "stiffness must be > 0"),  # fmt: skip
-        ("[[springs]]\nregion = {box = [[0, 0, 0], [1, 1, 1]]}\nstiffness = 1\nt_start = 1\n"
-         "t_end = 0.5\npath = {type = 'linear', start = [0, 0, 0]}\n", "t_end must be > 1"),
+        (
+            "[[boxes]]\nhalf_extents = [1, 0, 1]\npath = {type = 'linear', start = [0, 0, 9]}\n",
+            "half_extents must be > 0",
+        ),
+        (
+            "[[boxes]]\nhalf_extents = [1, 1, 1]\npath = {type = 'keyframes', times = [0, 0], "
+            "positions = [[0, 0, 9], [0, 0, 8]]}\n",
+            "strictly increasing",
+        ),
+        (
+            "[[springs]]\nregion = {box = [[0, 0, 0], [1, 1, 1]]}\nstiffness = 0\n"
+            "path = {type = 'linear', start = [0, 0, 0]}\n",
+            "stiffness must be > 0",
+        ),
+        (
+            "[[springs]]\nregion = {box = [[0, 0, 0], [1, 1, 1]]}\nstiffness = 1\nt_start = 1\n"
+            "t_end = 0.5\npath = {type = 'linear', start = [0, 0, 0]}\n",
+            "t_end must be > 1",
+        ),
         ("[[walls]]\nnormal = [1, 0, 0]\nfriction = -0.1\n", "friction must be >= 0"),
         ("[[walls]]\nnormal = [1, 0, 0]\nslip_velocity = 0.01\n", "slip_velocity needs friction"),
-        ("[[forces]]\nregion = {box = [[0, 0, 0], [1, 1, 1]]}\nforce = [1, 0, 0]\n"
-         "kind = 'surface'\n", "kind = 'surface' is not one of 'body', 'traction'"),
+        (
+            "[[forces]]\nregion = {box = [[0, 0, 0], [1, 1, 1]]}\nforce = [1, 0, 0]\n"
+            "kind = 'surface'\n",
+            "kind = 'surface' is not one of 'body', 'traction'",
+        ),
     ],
 )
 def test_new_keys_refused_in_one_line(tmp_path, text, match):

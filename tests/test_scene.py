@@ -732,6 +732,13 @@ def test_schema_enumerations_are_the_library_s():
         "[solver]\nfem_lb_snes_snes_rtol = 1\n",
         "[ground]\nslip_velocity = 0.01\n",
         "[grund]\n",
+        "[initial]\nspin = [0, 0, 1]\n",
+        "[initial]\nrotate = {axis = [0, 0, 1]}\n",
+        "[[walls]]\nnormal = [1, 0, 0]\nslip_velocity = 0.01\n",
+        "[[tori]]\nmajor_radius = 1.0\nminor_radius = 0.1\n",
+        "[[boxes]]\nhalf_extents = [1, 0, 1]\npath = {type = 'linear', start = [0, 0, 9]}\n",
+        "[[forces]]\nregion = {box = [[0, 0, 0], [1, 1, 1]]}\nforce = [1, 0, 0]\nkind = 'area'\n",
+        "[[springs]]\nregion = {box = [[0, 0, 0], [1, 1, 1]]}\nstiffness = 1.0\n",
     ],
 )
 def test_schema_refuses_what_the_parser_refuses(tmp, text):
