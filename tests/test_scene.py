@@ -120,7 +120,7 @@ def test_unknown_nested_key_and_section(tmp):
         BAR + "[[spheres]]\nradius = 1.0\npath = {type='linear', start=[0,0,0], speed=1}\n",
         r"\[spheres\[0\]\.path\] unknown key 'speed'; valid keys: start, type, velocity",
     )
-    bad(tmp, BAR + "[grund]\n", r"unknown section \[grund\]; valid sections: dirichlet, ")
+    bad(tmp, BAR + "[grund]\n", r"unknown section \[grund\]; valid sections: boxes, dirichlet, ")
 
 
 def test_wrong_type(tmp):
@@ -263,6 +263,7 @@ def test_no_ground_is_none_and_defaults(tmp):
     s = load_scene(write(tmp, BAR))
     assert s.ground is None and s.gravity is None
     assert s.walls == s.spheres == s.forces == s.dirichlet == s.triggers == s.examples == ()
+    assert s.tori == s.boxes == s.springs == () and s.initial is None
     assert s.active_terms() == ("elasticity", "inertia")
     assert s.material == sc.Material() and s.time == sc.Time() and s.time.n_steps == 200
     assert s.output.dir == Path("out/scene") and s.initial_set is None

@@ -263,7 +263,6 @@ class Scene:
         """Names of the terms/features the scene switches on, in assembly order."""
         terms = ["elasticity", "inertia"]
         checks = [
-            ("initial", self.initial is not None),
             ("damping", self.material.damped),
             ("gravity", self.gravity is not None),
             ("ground", self.ground is not None),
@@ -277,6 +276,7 @@ class Scene:
             ("examples", bool(self.examples)),
             ("local_regions", bool(self.regions)),
             ("triggers", bool(self.triggers)),
+            ("initial", self.initial is not None),
         ]
         return tuple(terms + [name for name, on in checks if on])
 
@@ -327,9 +327,9 @@ class Scene:
                 active.append(f"local regions {', '.join(r.name for r in self.regions)}")
             else:
                 active.append(term)
-        all_optional = ("initial", "gravity", "ground", "walls", "spheres", "tori", "boxes")
+        all_optional = ("gravity", "ground", "walls", "spheres", "tori", "boxes")
         all_optional += ("forces", "springs", "dirichlet")
-        all_optional += ("examples", "local_regions", "triggers")
+        all_optional += ("examples", "local_regions", "triggers", "initial")
         inactive = [t for t in all_optional if t not in self.active_terms()]
         lines.append("  active: " + "; ".join(active))
         lines.append("  inactive: " + (", ".join(inactive) if inactive else "-"))
