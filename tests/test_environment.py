@@ -308,7 +308,7 @@ def test_plate_lowered_onto_a_block_compresses_it(tmp_path):
     """A plate moving down at 0.5 m/s presses a block onto the ground: its height
     shrinks by the plate's travel (less the contact penetrations), and the penetration
     stays within the penalty estimate sigma / kappa of the stress the plate applies."""
-    kappa, E = 1e9, 1e5
+    kappa, E = 1e7, 1e5
     text = f"""
 [ground]
 height = -0.15
