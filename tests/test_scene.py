@@ -120,7 +120,7 @@ def test_unknown_nested_key_and_section(tmp):
         BAR + "[[spheres]]\nradius = 1.0\npath = {type='linear', start=[0,0,0], speed=1}\n",
         r"\[spheres\[0\]\.path\] unknown key 'speed'; valid keys: start, type, velocity",
     )
-    bad(tmp, BAR + "[grund]\n", r"unknown section \[grund\]; valid sections: dirichlet, ")
+    bad(tmp, BAR + "[grund]\n", r"unknown section \[grund\]; valid sections: boxes, dirichlet, ")
 
 
 def test_wrong_type(tmp):
@@ -263,6 +263,7 @@ def test_no_ground_is_none_and_defaults(tmp):
     s = load_scene(write(tmp, BAR))
     assert s.ground is None and s.gravity is None
     assert s.walls == s.spheres == s.forces == s.dirichlet == s.triggers == s.examples == ()
+    assert s.tori == s.boxes == s.springs == () and s.initial is None
     assert s.active_terms() == ("elasticity", "inertia")
     assert s.material == sc.Material() and s.time == sc.Time() and s.time.n_steps == 200
     assert s.output.dir == Path("out/scene") and s.initial_set is None
@@ -733,6 +734,13 @@ def test_schema_enumerations_are_the_library_s():
         "[solver]\nfem_lb_snes_snes_rtol = 1\n",
         "[ground]\nslip_velocity = 0.01\n",
         "[grund]\n",
+        "[initial]\nspin = [0, 0, 1]\n",
+        "[initial]\nrotate = {axis = [0, 0, 1]}\n",
+        "[[walls]]\nnormal = [1, 0, 0]\nslip_velocity = 0.01\n",
+        "[[tori]]\nmajor_radius = 1.0\nminor_radius = 0.1\n",
+        "[[boxes]]\nhalf_extents = [1, 0, 1]\npath = {type = 'linear', start = [0, 0, 9]}\n",
+        "[[forces]]\nregion = {box = [[0, 0, 0], [1, 1, 1]]}\nforce = [1, 0, 0]\nkind = 'area'\n",
+        "[[springs]]\nregion = {box = [[0, 0, 0], [1, 1, 1]]}\nstiffness = 1.0\n",
     ],
 )
 def test_schema_refuses_what_the_parser_refuses(tmp, text):
