@@ -617,6 +617,56 @@ def test_increment_test_bounds_the_step_error(vtol):
     assert all(1 <= a <= b for a, b in its) and sum(a for a, _ in its) < sum(b for _, b in its)
 
 
+def test_count_rule_refreshes_a_stale_jacobian_and_keeps_the_trajectory():
+    """The count rule of the Jacobian refresh (``refresh_excess``): a step starts with a
+    fresh Jacobian once the steps since the last refresh took ``refresh_excess`` Newton
+    iterations in excess of one above the refreshing step's. Replayed from the per-step
+    counts of a swinging stable neo-Hookean cantilever: every step where the budget was
+    spent assembles, the budget is never overspent by more than one step's excess, and
+    the rule saves iterations over the ratio rule alone (whose Jacobian goes stale while
+    contracting better than 0.5) with the same trajectory to the increment test's bound."""
+    h, n, budget = 0.005, 60, 4
+
+    def swung(**kw):
+        body = small_bar(material="stable_neo_hookean", E=2e5, **kw)
+        return body.add_gravity((0.0, 0.0, -G)).add_dirichlet(lambda p: p[:, 0] < 1e-9)
+
+    runs = {}
+    for excess in (budget, None):
+        body = swung(refresh_excess=excess)
+        assert body.refresh_excess == excess
+        runs[excess] = (body, [body.step(h) for _ in range(n)])
+    tight = swung(velocity_tol=None, options={"snes_rtol": 1e-12})
+    for _ in range(n):
+        tight.step(h)
+    counted, stats = runs[budget]
+    base, spent, worst, due_steps = 0, 0, 0, 0
+    for s in stats:
+        if spent >= budget:  # due: this step must assemble
+            assert s.jacobian_assemblies >= 1
+            due_steps += 1
+        if s.jacobian_assemblies:
+            base, spent = s.newton_iterations, 0
+        else:
+            spent += max(0, s.newton_iterations - base - 1)
+            worst = max(worst, spent)
+    its = [s.newton_iterations for s in stats]
+    its_ratio = [s.newton_iterations for s in runs[None][1]]
+    jac_ratio = sum(s.jacobian_assemblies for s in runs[None][1])
+    print(f"count rule: its {sum(its)} (max {max(its)}), Jacobians "
+          f"{sum(s.jacobian_assemblies for s in stats)}, due {due_steps}; ratio rule alone: "
+          f"its {sum(its_ratio)} (max {max(its_ratio)}), Jacobians {jac_ratio}")  # fmt: skip
+    assert due_steps >= 2 and worst < budget + max(its)
+    assert sum(its) < 0.85 * sum(its_ratio) and max(its) < max(its_ratio)
+    bound = 1e-5 * counted.size * h  # the increment test's bound of one step
+    for body, _ in runs.values():  # after 60 steps, both within it of the tight run
+        err = float(np.abs(body.displacement() - tight.displacement()).max())
+        print(f"error vs tight {err:.2e} (bound {bound:.2e})")
+        assert err <= bound, err
+    with pytest.raises(ValueError, match="refresh_excess must be >= 0"):
+        small_bar(refresh_excess=-1)
+
+
 # ---------------------------------------------------------------------------------------
 # 11. the material registry: one density psi(F, mu, lmbda) is a new material
 # ---------------------------------------------------------------------------------------

@@ -28,6 +28,7 @@ from fem_lb.body.potential import (
 )
 from fem_lb.body.state import BodyState
 from fem_lb.body.stepper import (
+    DEFAULT_REFRESH_EXCESS,
     DEFAULT_REFRESH_RATIO,
     DEFAULT_VELOCITY_TOL,
     MAX_HALVINGS,
@@ -139,6 +140,9 @@ class SoftBody:
             on), ``"direct"`` or ``"iterative"``; PETSc options override it (see
             :data:`~fem_lb.body.stepper.DIRECT_DEFAULTS`,
             :data:`~fem_lb.body.stepper.ITERATIVE_DEFAULTS`).
+        refresh_excess: Budget (Newton iterations) of the count rule of the Jacobian
+            refresh, see :class:`~fem_lb.body.stepper.Stepper` (``None``: the ratio rule
+            alone).
 
     Attributes:
         mesh: The distributed DOLFINx mesh; ``V`` its P1 vector space.
@@ -167,6 +171,7 @@ class SoftBody:
         velocity_tol: float | None = DEFAULT_VELOCITY_TOL,
         predictor: str = "extrapolated",
         solver: str = "auto",
+        refresh_excess: int | None = DEFAULT_REFRESH_EXCESS,
     ):
         points, tets = _checked_input(name, material, E, nu, rho, points, tets)
         check_settings(name, assembly, velocity_tol, predictor, solver)
@@ -199,6 +204,7 @@ class SoftBody:
             s, self.potential, self.matrices, name=name, size=self.size, assembly=assembly,
             options=options, refresh_ratio=refresh_ratio, max_halvings=max_halvings,
             velocity_tol=velocity_tol, predictor=predictor, solver=solver,
+            refresh_excess=refresh_excess,
         )  # fmt: skip
 
     # -----------------------------------------------------------------------------------
@@ -212,6 +218,9 @@ class SoftBody:
     last_stats = _delegated("stepper", "last_stats", ":class:`StepStats` of the last step.")
     refresh_ratio = _delegated(
         "stepper", "refresh_ratio", "Jacobian reuse threshold (``None``: full Newton)."
+    )
+    refresh_excess = _delegated(
+        "stepper", "refresh_excess", "Budget of the Jacobian refresh's count rule (``None``: none)."
     )
     max_halvings = _delegated("stepper", "max_halvings", "Step halvings before a StepError.")
     velocity_tol = _delegated(

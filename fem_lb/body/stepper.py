@@ -26,6 +26,7 @@ from fem_lb.parallel import allreduce, info, petsc_options
 
 __all__ = [
     "ATOL_PER_WEIGHT",
+    "DEFAULT_REFRESH_EXCESS",
     "DEFAULT_REFRESH_RATIO",
     "DEFAULT_VELOCITY_TOL",
     "DIRECT_DEFAULTS",
@@ -49,6 +50,10 @@ SNES_PREFIX = "fem_lb_snes_"
 MAX_HALVINGS = 4
 #: Default Jacobian reuse threshold of the modified Newton method (docs/design/body.md).
 DEFAULT_REFRESH_RATIO = 0.5
+#: Default budget of the count rule of the Jacobian refresh: a step starts with a fresh
+#: Jacobian once the steps since the last refresh took, in all, this many Newton iterations
+#: more than one above the step of that refresh (docs/design/body.md).
+DEFAULT_REFRESH_EXCESS = 8
 #: Default Newton increment tolerance, in body lengths per second (docs/design/body.md).
 DEFAULT_VELOCITY_TOL = 1e-5
 #: Initial guesses of a time step's Newton iteration.
@@ -175,6 +180,10 @@ class Stepper:
             (:class:`~fem_lb.body.operator.ReferenceOperator`).
         options: Caller PETSc options under :data:`SNES_PREFIX`.
         refresh_ratio: Jacobian reuse threshold (``None``: full Newton).
+        refresh_excess: Budget of the count rule (``None``: none): a reused Jacobian is
+            refreshed at the start of a step once the steps since the last refresh took
+            this many Newton iterations in excess of ``b + 1`` each (``b``: the iterations
+            of the step that refreshed it). Counts only, so the same on every rank and run.
         max_halvings: Step halvings before :class:`StepError`.
         velocity_tol: Newton increment tolerance (body lengths per second) or ``None``.
         predictor: One of :data:`PREDICTORS`.
@@ -207,8 +216,11 @@ class Stepper:
         velocity_tol: float | None,
         predictor: str,
         solver: str = "auto",
+        refresh_excess: int | None = DEFAULT_REFRESH_EXCESS,
     ):
         check_settings(name, assembly, velocity_tol, predictor, solver)
+        if refresh_excess is not None and not refresh_excess >= 0:
+            raise ValueError(f"{name}: refresh_excess must be >= 0 or None, got {refresh_excess}")
         self.state = state
         self.potential = potential
         self.matrices = matrices
@@ -217,6 +229,7 @@ class Stepper:
         self.size = size
         self.assembly = assembly
         self.refresh_ratio = refresh_ratio
+        self.refresh_excess = refresh_excess
         self.max_halvings = int(max_halvings)
         self.velocity_tol = velocity_tol
         self.predictor = predictor
@@ -229,6 +242,8 @@ class Stepper:
         self._f0 = 0.0  # its initial residual norm
         self._operator: Operator | None = None
         self._revision = -1  # the potential's revision the operator was built for
+        self._base_its = 0  # Newton iterations of the last step that assembled a Jacobian
+        self._excess = 0  # iterations in excess of _base_its + 1 since then
         self.snes: PETSc.SNES = PETSc.SNES().create(self.comm)
         self.snes.setOptionsPrefix(SNES_PREFIX)
         self._options: dict[str, Any] = {}
@@ -387,6 +402,8 @@ class Stepper:
         op = self.operator
         self._stats = StepStats(h=h)
         n0 = op.jacobian_assemblies
+        if self._refresh_due(op):
+            op.forget_jacobian()
         snap = self.state.snapshot()
         try:
             self._advance(op, float(h), 0)
@@ -398,7 +415,24 @@ class Stepper:
             self._stats.jacobian_assemblies = op.jacobian_assemblies - n0
             self._stats.seconds = time.perf_counter() - t0
             self.last_stats = self._stats
+        self._count_excess(self._stats)
         return self._stats
+
+    def _refresh_due(self, op: Operator) -> bool:
+        """Whether the count rule asks for a fresh Jacobian at the start of this step."""
+        return (
+            op.reuses_jacobian
+            and self.refresh_ratio is not None
+            and self.refresh_excess is not None
+            and self._excess >= self.refresh_excess
+        )
+
+    def _count_excess(self, stats: StepStats) -> None:
+        """Update the count rule's budget after an accepted step."""
+        if stats.jacobian_assemblies > 0:
+            self._base_its, self._excess = stats.newton_iterations, 0
+        else:
+            self._excess += max(0, stats.newton_iterations - self._base_its - 1)
 
     def solve_static(self) -> StepStats:
         """Static equilibrium at the current time; sets ``v = 0``.
