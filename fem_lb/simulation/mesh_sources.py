@@ -235,13 +235,14 @@ def deformed(
 ) -> np.ndarray:
     """``points`` moved by ``deform`` (``None``: unchanged).
 
-    A generator's bar lies along x from 0 to ``length``; a mesh file's deformation is in
-    its bounding box's frame: the axis along x from its smallest x, through the centre of
-    the box in y and z, ``length`` its x extent.
+    A bar generator's bar lies along x from 0 to ``length``; any other shape (a mesh file
+    or another generator, ``length`` ``None``) is deformed in its bounding box's frame: the
+    axis along x from its smallest x, through the centre of the box in y and z, ``length``
+    its x extent.
     """
     if deform is None:
         return points
-    if source.generator is not None:
+    if source.generator is not None and length is not None:
         return deform.apply(points, length)
     lo, hi = points.min(axis=0), points.max(axis=0)
     origin = np.array([lo[0], 0.5 * (lo[1] + hi[1]), 0.5 * (lo[2] + hi[2])])
