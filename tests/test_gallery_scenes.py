@@ -1,0 +1,157 @@
+"""The gallery's scenes (paper Figs. 1, 8-11, 15) run at reduced resolution and show what
+their figure shows.
+
+Each scene is read as shipped, coarsened like ``tests/test_scenes.py`` (which skips these),
+run for enough steps to see its effect and checked twice: the checks every scene meets
+(:func:`test_scenes.check_run`) and one measured quantity of its figure. Collective.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+from test_scenes import GALLERY_TESTED, check_run, reduced
+
+from fem_lb import meshes as M
+from fem_lb.scene import parse_scene
+from fem_lb.simulation import Simulation
+
+SCENES = Path(__file__).parents[1] / "scenes"
+
+
+def run(name: str, steps: int, every: int = 0):
+    """Run the coarsened scene ``name`` for ``steps`` steps; return the simulation, its rest
+    positions and the positions after every ``every`` steps (``{step: positions}``)."""
+    path = SCENES / f"{name}.toml"
+    sim = Simulation(parse_scene(reduced(path, steps), path), MPI.COMM_WORLD, cache_dir=False,
+                     progress=False)  # fmt: skip
+    x0 = sim.positions().copy()
+    seen = {}
+    for k in range(1, steps + 1):
+        sim.step()
+        if every and k % every == 0:
+            seen[k] = sim.positions().copy()
+    check_run(sim, x0, steps, max_move=0.8)  # a raised arm travels most of the height
+    return sim, x0, seen
+
+
+def mean_move(x0: np.ndarray, x: np.ndarray, sel: np.ndarray) -> np.ndarray:
+    """Mean displacement of the selected vertices."""
+    assert sel.sum() >= 3
+    return (x - x0)[sel].mean(axis=0)
+
+
+def hands(x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The bears' left (+x) and right hands, the drag boxes of the scenes."""
+    return (x0[:, 0] > 0.3) & (x0[:, 2] < 0.56), (x0[:, 0] < -0.3) & (x0[:, 2] < 0.56)
+
+
+def test_every_gallery_scene_is_here():
+    assert all((SCENES / f"{n}.toml").is_file() for n in GALLERY_TESTED)
+
+
+def test_fig08_gummy_bear_follows_each_drag():
+    """Dragging the head forward gives the head-down example the weight and moves the head
+    forward; dragging the hands up then gives it to the arms-up example and lifts both."""
+    sim, x0, seen = run("fig08_gummy_bear", 260, every=5)
+    w = {r.step: r.weights for r in sim.records}  # rest, arms up, head down
+    head = x0[:, 2] > 0.75
+    assert w[75][2] > 0.5 > w[75][1]
+    assert mean_move(x0, seen[75], head)[1] < -0.1  # forward is -y
+    assert w[260][1] > 0.5 > w[260][2]
+    left, right = hands(x0)
+    assert mean_move(x0, seen[260], left)[2] > 0.05
+    assert mean_move(x0, seen[260], right)[2] > 0.05
+
+
+def test_fig09_teddy_local_regions_move_independently():
+    """Local regions: the dragged left half takes the arms-up example, the right half keeps
+    the rest pose (weight 1) and its hand stays; global examples lift the right hand too."""
+    rise = {}
+    for kind in ("local", "global"):
+        sim, x0, _ = run(f"fig09_teddy_{kind}", 100)
+        left, right = hands(x0)
+        x = sim.positions()
+        rise[kind] = (mean_move(x0, x, left)[2], mean_move(x0, x, right)[2])
+        w = sim.records[-1].weights
+        if kind == "local":  # left: rest, arms up; right: rest, arms up
+            assert w[1] > 0.2 and w[2] == pytest.approx(1.0, abs=1e-9)
+        else:  # rest, arms up, head down
+            assert w[1] > 0.1
+    for kind, (lh, rh) in rise.items():
+        assert lh > 0.05, kind
+    assert abs(rise["local"][1]) < 0.1 * rise["local"][0]
+    assert rise["global"][1] > 0.1 * rise["global"][0]
+    assert rise["global"][1] > 3.0 * abs(rise["local"][1])
+
+
+def _part_shift(generator, part: str, axis: int, **pose) -> float:
+    """Mean shift along ``axis`` of a generated creature's part from rest to ``pose``."""
+    rest, posed = generator(h=0.12), generator(h=0.12, **pose)
+    a = rest.points[M.part_vertices(rest)[part], axis].mean()
+    return float(posed.points[M.part_vertices(posed)[part], axis].mean() - a)
+
+
+POSE = {"arm_raise": 60.0, "leg_spread": 20.0}
+
+
+def test_fig01_gorilla_arms_rise_like_the_example():
+    """Both hands rise (> 10 cm), the way the example's arms go (sign from the generator).
+    The legs are not checked: with these box correspondences only the left one spreads."""
+    sim, x0, _ = run("fig01_gorilla", 100)
+    x = sim.positions()
+    up = np.sign(_part_shift(M.gorilla, "left_arm", 2, **POSE))
+    assert up == np.sign(_part_shift(M.gorilla, "right_arm", 2, **POSE)) == 1.0
+    for side in (1.0, -1.0):
+        dz = mean_move(x0, x, side * x0[:, 0] > 0.42)[2]
+        assert np.sign(dz) == up and dz > 0.1
+
+
+def test_fig15_armadillo_three_eigenfunctions_spread_the_legs():
+    """With three eigenfunctions the armadillo's feet spread the example's way (> 5 cm)."""
+    sim, x0, _ = run("fig15_armadillo", 80)
+    assert sim.basis.m == 3
+    x = sim.positions()
+    feet = x0[:, 2] < 0.15
+    for side, leg in ((1.0, "left_leg"), (-1.0, "right_leg")):
+        sign = np.sign(_part_shift(M.armadillo, leg, 0, **POSE))
+        assert sign == side
+        dx = mean_move(x0, x, feet & (side * x0[:, 0] > 0.03))[0]
+        assert np.sign(dx) == sign and abs(dx) > 0.05
+
+
+@pytest.mark.parametrize("kind", ["no_example", "arc", "wave", "twisted"])
+def test_fig10_car_is_stopped_by_the_wall(kind):
+    """The car reaches the wall and is stopped there: no vertex beyond it by more than the
+    penalty's estimate 3 E eps / kappa (eps = the drive's advance past contact over the
+    car's length), while the driven rear keeps advancing."""
+    steps = 130
+    sim, x0, _ = run(f"fig10_car_{kind}", steps)
+    wall = sim.scene.walls[0]
+    drive = sim.scene.dirichlet[0]
+    n = np.asarray(wall.normal) / np.linalg.norm(wall.normal)
+    x = sim.positions()
+    gap = float((x0 @ n).min() - wall.offset)  # 0.3: the nose's distance at rest
+    advance = -drive.velocity[0] * sim.t - gap  # how far the rear went past contact
+    assert advance > 0.15
+    length = float(np.ptp(x0[:, 0]))
+    estimate = 3.0 * sim.scene.material.E * (advance / length) / wall.kappa
+    depth = wall.offset - float((x @ n).min())
+    assert -0.01 < depth < estimate  # touching, not through
+    assert float(np.ptp(x[:, 0])) < length - 0.5 * advance  # crushed, not passed through
+
+
+def test_fig11_plane_switches_sets_at_the_trigger():
+    """The bird set is active until the centroid crosses x = -0.4, the fish set after."""
+    sim, x0, _ = run("fig11_plane", 110)
+    trig = sim.scene.triggers[0]
+    assert len(sim.switches) == 1 and sim.switches[0][1] == "fish"
+    k = sim.switches[0][0]
+    sets = [r.example_set for r in sim.records]
+    assert set(sets[:k]) == {"bird"} and set(sets[k:]) == {"fish"}
+    # the trigger fired at the step where the centroid crossed: about t = 0.4 s at 1 m/s
+    assert abs(k * sim.scene.time.h - abs(trig.crosses) / 1.0) < 0.1
+    assert sim.centroid()[0] < trig.crosses
