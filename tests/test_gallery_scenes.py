@@ -81,7 +81,7 @@ def test_fig09_teddy_local_regions_move_independently():
             assert w[1] > 0.2 and w[2] == pytest.approx(1.0, abs=1e-9)
         else:  # rest, arms up, head down
             assert w[1] > 0.1
-    for kind, (lh, rh) in rise.items():
+    for kind, (lh, _) in rise.items():
         assert lh > 0.05, kind
     assert abs(rise["local"][1]) < 0.1 * rise["local"][0]
     assert rise["global"][1] > 0.1 * rise["global"][0]
