@@ -1,7 +1,9 @@
-"""The gallery's pictures that the bar (and the stand-in generators) give today.
+"""The gallery's pictures: the bar's figures, the stand-ins, the registered eigenfunctions
+of Figs. 2 and 16, and a frame strip and an animation of any scene under ``scenes/``.
 
-Usage: ``write_gallery(out_dir, comm)`` renders every picture of :data:`PICTURES` (rank 0
-renders; simulations are collective). ``bench/gallery.py`` is the script; the pictures go to
+Usage: ``write_gallery(out_dir, comm)`` renders every picture of :data:`PICTURES`, and
+``scene_pictures(out_dir, names, comm)`` the strips and GIFs of scenes (rank 0 renders;
+simulations are collective). ``bench/gallery.py`` is the script; the pictures go to
 ``docs/gallery/``. What each picture shows: docs/gallery/README.md.
 """
 
@@ -29,13 +31,18 @@ from fem_lb.spectra import eigenpairs
 __all__ = [
     "EXAMPLE_COLOR",
     "PICTURES",
+    "SCENES_DIR",
     "TARGET_COLOR",
     "fig04_interpolation",
     "fig06_bars",
+    "fig02_registered_eigenfunctions",
     "fig13_eigenfunctions",
     "fig14_eigen_counts",
     "fig15_truncation",
+    "fig16_registered_eigenfunctions",
     "s_shape_pose",
+    "scene_data",
+    "scene_pictures",
     "stand_ins",
     "write_gallery",
 ]
@@ -44,6 +51,10 @@ __all__ = [
 EXAMPLE_COLOR = "#f2d024"
 TARGET_COLOR = "#3ec7d6"
 BAR = {"length": 4.0, "width": 1.0, "height": 1.0}
+#: The shipped scene files.
+SCENES_DIR = Path(__file__).resolve().parents[2] / "scenes"
+#: ``--quick``: every generator's ``h`` times this (and no separate eigen-surface).
+QUICK_COARSEN = 1.5
 
 
 def _bar_basis(comm: MPI.Intracomm, m: int, h: float = 0.25) -> ShapeBasis:
@@ -214,6 +225,133 @@ def fig14_eigen_counts(out: Path, comm: MPI.Intracomm, ms: Sequence[int] = (2, 3
                           elev=20.0, azim=-60.0, panel_size=(260, 240))]  # fmt: skip
 
 
+def _coarsen(source: dict, factor: float) -> None:
+    if "generator" in source:
+        params = source.setdefault("params", {})
+        params["h"] = factor * float(params.get("h", 0.08))
+    source.pop("surface_h", None)
+    if isinstance(source.get("rest"), dict):
+        _coarsen(source["rest"], factor)
+
+
+def scene_data(name: str, quick: bool = False) -> tuple[dict, Path]:
+    """The scene ``scenes/<name>.toml`` as a table without file output (``quick``: every
+    generator's mesh size times :data:`QUICK_COARSEN`), and its path."""
+    path = SCENES_DIR / f"{name}.toml"
+    if not path.is_file():
+        known = ", ".join(sorted(p.stem for p in SCENES_DIR.glob("*.toml")))
+        raise ValueError(f"gallery: no scene {name!r} in {SCENES_DIR} (one of {known})")
+    data = tomllib.loads(path.read_text())
+    if quick:
+        _coarsen(data["object"], QUICK_COARSEN)
+        for ex in data.get("examples", []):
+            _coarsen(ex, QUICK_COARSEN)
+    data["output"] = {"vtx": False, "png": False, "csv": False}
+    return data, path
+
+
+def scene_pictures(out: str | os.PathLike, names: Sequence[str],
+                   comm: MPI.Intracomm | None = None, *, quick: bool = False,
+                   gif_frames: int = 30) -> list[str]:  # fmt: skip
+    """A frame strip ``<name>_frames.png`` (6 frames) and an animation ``<name>.gif`` of
+    every scene ``names`` (files of ``scenes/``) run over its duration. Collective.
+
+    Args:
+        out: Output directory (created).
+        names: Scene file stems.
+        comm: Communicator (default ``COMM_WORLD``).
+        quick: Coarser meshes (see :func:`scene_data`).
+        gif_frames: Frames of each animation (besides the first).
+
+    Returns:
+        The files written (on rank 0; empty elsewhere).
+    """
+    comm = comm or MPI.COMM_WORLD
+    out = Path(out)
+    if comm.rank == 0:
+        out.mkdir(parents=True, exist_ok=True)
+    files = []
+    for name in names:
+        data, path = scene_data(name, quick)
+        sim = Simulation(parse_scene(data, path), comm, cache_dir=False, progress=False)
+        steps = sim.scene.time.n_steps
+        frames = _run(sim, steps, gif_frames)
+        if comm.rank:
+            continue
+        surf = sim.body.surface
+        tri, vv = surf.corner_triangles, surf.volume_vertices
+        rest = sim.points[vv]
+        strip = [frames[i] for i in np.linspace(0, len(frames) - 1, 6).round().astype(int)]
+        files.append(render_frames([x[vv] for _, x in strip], tri, out / f"{name}_frames.png",
+                                   times=[t for t, _ in strip], rest=rest,
+                                   title=name.replace("_", " ")))  # fmt: skip
+        files.append(render_animation([x[vv] for _, x in frames], tri, out / f"{name}.gif",
+                                      rest=rest, size=(360, 270)))  # fmt: skip
+    return files
+
+
+def _registered_rows(sim: Simulation, n: int) -> list[tuple[str, np.ndarray, np.ndarray,
+                                                            np.ndarray]]:  # fmt: skip
+    """``(title, points, triangles, (n_vertices, n) functions)`` of the object and of every
+    example (the examples' eigenfunctions registered to the object's)."""
+    rows = [(sim.scene.object.source.generator or "object", sim.basis.surface.vertices,
+             sim.basis.surface.corner_triangles, sim.basis.eigenvectors[:, :n])]  # fmt: skip
+    for spec, ex in zip(sim.scene.examples, sim.examples, strict=True):
+        b = ex.basis
+        rows.append((str(spec.source.generator), b.surface.vertices,
+                     b.surface.corner_triangles, b.eigenvectors[:, :n]))  # fmt: skip
+    return rows
+
+
+def _registered_picture(sim: Simulation, path: Path, n: int) -> str:
+    panels = []
+    for title, pts, tri, f in _registered_rows(sim, n):
+        for i in range(n):
+            panels.append(Panel(pts, tri, f[:, i], title=f"{title}: f{i + 1}"))
+    return render_panels(panels, path, ncols=n, elev=20.0, azim=-60.0, panel_size=(220, 190))
+
+
+def _examples_only(data: dict) -> dict:
+    data["time"] = {"h": 0.005, "steps": 1}
+    for key in ("forces", "dirichlet", "triggers", "gravity", "ground", "walls", "regions"):
+        data.pop(key, None)
+    return data
+
+
+def fig02_registered_eigenfunctions(out: Path, comm: MPI.Intracomm, n: int = 6) -> list[str]:
+    """Fig. 2: the gorilla's first ``n`` eigenfunctions and those of a posed armadillo
+    registered to them (box correspondences of head, torso, arms and legs, as the scenes
+    fig01_gorilla and fig15_armadillo give them), hot positive, cold negative."""
+    data, path = scene_data("fig01_gorilla")
+    arm, _ = scene_data("fig15_armadillo")
+    ex = data["examples"][0]
+    ex["generator"] = "armadillo"
+    ex["correspondences"] = [
+        {"object": a["object"], "example": b["example"]}
+        for a, b in zip(ex["correspondences"], arm["examples"][0]["correspondences"],
+                        strict=True)
+    ]  # fmt: skip
+    data["shape_space"]["m"] = n
+    sim = Simulation(parse_scene(_examples_only(data), path), comm, cache_dir=False,
+                     progress=False)  # fmt: skip
+    if comm.rank:
+        return []
+    return [_registered_picture(sim, out / "fig02_registered_eigenfunctions.png", n)]
+
+
+def fig16_registered_eigenfunctions(out: Path, comm: MPI.Intracomm, n: int = 3) -> list[str]:
+    """Fig. 16: the plane's first ``n`` eigenfunctions and the bird's and the fish's
+    registered to them (the box correspondences of scenes/fig11_plane; they see the fish's
+    modes up to the third only, the count the scene uses)."""
+    data, path = scene_data("fig11_plane")
+    data["shape_space"]["m"] = n
+    sim = Simulation(parse_scene(_examples_only(data), path), comm, cache_dir=False,
+                     progress=False)  # fmt: skip
+    if comm.rank:
+        return []
+    return [_registered_picture(sim, out / "fig16_registered_eigenfunctions.png", n)]
+
+
 #: The stand-ins of the gallery's other figures: (title, generator, keywords).
 STAND_INS: tuple[tuple[str, str, dict], ...] = (
     ("Fig. 7 object", "round_stool", {}),
@@ -276,6 +414,8 @@ PICTURES: dict[str, Callable[[Path, MPI.Intracomm], list[str]]] = {
     "fig06": fig06_bars,
     "fig14": fig14_eigen_counts,
     "stand_ins": stand_ins,
+    "fig02": fig02_registered_eigenfunctions,
+    "fig16": fig16_registered_eigenfunctions,
 }
 
 
