@@ -102,6 +102,28 @@ def test_frame_strip_and_animation(bar, out):
     assert rows[1] > rows[0]
 
 
+def test_scene_strip_and_animation(out):
+    """bench/gallery.py --scene: a scene's strip (6 frames) and GIF (every kept frame), each
+    with the body inside the frame; rank 0 writes them (the run is collective)."""
+    from fem_lb.bench.gallery import scene_pictures
+
+    files = scene_pictures(out, ["bar_gravity"], MPI.COMM_WORLD, quick=True, gif_frames=4,
+                           steps=8)  # fmt: skip
+    if MPI.COMM_WORLD.rank:
+        assert files == []
+        return
+    strip, gif = files
+    assert strip.endswith("bar_gravity_frames.png") and gif.endswith("bar_gravity.gif")
+    img = imageio.imread(strip)
+    w = img.shape[1] // 6
+    for k in range(6):
+        assert_framed(img[:, k * w : (k + 1) * w], min_fraction=0.01)
+    images = imageio.mimread(gif)
+    assert len(images) == 4  # the start and 3 more
+    for im in images:
+        assert_framed(im)
+
+
 def test_no_panels_raises(out):
     with pytest.raises(ValueError, match="no panels"):
         R.render_panels([], out / "e.png")

@@ -252,7 +252,7 @@ def scene_data(name: str, quick: bool = False) -> tuple[dict, Path]:
 
 def scene_pictures(out: str | os.PathLike, names: Sequence[str],
                    comm: MPI.Intracomm | None = None, *, quick: bool = False,
-                   gif_frames: int = 30) -> list[str]:  # fmt: skip
+                   gif_frames: int = 30, steps: int | None = None) -> list[str]:  # fmt: skip
     """A frame strip ``<name>_frames.png`` (6 frames) and an animation ``<name>.gif`` of
     every scene ``names`` (files of ``scenes/``) run over its duration. Collective.
 
@@ -261,7 +261,8 @@ def scene_pictures(out: str | os.PathLike, names: Sequence[str],
         names: Scene file stems.
         comm: Communicator (default ``COMM_WORLD``).
         quick: Coarser meshes (see :func:`scene_data`).
-        gif_frames: Frames of each animation (besides the first).
+        gif_frames: Frames of each animation (the start included).
+        steps: Steps to run (default: the scene's duration).
 
     Returns:
         The files written (on rank 0; empty elsewhere).
@@ -274,8 +275,8 @@ def scene_pictures(out: str | os.PathLike, names: Sequence[str],
     for name in names:
         data, path = scene_data(name, quick)
         sim = Simulation(parse_scene(data, path), comm, cache_dir=False, progress=False)
-        steps = sim.scene.time.n_steps
-        frames = _run(sim, steps, gif_frames)
+        n = sim.scene.time.n_steps if steps is None else steps
+        frames = _run(sim, n, gif_frames)
         if comm.rank:
             continue
         surf = sim.body.surface
