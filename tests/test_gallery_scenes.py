@@ -16,8 +16,9 @@ from mpi4py import MPI
 from test_scenes import GALLERY_TESTED, check_run, reduced
 
 from fem_lb import meshes as M
-from fem_lb.scene import parse_scene
+from fem_lb.scene import Deform, MeshSource, parse_scene
 from fem_lb.simulation import Simulation
+from fem_lb.simulation.mesh_sources import deformed
 
 SCENES = Path(__file__).parents[1] / "scenes"
 
@@ -47,6 +48,27 @@ def mean_move(x0: np.ndarray, x: np.ndarray, sel: np.ndarray) -> np.ndarray:
 def hands(x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The bears' left (+x) and right hands, the drag boxes of the scenes."""
     return (x0[:, 0] > 0.3) & (x0[:, 2] < 0.56), (x0[:, 0] < -0.3) & (x0[:, 2] < 0.56)
+
+
+def test_non_bar_generator_is_deformed_in_its_bounding_box():
+    """The twisted car example (fig10_car_twisted): a generator other than a bar is twisted
+    about its bounding box's x axis: x and the distance from that axis are kept, the end at
+    the largest x turns by the whole angle, the end at the smallest x stays."""
+    p = M.sports_car(h=0.3).points
+    src = MeshSource(generator="sports_car", deform=Deform("twist", angle=45.0, axis="x"))
+    q = deformed(p, src.deform, src, None)
+    lo, hi = p.min(axis=0), p.max(axis=0)
+    c = 0.5 * (lo + hi)
+    np.testing.assert_allclose(q[:, 0], p[:, 0], atol=1e-12)
+    r = np.hypot(*(p[:, 1:] - c[1:]).T)
+    np.testing.assert_allclose(np.hypot(*(q[:, 1:] - c[1:]).T), r, atol=1e-12)
+    phi = np.arctan2(*(q[:, [2, 1]] - c[[2, 1]]).T) - np.arctan2(*(p[:, [2, 1]] - c[[2, 1]]).T)
+    phi = (phi + np.pi) % (2 * np.pi) - np.pi
+    far = (r > 0.05) & (p[:, 0] > hi[0] - 1e-9)
+    near = (r > 0.05) & (p[:, 0] < lo[0] + 1e-9)
+    assert far.any() and near.any()
+    np.testing.assert_allclose(phi[far], np.radians(45.0), atol=1e-9)
+    np.testing.assert_allclose(phi[near], 0.0, atol=1e-9)
 
 
 def test_every_gallery_scene_is_here():
