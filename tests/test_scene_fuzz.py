@@ -137,7 +137,7 @@ def fuzz_dir(tmp_path_factory) -> Path:
 
 
 @settings(
-    max_examples=100,
+    max_examples=150,
     derandomize=True,
     deadline=None,
     database=None,
