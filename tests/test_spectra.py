@@ -14,6 +14,7 @@ from fem_lb.meshes import hard, primitives
 from fem_lb.meshes.exact import rectangle_eigenvalues, sphere_eigenvalues
 from fem_lb.parallel import allreduce
 from fem_lb.spectra import LaplaceBeltrami, clusters_of, eigenpairs
+from fem_lb.spectra import laplace_beltrami as lb_module
 from fem_lb.spectra.p1 import p1_element_matrices
 
 from _lb_reference import cotan_laplacian
@@ -329,12 +330,18 @@ def test_arrays_assembly_equals_dolfinx(mesh, lumped):
         LaplaceBeltrami(surface, COMM, degree=2, assembly="arrays")
 
 
-def test_reused_factorisation_counts_like_dense_reference():
+def test_reused_factorisation_counts_like_dense_reference(monkeypatch):
     """The inertia from the shift-and-invert's own factorisation, refactorised at each theta,
-    counts exactly (serially PETSc's Cholesky, under MPI MUMPS)."""
+    counts exactly (serially PETSc's Cholesky, under MPI MUMPS); the fresh count (the
+    fallback) is never reached."""
     surface = from_meshio(primitives.icosphere(subdivisions=2), name="icosphere")
     exact, _, _ = _dense_reference(surface)
     lb = LaplaceBeltrami(surface, COMM)
+
+    def no_fresh_count(*args, **kwargs):
+        raise AssertionError("the kept factorisation was not reused")
+
+    monkeypatch.setattr(lb_module, "_inertia_count", no_fresh_count)
     lb.krylov_schur(12, 34, -0.1, 1e-10, None, want=12)  # keeps its factorisation
     gaps = [i for i in range(60) if exact[i + 1] - exact[i] > 1e-6 * exact[i + 1]]
     for i in gaps[:: max(1, len(gaps) // 8)]:

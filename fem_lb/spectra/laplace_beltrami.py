@@ -530,6 +530,12 @@ class LaplaceBeltrami:
         ):
             return
         T = ksp.getOperators()[0]  # the Python references keep both alive after eps
+        # destroying eps resets its ST's KSP (operators and factor gone): hand the ST a
+        # fresh KSP so that the one holding the factor leaves with us, untouched
+        st = eps.getST()
+        spare = PETSc.KSP().create(ksp.getComm())
+        st.setKSP(spare)
+        spare.destroy()
         self._factor = (ksp, T, sigma)
 
     def gram(self, vecs: list[np.ndarray]) -> np.ndarray:
@@ -632,13 +638,15 @@ def _shift_invert_eps(
     try:
         with petsc_options(EPS_PREFIX, defaults, options):
             eps.setFromOptions()
-        # a retry must get at least what it asks for, whatever the options said
-        nev_set, ncv_set, mpd = eps.getDimensions()
-        if force and (nev_set < nev or ncv_set < ncv):
-            nev_set = max(nev_set, nev)
-            ncv_set = max(ncv_set, ncv)
-        # Krylov-Schur needs a subspace larger than nev
-        eps.setDimensions(nev_set, min(max(ncv_set, nev_set + 2), n_dofs), mpd)
+            # a retry must get at least what it asks for, whatever the options said
+            nev_set, ncv_set, mpd = eps.getDimensions()
+            if force and (nev_set < nev or ncv_set < ncv):
+                nev_set = max(nev_set, nev)
+                ncv_set = max(ncv_set, ncv)
+            # Krylov-Schur needs a subspace larger than nev
+            eps.setDimensions(nev_set, min(max(ncv_set, nev_set + 2), n_dofs), mpd)
+            # the factorisation reads its solver's options (MUMPS: ICNTL) when it is made
+            eps.setUp()
     except BaseException:
         eps.destroy()
         raise
