@@ -165,11 +165,18 @@ def test_inertia_count_matches_dense_reference():
         assert lb.count_below(theta) == i + 1
 
 
-def test_skipped_cluster_member_is_detected_and_repaired():
-    """If SLEPc skips a member of a repeated cluster, the solve notices and repeats."""
+def _no_fresh_count(*args, **kwargs):
+    raise AssertionError("the kept factorisation was not reused")
+
+
+def test_skipped_cluster_member_is_detected_and_repaired(monkeypatch):
+    """If SLEPc skips a member of a repeated cluster, the solve notices and repeats; the
+    count that notices is the one of the default path (the shift-and-invert's factor,
+    refactorised at the count's shift: the fresh count is never reached)."""
     surface = from_meshio(primitives.icosphere(subdivisions=3), name="icosphere")
     exact, _, _ = _dense_reference(surface)
     lb = LaplaceBeltrami(surface, COMM)
+    monkeypatch.setattr(lb_module, "_inertia_count", _no_fresh_count)
     real = lb.krylov_schur
     calls = []
 
@@ -337,11 +344,7 @@ def test_reused_factorisation_counts_like_dense_reference(monkeypatch):
     surface = from_meshio(primitives.icosphere(subdivisions=2), name="icosphere")
     exact, _, _ = _dense_reference(surface)
     lb = LaplaceBeltrami(surface, COMM)
-
-    def no_fresh_count(*args, **kwargs):
-        raise AssertionError("the kept factorisation was not reused")
-
-    monkeypatch.setattr(lb_module, "_inertia_count", no_fresh_count)
+    monkeypatch.setattr(lb_module, "_inertia_count", _no_fresh_count)
     lb.krylov_schur(12, 34, -0.1, 1e-10, None, want=12)  # keeps its factorisation
     gaps = [i for i in range(60) if exact[i + 1] - exact[i] > 1e-6 * exact[i + 1]]
     for i in gaps[:: max(1, len(gaps) // 8)]:
@@ -363,3 +366,22 @@ def test_eigenfunctions_of_both_assemblies_agree():
         assert f.name == g.name
         diff = allreduce(COMM, float(np.max(np.abs(f.x.array - g.x.array))), op="max")
         assert diff < 1e-8
+
+
+def test_default_subspace_matches_the_previous_one():
+    """The default subspace (``default_ncv``) gives the eigenpairs of the previous default
+    ``2 nev + 10`` to the solver's tolerance, verified by the same count (a 2.5 x 1
+    rectangle: simple eigenvalues, signs fixed; an icosphere: repeated clusters)."""
+    from fem_lb.spectra.laplace_beltrami import default_ncv
+
+    rect = from_meshio(hard.non_delaunay_rectangle(2.5, 1.0, h=0.1, anisotropy=1.0), name="r")
+    sphere = from_meshio(primitives.icosphere(subdivisions=3), name="icosphere")
+    for surface, k in ((rect, 8), (sphere, 30)):
+        lb = LaplaceBeltrami(surface, COMM)
+        nev = k + 1 + max(3, (k + 1) // 10)
+        assert default_ncv(nev) < 2 * nev + 10
+        new, old = lb.solve(k), lb.solve(k, ncv=2 * nev + 10)
+        assert new.verified and old.verified
+        assert np.max(np.abs(new.eigenvalues - old.eigenvalues) / old.eigenvalues) < 1e-10
+        if surface is rect:
+            assert np.max(np.abs(new.eigenvectors - old.eigenvectors)) < 1e-7

@@ -24,7 +24,7 @@ from fem_lb.geometry.dolfinx_mesh import to_dolfinx
 from fem_lb.meshes import BENCH_SPHERE_SIZES, sphere
 from fem_lb.meshes.exact import sphere_eigenvalues
 from fem_lb.spectra import LaplaceBeltrami
-from fem_lb.spectra.laplace_beltrami import _inertia_count
+from fem_lb.spectra.laplace_beltrami import _inertia_count, default_ncv
 from fem_lb.spectra.p1 import p1_matrices
 
 try:  # the peers, installed by ``pip install .[bench]``
@@ -255,7 +255,7 @@ def phase_rows(sizes: tuple[int, ...] = (10700, 42600), repeat: int = 3) -> list
             before = ev.getPerfInfo()["time"]
             t0 = time.perf_counter()
             nev = N_EIGS + 1 + 3
-            lb.krylov_schur(nev, 2 * nev + 10, -0.1, 1e-10, None, want=N_EIGS + 1)
+            lb.krylov_schur(nev, default_ncv(nev), -0.1, 1e-10, None, want=N_EIGS + 1)
             wall = time.perf_counter() - t0
             fact = ev.getPerfInfo()["time"] - before
             ph.setdefault("factorisation", []).append(fact)

@@ -35,6 +35,7 @@ __all__ = [
     "LaplaceBeltrami",
     "RETRY_KEYS",
     "Eigensolve",
+    "default_ncv",
     "eigenpairs",
 ]
 
@@ -50,6 +51,18 @@ RETRY_KEYS = ("eps_nev", "eps_ncv", "eps_mpd")
 
 #: one eigen-solve: :meth:`LaplaceBeltrami.krylov_schur`'s signature and result
 Eigensolve = Callable[..., tuple[np.ndarray, list[np.ndarray], np.ndarray, int]]
+
+
+def default_ncv(nev: int) -> int:
+    """The Krylov–Schur subspace for ``nev`` eigenpairs when the caller sets none.
+
+    ``max(2 nev - 4, nev + 15)``: about ARPACK's ``2 k + 1`` (what LaPy gets); fewer basis
+    vectors to orthogonalise against than ``2 nev + 10`` for the same number of solves.
+
+    Args:
+        nev: Number of eigenpairs asked of SLEPc.
+    """
+    return max(2 * nev - 4, nev + 15)
 
 
 class _MaxIterations(SpectrumError):
@@ -317,7 +330,8 @@ class LaplaceBeltrami:
         Args:
             k: Number of nonzero eigenpairs.
             tol: SLEPc relative tolerance.
-            ncv: Subspace dimension (default ``2 nev + 10``; the inertia check catches skips).
+            ncv: Subspace dimension (default :func:`default_ncv`; the inertia check catches
+                skips).
             options: Caller options under ``fem_lb_eps_`` (e.g. ``{"eps_tol": 1e-10}``).
             verify: Check with an inertia count that no eigenvalue was skipped.
             complete_clusters: Extend ``k`` so that the last cluster is returned whole.
@@ -351,7 +365,7 @@ class LaplaceBeltrami:
         verified = False
         while True:
             attempts += 1
-            ncv_use = min(ncv_attempt or 2 * nev + 10, ndofs)
+            ncv_use = min(ncv_attempt or default_ncv(nev), ndofs)
             opts = (
                 options
                 if attempts == 1
