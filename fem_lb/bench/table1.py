@@ -130,19 +130,11 @@ def _teddy(dofs_h: float, pose: dict[str, float], local: bool = False) -> dict[s
     return _doc(_obj("teddy", dofs_h, 0.0127), 6, [ex], **extra)
 
 
-def _cross_boxes() -> list[dict[str, Any]]:
-    """The centre and both halves of every arm, on both crosses (as scenes/fig05_cross)."""
-    boxes = [[[-0.21, -1.0, -0.21], [0.21, 1.0, 0.21]]]
-    for lo, hi in ((0.2, 0.6), (0.6, 1.01)):
-        c = 0.21
-        boxes += [[[lo, -1.0, -c], [hi, 1.0, c]], [[-hi, -1.0, -c], [-lo, 1.0, c]],
-                  [[-c, -1.0, lo], [c, 1.0, hi]], [[-c, -1.0, -hi], [c, 1.0, -lo]]]  # fmt: skip
-    return [{"object": {"box": b}, "example": {"box": b}} for b in boxes]
-
-
 def _cross() -> dict[str, Any]:
-    """scenes/fig05_cross.toml at the paper's sizes (global example, see its comment)."""
-    ex = {**_gen("cross", 0.1, twist=60.0, vertical_twist=45.0), "correspondences": _cross_boxes()}
+    """scenes/fig05_cross.toml at the paper's sizes (global example, see its comment): the
+    automatic correspondences, as the scene (slab boxes through the thickness cannot see the
+    modes across it, and the registration gate refuses them)."""
+    ex = _gen("cross", 0.1, twist=60.0, vertical_twist=45.0)
     return _doc(_obj("cross", 0.0858, 0.132), 14, [ex], registration="coupled",
                 dirichlet=[{"region": {"box": [[-0.21, -1.0, -0.21], [0.21, 1.0, 0.21]]}}],
                 forces=[{"region": {"box": [[0.8, -1, -1], [1.01, 1, 1]]},
