@@ -21,6 +21,7 @@ from fem_lb.parallel import default_comm, info
 __all__ = [
     "MeshError",
     "expand_path",
+    "oriented_tetrahedra",
     "read_mesh",
     "read_vtk_polydata",
 ]
@@ -205,14 +206,27 @@ def _checked(mesh: meshio.Mesh, name: str, linear: bool, volume_rtol: float) -> 
                 f"point outside 0..{n - 1} ({out.size} such cells)"
             )
         if kind == "tetra":
-            data = _oriented(points, data, name, volume_rtol)
+            data = oriented_tetrahedra(points, data, name, volume_rtol)
         cells.append(meshio.CellBlock(kind, data))
     return meshio.Mesh(points, cells)
 
 
-def _oriented(points: np.ndarray, tets: np.ndarray, name: str, volume_rtol: float) -> np.ndarray:
-    """``tets`` with the negatively oriented ones' last two vertices swapped; zero-volume
-    tetrahedra refused."""
+def oriented_tetrahedra(
+    points: np.ndarray, tets: np.ndarray, name: str, volume_rtol: float
+) -> np.ndarray:
+    """``tets`` with the negatively oriented ones' last two vertices swapped (logged): a
+    tet's vertex order is not its geometry.
+
+    Args:
+        points: ``(N, 3)`` coordinates.
+        tets: ``(C, 4)`` vertex indices (in range).
+        name: File or mesh name for the messages.
+        volume_rtol: A tetrahedron with ``|V|`` at most this times its longest edge cubed
+            is degenerate.
+
+    Raises:
+        MeshError: Naming ``name`` and the first degenerate tetrahedron.
+    """
     vol = tet_volumes(points, tets)
     p = points[tets]
     pairs = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)]

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from fem_lb.geometry.files import oriented_tetrahedra
 from fem_lb.geometry.simplices import tet_volumes, triangle_areas
 from fem_lb.geometry.surface import (
     MeshError,
@@ -135,24 +136,7 @@ def validate_tetrahedra(
         raise MeshError(
             f"{name}: vertex {bad[0]} belongs to no tetrahedron ({bad.size} unused vertices)"
         )
-    vol = tet_volumes(points, tets)
-    p = points[tets]
-    pairs = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)]
-    edge = np.sqrt(
-        np.stack([((p[:, i] - p[:, j]) ** 2).sum(1) for i, j in pairs], axis=1).max(axis=1)
-    )
-    bad = np.flatnonzero(~(np.abs(vol) > volume_rtol * edge**3))
-    if bad.size:
-        t = bad[0]
-        raise MeshError(
-            f"{name}: tetrahedron {t} (vertices {tets[t].tolist()}) has zero volume "
-            f"({vol[t]:.3e}; {bad.size} degenerate tetrahedra)"
-        )
-    neg = vol < 0
-    if neg.any():  # a tet's vertex order is not its geometry: swap two vertices
-        _log("%s: %d negatively oriented tetrahedra reoriented", name, int(neg.sum()))
-        tets = tets.copy()
-        tets[neg] = tets[neg][:, [0, 1, 3, 2]]
+    tets = oriented_tetrahedra(points, tets, name, volume_rtol)
     return TetMesh(points, tets, name)
 
 
