@@ -21,6 +21,7 @@ from mpi4py import MPI
 from fem_lb import meshes as M
 from fem_lb.geometry import from_meshio
 from fem_lb.interpolation import TargetSolver
+from fem_lb.parallel import on_root
 from fem_lb.render import Panel, render_animation, render_fields, render_frames, render_panels
 from fem_lb.scene import parse_scene
 from fem_lb.shape_space import ShapeBasis
@@ -269,8 +270,7 @@ def scene_pictures(out: str | os.PathLike, names: Sequence[str],
     """
     comm = comm or MPI.COMM_WORLD
     out = Path(out)
-    if comm.rank == 0:
-        out.mkdir(parents=True, exist_ok=True)
+    on_root(comm, lambda: out.mkdir(parents=True, exist_ok=True))
     files = []
     for name in names:
         data, path = scene_data(name, quick)
@@ -434,9 +434,7 @@ def write_gallery(out: str | os.PathLike, comm: MPI.Intracomm | None = None,
     """
     comm = comm or MPI.COMM_WORLD
     out = Path(out)
-    if comm.rank == 0:
-        out.mkdir(parents=True, exist_ok=True)
-    comm.barrier()
+    on_root(comm, lambda: out.mkdir(parents=True, exist_ok=True))
     files = []
     for name in only or PICTURES:
         if name not in PICTURES:
