@@ -70,13 +70,20 @@ def backend() -> str:
     """``"pyvista"`` when pyvista imports, else ``"matplotlib"``."""
     try:
         import pyvista  # noqa: F401
+        import vtkmodules.vtkRenderingFreeType  # noqa: F401 - registers the text renderer
         from vtkmodules.vtkCommonCore import vtkLogger, vtkObject
+        from vtkmodules.vtkRenderingCore import vtkTextRenderer
     except Exception:  # noqa: BLE001 - any import failure means: no VTK here
         return "matplotlib"
     # without a display VTK tries X first and logs a warning before it falls back to
     # OSMesa: keep VTK's own messages off the user's terminal (errors still show)
     vtkLogger.SetStderrVerbosity(vtkLogger.VERBOSITY_ERROR)
     vtkObject.GlobalWarningDisplayOff()
+    # plain FreeType text: VTK's detection otherwise lays out every title with matplotlib's
+    # mathtext, several times slower (the titles hold no TeX)
+    text = vtkTextRenderer.GetInstance()
+    if text is not None:
+        text.SetDefaultBackend(vtkTextRenderer.FreeType)
     return "pyvista"
 
 
@@ -118,7 +125,7 @@ def _pv_mesh(pv, panel: Panel):
 def _pv_add(pl, pv, panel: Panel):
     mesh = _pv_mesh(pv, panel)
     style = dict(smooth_shading=True, split_sharp_edges=True, specular=0.3, specular_power=20,
-                 reset_camera=False)  # fmt: skip
+                 reset_camera=False, render=False)  # fmt: skip
     if panel.scalars is None:
         return pl.add_mesh(mesh, color=panel.color, **style)
     cmap = DIVERGING_CMAP if panel.diverging else SEQUENTIAL_CMAP
@@ -351,7 +358,7 @@ def render_animation(
         actor = None
         for p in panels:
             if actor is not None:
-                pl.remove_actor(actor)
+                pl.remove_actor(actor, render=False)
             actor = _pv_add(pl, pv, p)
             _pv_camera(pl, frame)
             pl.write_frame()

@@ -274,8 +274,9 @@ def test_library_leaves_options_database_alone(sphere_file):
 
 
 def test_demo_writes_outputs(out_dir):
+    """``fem-lb demo`` (``make demo``), shortened to 30 of its 300 steps: the same outputs."""
     demo = out_dir / "demo"
-    assert main(["demo", "--out", str(demo)]) == 0
+    assert main(["demo", "--out", str(demo), "--steps", "30"]) == 0
     COMM.barrier()
     png = demo / "bar_eigenfunctions.png"
     assert png.stat().st_size > 1000

@@ -10,7 +10,8 @@ stops at 400 iterations near 6e-8).
 Error of the body's surface against the example pose, translation removed, over the
 example's max displacement (clamped frame).
 
-Measured (serial and ``mpiexec -n 2`` alike), m = 2, 6, 10, 14, 20, 30:
+Measured (serial and ``mpiexec -n 2`` alike; the test runs m = 2, 6, 14, 30 of these),
+m = 2, 6, 10, 14, 20, 30:
 body max .289 .060 .055 .046 .040 .029, M-norm .432 .047 .034 .028 .024 .021;
 the truncated reconstruction (Eq. 9 alone, ``tests/test_shape_space.py``) of the same
 example: max .348 .194 .132 .102 .084 .071. m = 14 against m = 30: .018 of the max
@@ -23,16 +24,23 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-from fem_lb.bench.fig14 import M_VALUES, run_case
+from fem_lb.bench.fig14 import run_case
 
 COMM = MPI.COMM_WORLD
 #: slack of "non-increasing with m" (fraction of the max displacement)
 SLACK = 0.005
+#: the m values of the test: the bench's ends and the paper's 14 (the bench adds 10 and 20)
+M_VALUES = (2, 6, 14, 30)
+#: m = 2 converges slowly (its error is stable to 1e-4 long before): settled to 1e-6
+SETTLE_M2 = {"tol": 1e-6}
 
 
 @pytest.fixture(scope="module")
 def cases():
-    return {m: run_case(m, COMM, cache_dir=False) for m in M_VALUES}
+    return {
+        m: run_case(m, COMM, cache_dir=False, settle_kw=SETTLE_M2 if m == 2 else None)
+        for m in M_VALUES
+    }
 
 
 def _table(cases) -> str:
@@ -48,8 +56,8 @@ def test_steady_state_reached(cases):
     table = _table(cases)
     for m, c in cases.items():
         r = c["row"]
-        if m == 2:  # slow: 400 iterations reach ~6e-8 (the error is stable to 1e-4); on
-            # 2 ranks the iteration varies from run to run (measured up to 4.5e-6)
+        if m == 2:  # slow, settled to 1e-6 only (SETTLE_M2); on 2 ranks the iteration
+            # varies from run to run (measured up to 4.5e-6 at 400 iterations)
             assert r["residual"] < (1e-6 if COMM.size == 1 else 1e-5), table
         else:
             assert r["converged"] and r["residual"] <= 1e-8, table

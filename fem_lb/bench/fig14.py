@@ -232,6 +232,7 @@ def run_case(
     m: int,
     comm: MPI.Intracomm | None = None,
     cache_dir: str | os.PathLike | bool | None = None,
+    settle_kw: dict[str, Any] | None = None,
     **scene_kw: Any,
 ) -> dict[str, Any]:
     """One row: build, settle, measure. Collective.
@@ -240,6 +241,7 @@ def run_case(
         m: Eigenfunctions.
         comm: Communicator (default ``COMM_WORLD``).
         cache_dir: Registration cache (as :class:`~fem_lb.simulation.Simulation`'s).
+        settle_kw: Keyword arguments of :func:`settle` (its defaults if ``None``).
         **scene_kw: Keyword arguments of :func:`fig14_scene`.
 
     Returns:
@@ -252,7 +254,7 @@ def run_case(
     setup = time.perf_counter() - t0
     x_rest, x_ex = example_pose(sim)
     scale = float(np.linalg.norm(x_ex - x_rest, axis=1).max())
-    st = settle(sim, scale)
+    st = settle(sim, scale, **(settle_kw or {}))
     x = sim.coupling.sample(st.u)
     row = {"m": m, **errors(sim, x)}
     row.update({f"trunc_{k}": v for k, v in errors(sim, truncation(sim)).items()})
