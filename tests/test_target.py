@@ -388,8 +388,7 @@ def test_cost_independent_of_k(bar):
     for a, b in zip(one.combined_reference(w2)[:-1], rep.combined_reference(w12)[:-1], strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-13)
     jo, jr = one.jacobian, rep.jacobian
-    assert jo.edge_block.shape == jr.edge_block.shape
-    assert jo.hinge_block.shape == jr.hinge_block.shape
+    assert jo.row_block.shape == jr.row_block.shape
     start = one.linear_interpolation(w2)
     np.testing.assert_allclose(rep.linear_interpolation(w12), start, rtol=1e-14)
     r1, r12 = one.solve(w2, start), rep.solve(w12, start)

@@ -151,6 +151,7 @@ class ExampleInterpolator:
         self.gauss_newton_every = max(int(gauss_newton_every), 1)
         self.warm_radius = float(warm_radius)
         self.extrapolate = True
+        self.blend_start = True
         self.align_tol = float(align_tol)
         self.align_max_iter = int(align_max_iter)
         self._solver_kw = {
@@ -337,7 +338,7 @@ class ExampleInterpolator:
         :math:`S` and (while younger than :attr:`gauss_newton_every`) its :math:`H_0`.
         """
         ws = st.state
-        starts = y[None]
+        starts = [y]
         warm_started = False
         if warm and ws.t_prev is not None:
             off = ws.t_prev - ws.lin_prev  # the target's offset from its linear blend
@@ -346,7 +347,9 @@ class ExampleInterpolator:
             pred = off @ rot + lin
             warm_started = True
             near = float(np.abs(w - ws.w_prev).sum()) <= self.warm_radius
-            starts = pred[None] if near else np.stack([pred, y])
+            starts = [pred] if near else [pred, y]
+        if self.blend_start:
+            starts.append(lin)
         curv = gn = None
         if self.quasi_newton:
             m3 = 3 * self.m
@@ -356,7 +359,7 @@ class ExampleInterpolator:
                     gn = ws.gauss_newton
             else:
                 curv = np.zeros((m3, m3))
-        res = st.solver.solve(w, starts, curvature=curv, gauss_newton=gn)
+        res = st.solver.solve(w, np.stack(starts), curvature=curv, gauss_newton=gn)
         if self.quasi_newton:
             ws.gn_age = ws.gn_age + 1 if gn is not None else 1
             if not res.converged or res.iterations > 3:  # refresh J^T J at the next step

@@ -21,9 +21,10 @@ class ReducedJacobian:
     per edge, :math:`R_{v_a} - R_{v_0}` (``a = 1, 2, 3``) per hinge, :math:`R_{t_0} +
     R_{t_1} + R_{t_2}` per triangle (the volume row). The constant factors are stored in
     ``dtype``, which is used only for :math:`J^TJ`; the gradient is double precision.
-    :math:`J` itself is never stored: :meth:`gauss_newton_matrix` accumulates
-    :math:`J^TJ` block by block (the edge part by its Kronecker structure while its
-    constant factor fits in :attr:`KRON_BYTES`).
+    :math:`J` itself is never stored: :meth:`gauss_newton_matrix` forms blocks of
+    :attr:`BLOCK` rows, transposed (``(3m, b)``, structure of arrays: a few broadcast
+    products over contiguous rows), and accumulates :math:`J^TJ` with one symmetric
+    (``syrk``) product per block.
 
     Args:
         geometry: The reduced geometry.
@@ -35,16 +36,14 @@ class ReducedJacobian:
 
     Attributes:
         dtype: The precision of :math:`J^TJ`'s factors.
-        edge_block: ``(3, m, b)`` buffer of the edge rows of one block.
-        hinge_block: ``(b, 3, m)`` buffer of the hinge rows of one block.
+        row_block: ``(3m b,)`` buffer of one block of rows of :math:`J^T` (``b`` =
+            :attr:`BLOCK` or fewer).
     """
 
     #: rows of J per block of the J^T J accumulation
-    BLOCK = 2048
+    BLOCK = 16384
     #: largest (E + 3H) m of the dense gradient matrix
     DENSE_GRADIENT = 400_000
-    #: largest constant edge factor (bytes) of the Kronecker J^T J
-    KRON_BYTES = 64 << 20
 
     def __init__(self, geometry: ReducedGeometry, r_mat: np.ndarray, dtype: type) -> None:
         gd = np.dtype(dtype)
@@ -60,8 +59,9 @@ class ReducedJacobian:
         h, tri = sh.hinges, sh.triangles
         r0 = r_mat[h[:, 0]]
         self._drg = np.ascontiguousarray((r_mat[e1] - r_mat[e0]).T, dtype=gd)  # (m, E)
-        dh = np.stack([r_mat[h[:, 1]] - r0, r_mat[h[:, 2]] - r0, r_mat[h[:, 3]] - r0], axis=1)
-        self._dhg = np.ascontiguousarray(dh, dtype=gd)  # (H, 3, m)
+        # g_a = R_{v_a} - R_{v_0}, a = 1, 2, 3, as (3 [a], m, H)
+        dh = np.stack([(r_mat[h[:, a]] - r0).T for a in (1, 2, 3)])
+        self._dhg = np.ascontiguousarray(dh, dtype=gd)
         del dh, r0
         self._scatter, self._dall = self._gradient_map(n, e0, e1, h, r_mat)
         self._gx = np.empty((3, n))
@@ -72,13 +72,16 @@ class ReducedJacobian:
         if geometry.closed:
             self._rsum = r_mat[tri[:, 0]] + r_mat[tri[:, 1]] + r_mat[tri[:, 2]]  # (T, m)
             self._jv = np.empty((3, m))
-        # The geometric factors of the rows at the last state evaluated with ``rows``.
+        # The geometric factors of the rows at the last state evaluated with ``rows``:
+        # edges sqrt(A_e) u_e; hinges d theta/d x_{2,3} and the edge parameters -t_1, -t_2
+        # (d theta/d x_1 = -t_1 d theta/d x_2 - t_2 d theta/d x_3).
         self._sug = np.empty((3, ne), dtype=gd)
-        self._coefg = np.empty((nh, 3, 3), dtype=gd)
-        blk = self.BLOCK
-        self.edge_block = np.empty((3, m, min(blk, ne)), dtype=gd)
-        self.hinge_block = np.empty((max(min(blk, nh), 1), 3, m), dtype=gd)
-        self._kron, self._kron_index, self._kron_d = self._kronecker()
+        self._coefg = np.empty((3, 2, nh), dtype=gd)
+        self._ttg = np.empty((2, nh), dtype=gd)
+        blk = max(min(self.BLOCK, max(ne, nh)), 1)
+        self.row_block = np.empty(3 * m * blk, dtype=gd)
+        self._scratch = np.empty(3 * m * blk, dtype=gd)
+        self._q = np.empty(2 * m * blk, dtype=gd)
 
     def _gradient_map(
         self, n: int, e0: np.ndarray, e1: np.ndarray, h: np.ndarray, r_mat: np.ndarray
@@ -103,29 +106,6 @@ class ReducedJacobian:
         if (ne + 3 * nh) * m <= self.DENSE_GRADIENT:
             dense = np.ascontiguousarray(scatter.T @ r_mat)
         return scatter, dense
-
-    def _kronecker(self) -> tuple[np.ndarray | None, np.ndarray | None, tuple | None]:
-        """The constant factor of the edge part of :math:`J^TJ`, or ``None`` (too large).
-
-        Edge rows are :math:`s_e \\otimes dr_e` (:math:`s_e = \\sqrt{A_e} u_e`), so
-        :math:`J_E^TJ_E = \\sum_e (s_es_e^T) \\otimes (dr_e dr_e^T)` = ``unpack(S P)`` with
-        the constant ``P[e]``, the upper triangle of :math:`dr_e dr_e^T` (``(E, p)``), and
-        ``S[e]`` that of :math:`s_es_e^T` (``(6, E)``). Returns ``(P, index, pairs)``.
-        """
-        m, ne = self.m, self._ne
-        iu, ju = np.triu_indices(m)
-        if ne * iu.size * self.dtype.itemsize > self.KRON_BYTES:
-            return None, None, None
-        drg = self._drg  # (m, E)
-        kron = np.ascontiguousarray((drg[iu] * drg[ju]).T)  # (E, p)
-        pair = np.zeros((3, 3), dtype=np.intp)
-        pair[np.triu_indices(3)] = np.arange(6)
-        pair = np.maximum(pair, pair.T)
-        tri = np.zeros((m, m), dtype=np.intp)
-        tri[iu, ju] = np.arange(iu.size)
-        tri = np.maximum(tri, tri.T)
-        index = (pair[:, None, :, None] * iu.size + tri[None, :, None, :]).reshape(3 * m, 3 * m)
-        return kron, index, np.triu_indices(3)
 
     def gradient(
         self, geo: ShellGeometry, r: np.ndarray, weights: ResidualWeights, rows: bool = True
@@ -159,7 +139,8 @@ class ReducedJacobian:
         tt *= 0.5 / llh
         np.einsum("dah,ah->dh", coef[:, 1:], tt, out=coef[:, 0])
         if rows:
-            self._coefg[...] = coef.transpose(2, 0, 1)  # (H, 3, 3)
+            self._coefg[...] = coef[:, 1:]
+            self._ttg[...] = tt
         return self._row_gradient(su, coef, nf, r, weights)
 
     def _row_gradient(
@@ -187,37 +168,61 @@ class ReducedJacobian:
             grad += r[-1] * self._jv
         return grad.ravel()
 
-    def edge_rows(self, s: int, b: int, out: np.ndarray) -> np.ndarray:
-        """Edge rows ``s:s+b`` of J, transposed: ``(3m, b)`` (``out``: a ``(3, m, b)`` buffer)."""
-        np.multiply(self._sug[:, None, s : s + b], self._drg[None, :, s : s + b], out=out)
-        return out.reshape(3 * self.m, b)
+    def edge_rows(self, s: int, b: int, out: np.ndarray | None = None) -> np.ndarray:
+        r"""Edge rows ``s:s+b`` of J, transposed: ``(3m, b)``, in :attr:`dtype`.
 
-    def hinge_rows(self, s: int, b: int, out: np.ndarray) -> np.ndarray:
-        """Hinge rows ``s:s+b`` of J: ``(b, 3m)`` (``out`` is a ``(b, 3, m)`` buffer)."""
-        np.matmul(self._coefg[s : s + b], self._dhg[s : s + b], out=out)
-        return out.reshape(b, 3 * self.m)
+        Row ``e``, column ``d*m + i``: :math:`\sqrt{A_e} u_e[d] (R_{e_1} - R_{e_0})[i]`, one
+        broadcast product. ``out``: a buffer of at least ``3mb`` entries (default: new).
+        """
+        m = self.m
+        rows = self._buffer(out, 3 * m * b).reshape(3, m, b)
+        np.multiply(self._sug[:, None, s : s + b], self._drg[None, :, s : s + b], out=rows)
+        return rows.reshape(3 * m, b)
+
+    def hinge_rows(self, s: int, b: int, out: np.ndarray | None = None) -> np.ndarray:
+        r"""Hinge rows ``s:s+b`` of J, transposed: ``(3m, b)``, in :attr:`dtype`.
+
+        With :math:`c_a = \partial\theta/\partial x_a` and
+        :math:`c_1 = -t_1 c_2 - t_2 c_3`, row ``h`` is :math:`\sum_a c_a \otimes g_a =
+        c_2 \otimes (g_2 - t_1 g_1) + c_3 \otimes (g_3 - t_2 g_1)` (:math:`g_a = R_{v_a}
+        - R_{v_0}`): two products of ``(m, b)`` and two of ``(3, m, b)`` broadcasts.
+        """
+        m = self.m
+        rows = self._buffer(out, 3 * m * b).reshape(3, m, b)
+        g, cg, tt = self._dhg[:, :, s : s + b], self._coefg[:, :, s : s + b], self._ttg
+        q = self._q[: 2 * m * b].reshape(2, m, b)
+        tmp = self._scratch[: 3 * m * b].reshape(3, m, b)
+        for a in range(2):
+            np.multiply(g[0], tt[a, s : s + b], out=q[a])
+            q[a] += g[a + 1]
+        np.multiply(cg[:, 0, None, :], q[0][None], out=rows)
+        np.multiply(cg[:, 1, None, :], q[1][None], out=tmp)
+        rows += tmp
+        return rows.reshape(3 * m, b)
+
+    def _buffer(self, out: np.ndarray | None, size: int) -> np.ndarray:
+        if out is None:
+            return np.empty(size, dtype=self.dtype)
+        return out.reshape(-1)[:size]
 
     def volume_row(self) -> np.ndarray | None:
         """The volume row ``(3m,)`` at the last state (``None`` for an open surface)."""
         return None if self._jv is None else self._jv.ravel()
 
     def gauss_newton_matrix(self) -> np.ndarray:
-        """``J^T J`` at the last state evaluated with ``rows``, double precision."""
-        m3, ne, nh, blk = 3 * self.m, self._ne, self._nh, self.BLOCK
-        if self._kron is not None:
-            su = self._sug  # (3, E)
-            da, db = self._kron_d
-            hess = (su[da] * su[db] @ self._kron).ravel()[self._kron_index].astype(np.float64)
-        else:
-            hess = np.zeros((m3, m3))
-            for s in range(0, ne, blk):
-                b = min(blk, ne - s)
-                je = self.edge_rows(s, b, self.edge_block[:, :, :b])
-                hess += je @ je.T
-        for s in range(0, nh, blk):
-            b = min(blk, nh - s)
-            jh = self.hinge_rows(s, b, self.hinge_block[:b])
-            hess += jh.T @ jh
+        """``J^T J`` at the last state evaluated with ``rows``, double precision.
+
+        Blocks of :attr:`BLOCK` rows (:meth:`edge_rows`, :meth:`hinge_rows`, in
+        :attr:`dtype`) and one symmetric product each, accumulated in double precision;
+        the volume row as an outer product.
+        """
+        m3, ne, nh = 3 * self.m, self._ne, self._nh
+        blk = self.row_block.size // m3
+        hess = np.zeros((m3, m3))
+        for count, rows in ((ne, self.edge_rows), (nh, self.hinge_rows)):
+            for s in range(0, count, blk):
+                jt = rows(s, min(blk, count - s), self.row_block)
+                hess += jt @ jt.T
         jv = self.volume_row()
         if jv is not None:
             hess += np.outer(jv, jv)
@@ -225,11 +230,14 @@ class ReducedJacobian:
 
     def dense(self) -> np.ndarray:
         """All rows of :math:`J` at the last state evaluated with ``rows``, ``(N, 3m)``."""
-        m, ne, nh, gd = self.m, self._ne, self._nh, self.dtype
-        parts = [
-            self.edge_rows(0, ne, np.empty((3, m, ne), dtype=gd)).T,
-            self.hinge_rows(0, nh, np.empty((nh, 3, m), dtype=gd)),
-        ]
+        m, ne, nh = self.m, self._ne, self._nh
+        q, scratch = self._q, self._scratch
+        self._q = np.empty(2 * m * nh, dtype=self.dtype)
+        self._scratch = np.empty(3 * m * nh, dtype=self.dtype)
+        try:
+            parts = [self.edge_rows(0, ne).T, self.hinge_rows(0, nh).T]
+        finally:
+            self._q, self._scratch = q, scratch
         jv = self.volume_row()
         if jv is not None:
             parts.append(jv.reshape(1, 3 * m))
