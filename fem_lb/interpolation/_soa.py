@@ -10,9 +10,10 @@ __all__ = [
 ]
 
 
-def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Column-wise cross products of two ``(3, n)`` arrays, ``(3, n)``."""
-    out = np.empty_like(a)
+def cross(a: np.ndarray, b: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """Column-wise cross products of two ``(3, ...)`` arrays, ``(3, ...)`` (into ``out``)."""
+    if out is None:
+        out = np.empty_like(a)
     np.multiply(a[1], b[2], out=out[0])
     out[0] -= a[2] * b[1]
     np.multiply(a[2], b[0], out=out[1])

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from fem_lb.interpolation._soa import cross
 from fem_lb.interpolation.reduced import ReducedGeometry, ResidualWeights, ShellGeometry
 
 __all__ = [
@@ -19,12 +20,6 @@ __all__ = [
 
 #: complex-step size (derivatives exact to round-off; relative to the hinge edge length)
 _STEP = 1e-30
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.stack(
-        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-    )
 
 
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -51,12 +46,15 @@ def dihedral_gradient(y1: np.ndarray, y2: np.ndarray, y3: np.ndarray) -> np.ndar
     """
     ll = _dot(y1, y1)
     ln = np.sqrt(ll)
-    n1 = _cross(y1, y2)
-    n2 = _cross(y3, y1)
-    g2 = n1 * (-ln / _dot(n1, n1))
-    g3 = n2 * (-ln / _dot(n2, n2))
-    g1 = g2 * (-_dot(y1, y2) / ll) + g3 * (-_dot(y1, y3) / ll)
-    return np.stack([g1, g2, g3])
+    out = np.empty((3, *y1.shape), dtype=np.result_type(y1, y2, y3))
+    g1, g2, g3 = out
+    cross(y1, y2, out=g2)  # n1
+    cross(y3, y1, out=g3)  # n2
+    g2 *= -ln / _dot(g2, g2)
+    g3 *= -ln / _dot(g3, g3)
+    np.multiply(g2, -_dot(y1, y2) / ll, out=g1)
+    g1 -= g3 * (_dot(y1, y3) / ll)
+    return out
 
 
 class SecondOrderTerm:
@@ -76,31 +74,33 @@ class SecondOrderTerm:
     Args:
         geometry: The reduced geometry.
         r_mat: :math:`R`, ``(n, m)``.
+        dtype: Precision of the hinge part's two products (``float32`` or ``float64``; the
+            Hessians :math:`W_h` and the edge part are double precision). :math:`S` only
+            steers the step, as :math:`J^TJ` does.
 
     Attributes:
         m: Number of modes.
     """
 
-    def __init__(self, geometry: ReducedGeometry, r_mat: np.ndarray) -> None:
+    def __init__(
+        self, geometry: ReducedGeometry, r_mat: np.ndarray, dtype: type = np.float64
+    ) -> None:
         sh = geometry.shells
         self.m = int(r_mat.shape[1])
         self._geometry = geometry
         self._ne, self._nh = geometry.n_edges, geometry.n_hinges
         e0, e1 = sh.edges[:, 0], sh.edges[:, 1]
         h = sh.hinges
-        self._hinges = h
+        self._hinges = np.ascontiguousarray(h.T)  # (4, H)
         self._dr = np.ascontiguousarray(r_mat[e1] - r_mat[e0])  # (E, m)
         r0 = r_mat[h[:, 0]]
         g = np.stack([r_mat[h[:, a]] - r0 for a in (1, 2, 3)], axis=1)  # (H, 3, m)
-        self._g = np.ascontiguousarray(g)
+        self._g = np.ascontiguousarray(g, dtype=dtype)
         iu, ju = np.triu_indices(self.m)
         self._iu, self._ju = iu, ju
         self._kron = np.ascontiguousarray(self._dr[:, iu] * self._dr[:, ju])  # (E, p)
         # the 9 complex-step directions (b, d'): perturb y_b along coordinate d'
-        self._dirs = np.zeros((3, 3, 3, 3))  # [y index, coordinate, b, d']
-        for b in range(3):
-            for d in range(3):
-                self._dirs[b, d, b, d] = 1.0
+        self._yc = np.empty((3, 3, 9, self._nh), dtype=complex)  # [y index, coord, dir, H]
 
     def matrix(self, t: np.ndarray, geo: ShellGeometry, r: np.ndarray, weights: ResidualWeights):
         """:math:`S` at ``t`` (geometry ``geo``, residual ``r``), ``(3m, 3m)``, column order
@@ -130,20 +130,24 @@ class SecondOrderTerm:
         if nh == 0:
             return np.zeros((3 * m, 3 * m))
         xs = self._geometry.soa(t)
-        h = self._hinges
-        x0 = xs[:, h[:, 0]]
-        y = np.stack([xs[:, h[:, a]] - x0 for a in (1, 2, 3)])  # (3 [y], 3 [coord], H)
+        xh = np.take(xs, self._hinges, axis=1)  # (3 coord, 4, H)
+        y = (xh[:, 1:] - xh[:, :1]).transpose(1, 0, 2)  # (3 [y], 3 [coord], H)
         scale = np.sqrt(_dot(y[0], y[0]))  # the step is relative to the edge length
-        # (3 y, 3 coord, 3 b, 3 d', H): direction (b, d') perturbs y_b along d'
-        yc = y[:, :, None, None, :] + (1j * _STEP) * (self._dirs[:, :, :, :, None] * scale)
+        # direction (b, d') perturbs y_b along d'
+        yc = self._yc
+        yc[...] = y[:, :, None, :]
+        for b in range(3):
+            for d in range(3):
+                yc[b, d, 3 * b + d].imag = _STEP * scale
         grad = dihedral_gradient(yc[0], yc[1], yc[2])
-        # grad: (3 a, 3 d, 3 b, 3 d', H); W = Im / (step * scale)
+        # grad: (3 a, 3 d, 9 (b, d'), H); W = Im / (step * scale)
         rho = r[ne : ne + nh] * weights.sqrt_bend / (_STEP * scale)
-        w = grad.imag * rho  # rho W, (a, d, b, d', H)
+        w = (grad.imag * rho).reshape(3, 3, 3, 3, nh)  # rho W, (a, d, b, d', H)
         # Z[h, (a, d, d'), j] = sum_b rho W[a d b d'] g[h, b, j]: one batched product
-        wt = np.ascontiguousarray(w.transpose(4, 0, 1, 3, 2)).reshape(nh, 27, 3)
         g = self._g  # (H, 3, m)
+        wt = np.ascontiguousarray(w.transpose(4, 0, 1, 3, 2), dtype=g.dtype).reshape(nh, 27, 3)
         z = np.matmul(wt, g).reshape(3 * nh, 9 * m)
         s = g.reshape(3 * nh, m).T @ z  # (m [i], (d, d', j))
         s = s.reshape(m, 3, 3, m).transpose(1, 0, 2, 3).reshape(3 * m, 3 * m)
+        s = s.astype(np.float64)
         return 0.5 * (s + s.T)  # symmetric up to round-off

@@ -164,7 +164,7 @@ class TargetSolver:
         self.jacobian = ReducedJacobian(self.geometry, r_mat, jacobian_dtype)
         self.jacobian_dtype = self.jacobian.dtype
         self.references = ExampleReferences(self.geometry, examples, c_rest)
-        self.second_order = SecondOrderTerm(self.geometry, r_mat)
+        self.second_order = SecondOrderTerm(self.geometry, r_mat, self.jacobian_dtype)
 
     @property
     def n_examples(self) -> int:
