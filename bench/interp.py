@@ -89,6 +89,8 @@ def _row(label, values, fmt="{}"):
 def targets_table(res):
     bar = res["bar"]
     k1, k12 = res["by_examples"]["1"], res["by_examples"]["12"]
+    cpu1, cpu12 = res["by_examples_cpu"]["1"], res["by_examples_cpu"]["12"]
+    cpun12 = res["by_examples_newton_cpu"]["12"]
     n10 = res["by_vertices"].get("10000")
     rows = [
         [
@@ -104,7 +106,7 @@ def targets_table(res):
         ],
         [
             "Table 2, 12 examples / 1 example (per iteration)",
-            f"{k12 / k1:.2f} ({k12:.3f} / {k1:.3f} ms)",
+            f"{k12 / k1:.2f} ({k12:.3f} / {k1:.3f} ms; CPU {cpu12 / cpu1:.2f})",
             f"energy excess left after 5 it. {res['by_examples_error']['12']:.1e} / "
             f"{res['by_examples_error']['1']:.1e}",
             f"{85.1 / 8.5:.1f}",
@@ -121,7 +123,7 @@ def targets_table(res):
             "excess left after the 5-iteration budget, and time",
             f"error ratio {e12n / max(e1, 1e-300):.2g} ({e12n:.1e} / {e1:.1e}; Gauss-Newton "
             f"with 12: {e12:.1e}); time ratio {n12 / k1:.2f} ({n12:.3f} / {k1:.3f} ms per "
-            f"iteration; Newton 12 / Newton 1: {n12 / n1:.2f})",
+            f"iteration; CPU {cpun12 / cpu1:.2f}; Newton 12 / Newton 1: {n12 / n1:.2f})",
             "",
             "",
             f"error <= {TARGETS['examples_error_ratio_12_1']:g}x: "
@@ -134,11 +136,15 @@ def targets_table(res):
         rows.append(
             [
                 f"Table 3, ms per iteration at {res['by_vertices_n']['10000']} vertices",
-                f"{n10:.2f} ms (quasi-Newton {res['by_vertices_qn']['10000']:.2f} ms)",
+                f"{n10:.2f} ms, CPU {res['by_vertices_cpu']['10000']:.2f} ms (quasi-Newton "
+                f"{res['by_vertices_qn']['10000']:.2f} ms, CPU "
+                f"{res['by_vertices_qn_cpu']['10000']:.2f})",
                 f"energy excess left after 5 it. {res['by_vertices_error']['10000']:.1e}",
                 "297.0 ms",
                 f"<= {TARGETS['ms_per_iteration_10000']} ms: "
-                f"{_met(n10 <= TARGETS['ms_per_iteration_10000'])}",
+                f"{_met(n10 <= TARGETS['ms_per_iteration_10000'])} (wall), "
+                f"{_met(res['by_vertices_cpu']['10000'] <= TARGETS['ms_per_iteration_10000'])}"
+                " (CPU)",
             ]
         )
     return markdown_table(["", "fem-lb", "error", "paper", "target"], rows, "lrlrl")
@@ -174,8 +180,10 @@ def table2(res):
     return markdown_table(
         ["k", *ks],
         [_row("fem-lb GN", (res["by_examples"][k] for k in ks), "{:.3f}"),
+         _row("CPU", (res["by_examples_cpu"][k] for k in ks), "{:.3f}"),
          _row("error", (res["by_examples_error"][k] for k in ks), "{:.1e}"),
          _row("fem-lb Newton", (res["by_examples_newton"][k] for k in ks), "{:.3f}"),
+         _row("CPU", (res["by_examples_newton_cpu"][k] for k in ks), "{:.3f}"),
          _row("error", (res["by_examples_newton_error"][k] for k in ks), "{:.1e}"),
          _row("paper", (PAPER["by_examples"][int(k)] for k in ks))],
         "l" * (len(ks) + 1),
@@ -187,8 +195,10 @@ def table3(res):
     return markdown_table(
         ["vertices", *(str(res["by_vertices_n"][n]) for n in ns)],
         [_row("fem-lb GN", (res["by_vertices"][n] for n in ns), "{:.2f}"),
+         _row("CPU", (res["by_vertices_cpu"][n] for n in ns), "{:.2f}"),
          _row("error", (res["by_vertices_error"][n] for n in ns), "{:.1e}"),
          _row("fem-lb QN", (res["by_vertices_qn"][n] for n in ns), "{:.2f}"),
+         _row("CPU", (res["by_vertices_qn_cpu"][n] for n in ns), "{:.2f}"),
          _row("error", (res["by_vertices_qn_error"][n] for n in ns), "{:.1e}"),
          _row("paper", (PAPER["by_vertices"].get(int(n), "") for n in ns))],
         "l" * (len(ns) + 1),
@@ -249,9 +259,10 @@ def main(argv=None):
     )
     body = f"""{head}
 1-minute load average {load["start"][0]:.1f} at the start of the run, {load["end"][0]:.1f} at
-the end; one process, one BLAS thread. Times are medians (steps: of {res["repeat"]} passes
-over the trajectory; iterations: of repeated solves), so ratios inside one run are
-meaningful; absolute numbers move with the machine's load.
+the end (on 2 cores: above 2 the wall times include other jobs; the CPU times, process time
+of the same calls, much less); one process, one BLAS thread. Times are medians (steps: of
+{res["repeat"]} passes over the trajectory; iterations: of repeated solves), so ratios inside
+one run are meaningful; absolute numbers move with the machine's load.
 
 What is timed: the whole `ExampleInterpolator.step` (coefficients of the current
 configuration, rotation alignment, weights QP (7), target (6), displacement of Section 5.3)

@@ -274,6 +274,29 @@ def test_quasi_newton_and_candidates(basis, examples):
         solver.tol, solver.max_iter = tol, max_iter
 
 
+def test_blend_is_a_start_candidate(basis, examples):
+    """One example: the minimiser of E(x(t), x(e)) is t = e, which the linear blend (a start
+    candidate of every solve) reaches with no iteration from any configuration, warm or
+    cold; without it the solve iterates from cR. Several examples: never above the blend."""
+    x_far = pose(basis.x_rest, -np.pi / 2, -np.pi / 3) @ Q.T + SHIFT
+    one = ExampleInterpolator(basis, examples[:1])
+    for warm in (False, True):
+        one.warm_start = warm
+        res = one.step(x_far)
+        assert res.iterations == 0 and res.converged
+        assert res.energy <= 1e-10  # round-off of |r|^2 + const
+        np.testing.assert_allclose(res.t @ res.rotation, examples[0], atol=1e-12)
+    plain = ExampleInterpolator(basis, examples[:1], warm_start=False)
+    plain.blend_start = False
+    res = plain.step(x_far)
+    assert res.iterations > 0 and res.energy > 0.0
+    both = ExampleInterpolator(basis, examples, warm_start=False)
+    res = both.step(current(basis, 0.5) @ Q.T + SHIFT)
+    assert np.count_nonzero(res.weights) > 1
+    lin = np.tensordot(res.weights, examples, axes=1)
+    assert res.energy < both.solver().energy(lin, res.weights)
+
+
 # ------------------------------------------------------------------ input validation
 def test_bad_input(basis, examples):
     interp = ExampleInterpolator(basis, examples)

@@ -16,7 +16,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fem_lb.interpolation import DiscreteShells, TargetSolver, wrap_angle
+from fem_lb.interpolation import (
+    DiscreteShells,
+    ReducedJacobian,
+    SecondOrderTerm,
+    TargetSolver,
+    wrap_angle,
+)
 from fem_lb.shape_space import project, reconstruct
 
 from _lb_reference import lb_eigenpairs
@@ -277,6 +283,52 @@ def test_reduced_jacobian_fd(bar, jacobian_dtype):
             fd[:, i, d] = solver.residual_jacobian(tp, w)[0] - solver.residual_jacobian(tm, w)[0]
     fd /= 2 * h
     assert np.abs(fd - jac).max() < 1e-6 * np.abs(jac).max()
+
+
+@pytest.mark.parametrize("jacobian_dtype", [np.float64, np.float32])
+@pytest.mark.parametrize("block", [None, 97])
+def test_gauss_newton_matrix_is_jt_j(bar, jacobian_dtype, block, monkeypatch):
+    """The blocked J^T J (transposed row blocks, rank-2 hinge rows, one syrk a block) equals
+    J^T J of the rows formed at once, on a random configuration, also with blocks that do
+    not divide the edge and hinge counts."""
+    if block is not None:
+        monkeypatch.setattr(ReducedJacobian, "BLOCK", block)
+    x, tri, lam, phi, mass, c_rest = _basis(bar, 14)
+    ex = _examples(x, phi, lam, mass)[:3]
+    solver = TargetSolver(x, tri, lam, phi, c_rest, ex, jacobian_dtype=jacobian_dtype)
+    w = np.array([0.2, 0.3, 0.5])
+    t = solver.linear_interpolation(w) + 0.05 * np.random.default_rng(11).standard_normal(
+        c_rest.shape
+    )
+    _, jac = solver.residual_jacobian(t, w)  # also leaves the rows' factors at t
+    jflat = jac.transpose(0, 2, 1).reshape(jac.shape[0], 3 * t.shape[0])  # columns d*m + i
+    ref = jflat.T @ jflat
+    got = solver.jacobian.gauss_newton_matrix()
+    tol = 1e-13 if jacobian_dtype == np.float64 else 1e-6
+    assert got.dtype == np.float64 and got.shape == ref.shape
+    assert np.abs(got - got.T).max() <= tol * np.abs(ref).max()
+    assert np.abs(got - ref).max() <= tol * np.abs(ref).max()
+    # not trivially equal: the matrix has a spread spectrum
+    ev = np.linalg.eigvalsh(ref)
+    assert ev[0] > 0.0 and ev[-1] / ev[0] > 10.0
+
+
+def test_second_order_term_precision(bar):
+    """The hinge part of S in single precision equals the double-precision one to its
+    round-off (S only steers the step, like J^T J)."""
+    x, tri, lam, phi, mass, c_rest = _basis(bar, 8)
+    ex = _examples(x, phi, lam, mass)[:3]
+    solver = TargetSolver(x, tri, lam, phi, c_rest, ex, jacobian_dtype=np.float64)
+    w = np.array([0.3, 0.5, 0.2])
+    t = solver.linear_interpolation(w)
+    weights = solver.combined_reference(w).residual_weights()
+    r, _ = solver.geometry.residual(t, weights)
+    s64 = SecondOrderTerm(solver.geometry, phi / lam, np.float64).hinge_term(t, r, weights)
+    s32 = SecondOrderTerm(solver.geometry, phi / lam, np.float32).hinge_term(t, r, weights)
+    assert s32.dtype == np.float64
+    assert np.abs(s64 - s64.T).max() == 0.0
+    err = np.abs(s32 - s64).max() / np.abs(s64).max()
+    assert 0.0 < err < 1e-5
 
 
 # ------------------------------------------------------------------------------------------------

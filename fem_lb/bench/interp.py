@@ -282,6 +282,18 @@ def run_trajectory(
     return out, results
 
 
+def _median_wall_cpu(fn: Any, repeat: int) -> tuple[float, float]:
+    """Median wall and CPU (process) seconds of ``repeat`` calls after one warm-up call."""
+    fn()
+    wall, cpu = [], []
+    for _ in range(repeat):
+        c0, t0 = time.process_time(), time.perf_counter()
+        fn()
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return statistics.median(wall), statistics.median(cpu)
+
+
 def per_iteration(
     solver: TargetSolver,
     w: np.ndarray,
@@ -290,10 +302,11 @@ def per_iteration(
     iters: int = 5,
     quasi_newton: bool = False,
     second_order: bool = False,
-) -> tuple[float, float]:
+) -> tuple[float, float, float]:
     """ms per iteration (``iters`` iterations from ``start``, setup and first residual
-    included) and the error after them: the fraction of the start's energy excess that is
-    left, :math:`(E_{iters} - E_{ref}) / (E_0 - E_{ref})` (reference: a solve to 1e-12).
+    included), the error after them: the fraction of the start's energy excess that is
+    left, :math:`(E_{iters} - E_{ref}) / (E_0 - E_{ref})` (reference: a solve to 1e-12),
+    and the CPU ms per iteration (process time, median of the same calls).
     ``quasi_newton``: the solver's quasi-Newton mode (:math:`J^TJ` at the first iteration
     only), ``second_order`` the Newton mode (exact Hessian, the better of the Newton and the
     Gauss--Newton step), else Gauss--Newton (:math:`J^TJ` every iteration)."""
@@ -311,11 +324,12 @@ def per_iteration(
         e0 = solver.solve(w, start).energy
         solver.tol, solver.max_iter = 0.0, iters
         res = run()
-        sec = median_time(run, repeat)[0]
+        sec, cpu = _median_wall_cpu(run, repeat)
     finally:
         solver.tol, solver.max_iter = tol, max_iter
     excess = max(e0 - ref.energy, 1e-300)
-    return 1e3 * sec / max(res.iterations, 1), float((res.energy - ref.energy) / excess)
+    its = max(res.iterations, 1)
+    return 1e3 * sec / its, float((res.energy - ref.energy) / excess), 1e3 * cpu / its
 
 
 # --------------------------------------------------------------------------- tables
@@ -366,7 +380,7 @@ def _solver(basis: ShapeBasis, examples: np.ndarray) -> TargetSolver:
 
 def table2(obj: ShapeBasis, repeat: int) -> tuple[dict[int, float], ...]:
     """Table 2 against the example count: ms per Gauss-Newton iteration and the error left,
-    then the same for the Newton mode (``second_order``)."""
+    then the same for the Newton mode (``second_order``), then the CPU ms of both."""
     basis = obj.truncate(14)
     eb = registered_example_basis(basis, EXAMPLE_H[0], 14)
     pool = example_matrix(
@@ -376,39 +390,41 @@ def table2(obj: ShapeBasis, repeat: int) -> tuple[dict[int, float], ...]:
     solvers = {k: _solver(basis, pool[:k]) for k in ks}
     ms = dict.fromkeys(ks, np.inf)
     ms_n = dict.fromkeys(ks, np.inf)
+    cpu, cpu_n = dict.fromkeys(ks, np.inf), dict.fromkeys(ks, np.inf)
     err, err_n = {}, {}
     for _ in range(3):  # round robin: load changes hit all k alike
         for k in ks:
             w = np.full(k, 1.0 / k)
-            t, e = per_iteration(solvers[k], w, basis.rest_coefficients, max(repeat // 3, 3))
-            ms[k] = min(ms[k], t)
+            t, e, c = per_iteration(solvers[k], w, basis.rest_coefficients, max(repeat // 3, 3))
+            ms[k], cpu[k] = min(ms[k], t), min(cpu[k], c)
             err[k] = e
-            t, e = per_iteration(
+            t, e, c = per_iteration(
                 solvers[k], w, basis.rest_coefficients, max(repeat // 3, 3), second_order=True
             )
-            ms_n[k] = min(ms_n[k], t)
+            ms_n[k], cpu_n[k] = min(ms_n[k], t), min(cpu_n[k], c)
             err_n[k] = e
-    return ms, err, ms_n, err_n
+    return ms, err, ms_n, err_n, cpu, cpu_n
 
 
 def table3(repeat: int, quick: bool = False) -> tuple[dict[int, Any], ...]:
     """Table 3 against the vertex count: ms per Gauss-Newton iteration, its error, the exact
-    vertex counts, ms per quasi-Newton iteration and its error (``quick``: up to 4000)."""
-    ms, err, nv, qn, qn_err = {}, {}, {}, {}, {}
+    vertex counts, ms per quasi-Newton iteration and its error, the CPU ms of both
+    (``quick``: up to 4000)."""
+    ms, err, nv, qn, qn_err, cpu, qn_cpu = {}, {}, {}, {}, {}, {}, {}
     sizes = {k: v for k, v in VERTEX_H.items() if not quick or k <= 4000}
     for approx, h in sizes.items():
         basis = object_basis(h, 14)
         ex = np.stack([basis.coefficients(bar_pose(basis.x_rest, *p)) for _, p in EXAMPLE_POSES])
         solver = _solver(basis, ex)
         w = np.array([0.3, 0.5, 0.2])
-        ms[approx], err[approx] = per_iteration(
+        ms[approx], err[approx], cpu[approx] = per_iteration(
             solver, w, basis.rest_coefficients, max(repeat // 2, 3)
         )
-        qn[approx], qn_err[approx] = per_iteration(
+        qn[approx], qn_err[approx], qn_cpu[approx] = per_iteration(
             solver, w, basis.rest_coefficients, max(repeat // 2, 3), quasi_newton=True
         )
         nv[approx] = basis.n_vertices
-    return ms, err, nv, qn, qn_err
+    return ms, err, nv, qn, qn_err, cpu, qn_cpu
 
 
 def speed_vs_m(
@@ -473,17 +489,21 @@ def interp_rows(*, quick: bool = False, repeat: int = REPEAT) -> dict[str, Any]:
     per step), ``final_energy``, ``target_rel_error``, ``energy_rel_error``,
     ``reconstruction_error``, ``by_examples`` ``{k: ms per iteration}`` with
     ``by_examples_error`` (and ``by_examples_newton``, ``by_examples_newton_error``: the
-    Newton mode), ``by_vertices`` ``{n: ms per iteration}`` with
+    Newton mode; ``by_examples_cpu``, ``by_examples_newton_cpu``: CPU ms per iteration),
+    ``by_vertices`` ``{n: ms per iteration}`` with
     ``by_vertices_error`` and ``by_vertices_n`` (exact vertex counts), ``by_vertices_qn``
-    (ms per quasi-Newton iteration, the interpolator's default) with its error, ``by_m`` and
+    (ms per quasi-Newton iteration, the interpolator's default) with its error,
+    ``by_vertices_cpu`` and ``by_vertices_qn_cpu`` (CPU ms per iteration), ``by_m`` and
     ``by_iterations`` (speed vs error rows), ``bar`` (all of the Table 1 row), ``paper``,
     ``targets``.
     """
     repeat = max(int(repeat), 2)
     load = list(os.getloadavg())
     bar, obj, examples30, path = table1(repeat)
-    by_k, by_k_err, by_k_n, by_k_n_err = table2(obj, repeat)
-    by_n, by_n_err, by_n_nv, by_n_qn, by_n_qn_err = table3(repeat, quick=quick)
+    by_k, by_k_err, by_k_n, by_k_n_err, by_k_cpu, by_k_n_cpu = table2(obj, repeat)
+    by_n, by_n_err, by_n_nv, by_n_qn, by_n_qn_err, by_n_cpu, by_n_qn_cpu = table3(
+        repeat, quick=quick
+    )
     rows_m = speed_vs_m(obj, examples30, path, repeat) if not quick else []
     rows_it = speed_vs_iterations(obj, examples30, path, repeat)
     return {
@@ -497,11 +517,15 @@ def interp_rows(*, quick: bool = False, repeat: int = REPEAT) -> dict[str, Any]:
         "by_examples_error": {str(k): v for k, v in by_k_err.items()},
         "by_examples_newton": {str(k): v for k, v in by_k_n.items()},
         "by_examples_newton_error": {str(k): v for k, v in by_k_n_err.items()},
+        "by_examples_cpu": {str(k): v for k, v in by_k_cpu.items()},
+        "by_examples_newton_cpu": {str(k): v for k, v in by_k_n_cpu.items()},
         "by_vertices": {str(k): v for k, v in by_n.items()},
         "by_vertices_error": {str(k): v for k, v in by_n_err.items()},
         "by_vertices_n": {str(k): v for k, v in by_n_nv.items()},
         "by_vertices_qn": {str(k): v for k, v in by_n_qn.items()},
         "by_vertices_qn_error": {str(k): v for k, v in by_n_qn_err.items()},
+        "by_vertices_cpu": {str(k): v for k, v in by_n_cpu.items()},
+        "by_vertices_qn_cpu": {str(k): v for k, v in by_n_qn_cpu.items()},
         "by_m": rows_m,
         "by_iterations": rows_it,
         "bar": bar,

@@ -85,10 +85,11 @@ class ReducedJacobian:
 
     def _gradient_map(
         self, n: int, e0: np.ndarray, e1: np.ndarray, h: np.ndarray, r_mat: np.ndarray
-    ) -> tuple[sp.csr_matrix, np.ndarray | None]:
+    ) -> tuple[sp.csc_matrix, np.ndarray | None]:
         """The scatter :math:`P` of the row coefficients to the vertices (``(n, E + 3H)``;
         edge: :math:`\\pm` at ``e1``/``e0``; hinge: :math:`\\pm` at ``v_a``/``v_0``) and,
-        for small meshes, :math:`P^TR` as one dense matrix."""
+        for small meshes, :math:`P^TR` as one dense matrix. Compressed by columns: the
+        product reads the coefficients in order and scatters into the small vertex vector."""
         ne, nh, m = self._ne, self._nh, self.m
         ar_e, ar_h = np.arange(ne), ne + np.arange(3 * nh)
         scatter = sp.csr_matrix(
@@ -101,10 +102,11 @@ class ReducedJacobian:
             ),
             shape=(n, ne + 3 * nh),
         )
-        scatter.sort_indices()
         dense = None
         if (ne + 3 * nh) * m <= self.DENSE_GRADIENT:
             dense = np.ascontiguousarray(scatter.T @ r_mat)
+        scatter = scatter.tocsc()
+        scatter.sort_indices()
         return scatter, dense
 
     def gradient(
