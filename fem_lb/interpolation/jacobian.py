@@ -139,7 +139,8 @@ class ReducedJacobian:
         tt = lq[:, 0] - lq[:, 1]
         tt -= llh
         tt *= 0.5 / llh
-        np.einsum("dah,ah->dh", coef[:, 1:], tt, out=coef[:, 0])
+        np.multiply(coef[:, 1], tt[0], out=coef[:, 0])
+        coef[:, 0] += coef[:, 2] * tt[1]
         if rows:
             self._coefg[...] = coef[:, 1:]
             self._ttg[...] = tt
