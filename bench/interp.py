@@ -132,6 +132,24 @@ def targets_table(res):
             f"{_met(n12 / k1 <= TARGETS['examples_ratio_12_1'])}",
         ]
     )
+    c12 = res["by_examples_newton_cg"]["12"]
+    e12c = res["by_examples_newton_cg_error"]["12"]
+    cpuc12 = res["by_examples_newton_cg_cpu"]["12"]
+    rows.append(
+        [
+            f"Table 2, 12 examples (Newton-CG, {res['newton_cg_steps']} CG steps) against 1 "
+            "example (Gauss-Newton): energy excess left after the 5-iteration budget, and time",
+            f"error ratio {e12c / max(e1, 1e-300):.2g} ({e12c:.1e} / {e1:.1e}); time ratio "
+            f"{c12 / k1:.2f} ({c12:.3f} / {k1:.3f} ms per iteration; CPU {cpuc12 / cpu1:.2f})",
+            "",
+            "",
+            f"error <= {TARGETS['examples_error_ratio_12_1']:g}x: "
+            f"{_met(e12c <= TARGETS['examples_error_ratio_12_1'] * e1)}; time <= "
+            f"{TARGETS['examples_ratio_12_1']}x: "
+            f"{_met(c12 / k1 <= TARGETS['examples_ratio_12_1'])} (wall), "
+            f"{_met(cpuc12 / cpu1 <= TARGETS['examples_ratio_12_1'])} (CPU)",
+        ]
+    )
     if n10 is not None:
         rows.append(
             [
@@ -185,6 +203,9 @@ def table2(res):
          _row("fem-lb Newton", (res["by_examples_newton"][k] for k in ks), "{:.3f}"),
          _row("CPU", (res["by_examples_newton_cpu"][k] for k in ks), "{:.3f}"),
          _row("error", (res["by_examples_newton_error"][k] for k in ks), "{:.1e}"),
+         _row("fem-lb Newton-CG", (res["by_examples_newton_cg"][k] for k in ks), "{:.3f}"),
+         _row("CPU", (res["by_examples_newton_cg_cpu"][k] for k in ks), "{:.3f}"),
+         _row("error", (res["by_examples_newton_cg_error"][k] for k in ks), "{:.1e}"),
          _row("paper", (PAPER["by_examples"][int(k)] for k in ks))],
         "l" * (len(ks) + 1),
     )  # fmt: skip
@@ -234,6 +255,9 @@ def tables(res):
         table1_text(res["bar"]),
         "Table 2 (ms per iteration, Gauss-Newton and the Newton mode `solve(second_order="
         "True)`: exact Hessian J^T J + S, the better of the Newton and the Gauss-Newton step; "
+        f"Newton-CG `solve(newton_cg_steps={res['newton_cg_steps']})`: that many CG steps on "
+        "the exact Hessian an iteration, J^T J the preconditioner, Hessian-vector products by "
+        "differences of the gradient; CPU: process time; "
         "error: fraction of the energy excess of the start c_rest left after 5 iterations):"
         f"\n\n{table2(res)}",
         "Table 3 (ms per iteration, k = 3; GN: J^T J every iteration, QN: the interpolator's "

@@ -633,3 +633,35 @@ def test_newton_mode_converges_within_the_budget_with_twelve_examples(bar):
     res = one.solve(np.ones(1), c_rest, second_order=True)
     assert res.converged
     assert np.linalg.norm(res.t - ex[0]) <= 1e-8 * np.linalg.norm(ex[0])
+
+
+def test_newton_cg_converges_within_the_budget_with_twelve_examples(bar):
+    """Newton-CG (J^T J-preconditioned CG on the exact Hessian, Hessian-vector products by
+    differences of the gradient, no S formed) reaches the long-budget minimum within the
+    5-iteration budget where Gauss-Newton is still far (counts, not times), and keeps the
+    exact one-example fixed point."""
+    x, tri, lam, phi, mass, c_rest = _basis(bar, 14)
+    ex = _twelve_examples(x, phi, lam, mass)
+    solver = TargetSolver(x, tri, lam, phi, c_rest, ex, tol=1e-13, max_iter=500)
+    w = np.full(12, 1.0 / 12)
+    ref = solver.solve(w, c_rest)
+    solver.tol, solver.max_iter = 0.0, 0
+    excess0 = solver.solve(w, c_rest).energy - ref.energy
+    solver.max_iter = 5
+    ncg = solver.solve(w, c_rest, newton_cg_steps=4)
+    gn = solver.solve(w, c_rest)
+    assert ncg.iterations == gn.iterations == 5
+    left_cg = (ncg.energy - ref.energy) / excess0
+    left_gn = (gn.energy - ref.energy) / excess0
+    assert left_cg < 1e-8
+    assert left_gn > 1e3 * max(left_cg, 1e-14)
+    # fewer CG steps: between the two
+    two = solver.solve(w, c_rest, newton_cg_steps=1)
+    assert left_cg < (two.energy - ref.energy) / excess0 < left_gn
+    one = TargetSolver(x, tri, lam, phi, c_rest, ex[:1], tol=1e-13, max_iter=50)
+    start = ex[0] + 0.02 * np.abs(ex[0]).max() * np.random.default_rng(3).standard_normal(
+        ex[0].shape
+    )
+    res = one.solve(np.ones(1), start, newton_cg_steps=4)
+    assert res.converged
+    assert np.linalg.norm(res.t - ex[0]) <= 1e-8 * np.linalg.norm(ex[0])

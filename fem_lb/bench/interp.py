@@ -27,6 +27,7 @@ __all__ = [
     "ITERATIONS",
     "LENGTH",
     "M_VALUES",
+    "NEWTON_CG_STEPS",
     "N_STEPS",
     "OBJECT_H",
     "PAPER",
@@ -98,6 +99,8 @@ POOL_POSES = (
     (-np.pi / 3, np.pi / 6, np.pi / 8),
 )
 M_VALUES = (4, 8, 14, 20, 30)
+#: CG steps per iteration of the Newton--CG rows of Table 2
+NEWTON_CG_STEPS = 4
 ITERATIONS = tuple(range(1, 11))
 N_STEPS = 50
 
@@ -302,6 +305,7 @@ def per_iteration(
     iters: int = 5,
     quasi_newton: bool = False,
     second_order: bool = False,
+    newton_cg_steps: int = 0,
 ) -> tuple[float, float, float]:
     """ms per iteration (``iters`` iterations from ``start``, setup and first residual
     included), the error after them: the fraction of the start's energy excess that is
@@ -309,13 +313,20 @@ def per_iteration(
     and the CPU ms per iteration (process time, median of the same calls).
     ``quasi_newton``: the solver's quasi-Newton mode (:math:`J^TJ` at the first iteration
     only), ``second_order`` the Newton mode (exact Hessian, the better of the Newton and the
-    Gauss--Newton step), else Gauss--Newton (:math:`J^TJ` every iteration)."""
+    Gauss--Newton step), ``newton_cg_steps`` Newton--CG with that many CG steps, else
+    Gauss--Newton (:math:`J^TJ` every iteration)."""
     tol, max_iter = solver.tol, solver.max_iter
     m3 = 3 * solver.m
 
     def run():
         curvature = np.zeros((m3, m3)) if quasi_newton else None
-        return solver.solve(w, start, curvature=curvature, second_order=second_order)
+        return solver.solve(
+            w,
+            start,
+            curvature=curvature,
+            second_order=second_order,
+            newton_cg_steps=newton_cg_steps,
+        )
 
     try:
         solver.tol, solver.max_iter = 1e-12, 500
@@ -380,7 +391,8 @@ def _solver(basis: ShapeBasis, examples: np.ndarray) -> TargetSolver:
 
 def table2(obj: ShapeBasis, repeat: int) -> tuple[dict[int, float], ...]:
     """Table 2 against the example count: ms per Gauss-Newton iteration and the error left,
-    then the same for the Newton mode (``second_order``), then the CPU ms of both."""
+    then the same for the Newton mode (``second_order``), then the CPU ms of both, then
+    ms, error and CPU ms of Newton--CG (:data:`NEWTON_CG_STEPS` CG steps)."""
     basis = obj.truncate(14)
     eb = registered_example_basis(basis, EXAMPLE_H[0], 14)
     pool = example_matrix(
@@ -392,6 +404,7 @@ def table2(obj: ShapeBasis, repeat: int) -> tuple[dict[int, float], ...]:
     ms_n = dict.fromkeys(ks, np.inf)
     cpu, cpu_n = dict.fromkeys(ks, np.inf), dict.fromkeys(ks, np.inf)
     err, err_n = {}, {}
+    ms_c, cpu_c, err_c = dict.fromkeys(ks, np.inf), dict.fromkeys(ks, np.inf), {}
     for _ in range(3):  # round robin: load changes hit all k alike
         for k in ks:
             w = np.full(k, 1.0 / k)
@@ -403,7 +416,16 @@ def table2(obj: ShapeBasis, repeat: int) -> tuple[dict[int, float], ...]:
             )
             ms_n[k], cpu_n[k] = min(ms_n[k], t), min(cpu_n[k], c)
             err_n[k] = e
-    return ms, err, ms_n, err_n, cpu, cpu_n
+            t, e, c = per_iteration(
+                solvers[k],
+                w,
+                basis.rest_coefficients,
+                max(repeat // 3, 3),
+                newton_cg_steps=NEWTON_CG_STEPS,
+            )
+            ms_c[k], cpu_c[k] = min(ms_c[k], t), min(cpu_c[k], c)
+            err_c[k] = e
+    return ms, err, ms_n, err_n, cpu, cpu_n, ms_c, err_c, cpu_c
 
 
 def table3(repeat: int, quick: bool = False) -> tuple[dict[int, Any], ...]:
@@ -489,7 +511,8 @@ def interp_rows(*, quick: bool = False, repeat: int = REPEAT) -> dict[str, Any]:
     per step), ``final_energy``, ``target_rel_error``, ``energy_rel_error``,
     ``reconstruction_error``, ``by_examples`` ``{k: ms per iteration}`` with
     ``by_examples_error`` (and ``by_examples_newton``, ``by_examples_newton_error``: the
-    Newton mode; ``by_examples_cpu``, ``by_examples_newton_cpu``: CPU ms per iteration),
+    Newton mode; ``by_examples_cpu``, ``by_examples_newton_cpu``: CPU ms per iteration;
+    ``by_examples_newton_cg`` with ``_error`` and ``_cpu``: Newton--CG),
     ``by_vertices`` ``{n: ms per iteration}`` with
     ``by_vertices_error`` and ``by_vertices_n`` (exact vertex counts), ``by_vertices_qn``
     (ms per quasi-Newton iteration, the interpolator's default) with its error,
@@ -500,7 +523,9 @@ def interp_rows(*, quick: bool = False, repeat: int = REPEAT) -> dict[str, Any]:
     repeat = max(int(repeat), 2)
     load = list(os.getloadavg())
     bar, obj, examples30, path = table1(repeat)
-    by_k, by_k_err, by_k_n, by_k_n_err, by_k_cpu, by_k_n_cpu = table2(obj, repeat)
+    by_k, by_k_err, by_k_n, by_k_n_err, by_k_cpu, by_k_n_cpu, by_k_c, by_k_c_err, by_k_c_cpu = (
+        table2(obj, repeat)
+    )
     by_n, by_n_err, by_n_nv, by_n_qn, by_n_qn_err, by_n_cpu, by_n_qn_cpu = table3(
         repeat, quick=quick
     )
@@ -519,6 +544,10 @@ def interp_rows(*, quick: bool = False, repeat: int = REPEAT) -> dict[str, Any]:
         "by_examples_newton_error": {str(k): v for k, v in by_k_n_err.items()},
         "by_examples_cpu": {str(k): v for k, v in by_k_cpu.items()},
         "by_examples_newton_cpu": {str(k): v for k, v in by_k_n_cpu.items()},
+        "by_examples_newton_cg": {str(k): v for k, v in by_k_c.items()},
+        "by_examples_newton_cg_error": {str(k): v for k, v in by_k_c_err.items()},
+        "by_examples_newton_cg_cpu": {str(k): v for k, v in by_k_c_cpu.items()},
+        "newton_cg_steps": NEWTON_CG_STEPS,
         "by_vertices": {str(k): v for k, v in by_n.items()},
         "by_vertices_error": {str(k): v for k, v in by_n_err.items()},
         "by_vertices_n": {str(k): v for k, v in by_n_nv.items()},

@@ -30,6 +30,7 @@ from fem_lb.interpolation.newton import (
     LeastSquaresProblem,
     LeastSquaresResult,
     levenberg_marquardt,
+    newton_cg,
     newton_or_gauss_newton,
 )
 from fem_lb.interpolation.reduced import (
@@ -94,6 +95,7 @@ __all__ = [
     "face_newton",
     "kabsch",
     "levenberg_marquardt",
+    "newton_cg",
     "newton_or_gauss_newton",
     "rigid_weights",
     "rotate_back",

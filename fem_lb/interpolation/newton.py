@@ -8,11 +8,14 @@ from typing import Any, Protocol
 
 import numpy as np
 from scipy.linalg.lapack import dposv as _dposv
+from scipy.linalg.lapack import dpotrf as _dpotrf
+from scipy.linalg.lapack import dpotrs as _dpotrs
 
 __all__ = [
     "LeastSquaresProblem",
     "LeastSquaresResult",
     "levenberg_marquardt",
+    "newton_cg",
     "newton_or_gauss_newton",
 ]
 
@@ -223,6 +226,133 @@ def newton_or_gauss_newton(
         if not accepted:
             break
     return LeastSquaresResult(t, it, f, converged, None, None)
+
+
+def newton_cg(
+    problem: LeastSquaresProblem,
+    starts: np.ndarray,
+    *,
+    tol: float,
+    max_iter: int,
+    cg_steps: int = 4,
+) -> LeastSquaresResult:
+    r"""Minimise :math:`\|r(t)\|^2` by Newton--CG: a few preconditioned CG steps on the
+    exact Hessian, :math:`J^TJ` the preconditioner.
+
+    At every iteration :math:`J^TJ` (Cholesky) and the gradient :math:`g`; then ``cg_steps``
+    steps of CG on :math:`(\nabla^2\phi + \mu D)\,\delta = -g` preconditioned with
+    :math:`J^TJ + \mu D` (:math:`\phi = \tfrac12|r|^2`, :math:`D = \mathrm{diag}(J^TJ)`),
+    whose Hessian-vector products are forward differences of the gradient,
+    :math:`\nabla^2\phi\,v \approx (g(t + \epsilon v) - g(t))/\epsilon` (one residual and
+    one gradient each, no :math:`J^TJ`; the second-order term :math:`S = \sum_j r_j\nabla^2
+    r_j` is never formed). The first CG iterate is the (scaled) Gauss--Newton step, so
+    ``cg_steps`` steps minimise the quadratic model over a Krylov space that contains it:
+    near-quadratic convergence where the examples disagree, at a fraction of the cost of
+    forming :math:`S`. CG stops early at non-positive curvature. If the step does not
+    decrease the objective the Gauss--Newton step is tried, then Marquardt damping as in
+    :func:`levenberg_marquardt`. Stopping rules as there.
+
+    Args:
+        problem: The residual, gradient and Gauss--Newton matrix.
+        starts: ``(j, m, 3)`` candidates; the one of the lowest objective is used.
+        tol: Relative tolerance of the step and of the objective's decrease.
+        max_iter: Bound on Jacobian evaluations.
+        cg_steps: CG steps (Hessian-vector products) per iteration.
+    """
+    m = starts.shape[1]
+    t, r, state, f = _best_start(problem, starts)
+    tiny = 1e-28 * problem.n_residuals
+    root_eps = float(np.sqrt(np.finfo(float).eps))
+    it = 0
+    converged = f <= tiny
+    mu = 0.0
+    while not converged and it < max_iter:
+        it += 1
+        grad = problem.gradient(state, r, True)
+        hess = problem.gauss_newton_matrix()
+        diag = np.diag(hess).copy()
+        np.maximum(diag, 1e-12 * diag.max(), out=diag)
+        scale = 1.0 + float(np.linalg.norm(t))
+
+        def hess_vec(v: np.ndarray, t=t, grad=grad, scale=scale) -> np.ndarray:
+            eps = root_eps * scale / max(float(np.linalg.norm(v)), 1e-300)
+            r_p, s_p = problem.residual(t + eps * v.reshape(3, m).T)
+            return (problem.gradient(s_p, r_p, False) - grad) / eps
+
+        accepted = False
+        for _ in range(60):
+            lhs = hess.copy()
+            lhs.flat[:: 3 * m + 1] += mu * diag
+            chol, info = _cholesky(lhs)
+            if info != 0:
+                mu = max(2.0 * mu, 1e-4)
+                continue
+            gn = _cho_solve(chol, -grad)
+            cg = _pcg(hess_vec, mu * diag, grad, chol, gn, cg_steps)
+            best = None
+            for delta in (cg, gn) if cg is not gn else (gn,):
+                t_new = t + delta.reshape(3, m).T
+                r_new, state_new = problem.residual(t_new)
+                f_new = float(r_new @ r_new)
+                if best is None or f_new < best[0]:
+                    best = (f_new, delta, t_new, r_new, state_new)
+                if f_new <= f:
+                    break
+            if best[0] <= f:
+                f_new, delta, t_new, r_new, state_new = best
+                small_step = float(np.linalg.norm(delta)) <= tol * (float(np.linalg.norm(t)) + tol)
+                rel = (f - f_new) / f
+                t, r, state, f = t_new, r_new, state_new, f_new
+                converged = small_step or rel <= tol or f <= tiny
+                mu /= 3.0
+                accepted = True
+                break
+            mu = max(2.0 * mu, 1e-4)
+        if not accepted:
+            break
+    return LeastSquaresResult(t, it, f, converged, None, None)
+
+
+def _pcg(
+    hess_vec: Callable[[np.ndarray], np.ndarray],
+    shift: np.ndarray,
+    grad: np.ndarray,
+    chol: np.ndarray,
+    first: np.ndarray,
+    steps: int,
+) -> np.ndarray:
+    """``steps`` CG steps on ``(H + diag(shift)) x = -grad`` from 0, preconditioner
+    ``chol`` (whose solve of ``-grad`` is ``first``); stops at non-positive curvature
+    (returning ``first`` if that is the first step)."""
+    x = np.zeros_like(grad)
+    res = -grad
+    z = first
+    p = z.copy()
+    rz = float(res @ z)
+    for _ in range(max(int(steps), 1)):
+        hp = hess_vec(p) + shift * p
+        php = float(p @ hp)
+        if not php > 0.0 or not rz > 0.0:
+            break
+        alpha = rz / php
+        x += alpha * p
+        res = res - alpha * hp
+        z = _cho_solve(chol, res)
+        rz_new = float(res @ z)
+        p = z + (rz_new / rz) * p
+        rz = rz_new
+    return x if x.any() else first
+
+
+def _cholesky(a: np.ndarray) -> tuple[np.ndarray, int]:
+    """Lower Cholesky factor (LAPACK ``dpotrf``); ``info != 0`` if not positive definite."""
+    c, info = _dpotrf(a, lower=1, clean=1)
+    return c, int(info)
+
+
+def _cho_solve(c: np.ndarray, b: np.ndarray) -> np.ndarray:
+    x, _ = _dpotrs(c, b, lower=1)
+    return x
 
 
 def _secant_state(

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fem_lb.interpolation.jacobian import ReducedJacobian
-from fem_lb.interpolation.newton import levenberg_marquardt, newton_or_gauss_newton
+from fem_lb.interpolation.newton import levenberg_marquardt, newton_cg, newton_or_gauss_newton
 from fem_lb.interpolation.reduced import ReducedGeometry, ResidualWeights, ShellGeometry
 from fem_lb.interpolation.references import CombinedReference, ExampleReferences
 from fem_lb.interpolation.second_order import SecondOrderTerm
@@ -259,6 +259,7 @@ class TargetSolver:
         curvature: np.ndarray | None = None,
         gauss_newton: np.ndarray | None = None,
         second_order: bool = False,
+        newton_cg_steps: int = 0,
     ) -> TargetResult:
         r"""Find the target configuration for weights ``w`` starting from ``c_init``.
 
@@ -295,6 +296,11 @@ class TargetSolver:
                 Gauss--Newton step each time
                 (:func:`~fem_lb.interpolation.newton.newton_or_gauss_newton`); quadratic
                 where the examples disagree; ``curvature`` is then ignored.
+            newton_cg_steps: If positive: Newton--CG
+                (:func:`~fem_lb.interpolation.newton.newton_cg`) with this many CG steps an
+                iteration, :math:`J^TJ` the preconditioner and Hessian-vector products by
+                differences of the gradient (no :math:`S` is formed); ``curvature`` and
+                ``second_order`` are then ignored.
 
         Returns:
             The :class:`TargetResult`.
@@ -311,6 +317,12 @@ class TargetSolver:
         problem = _WeightedResidual(
             self.geometry, self.jacobian, ref.residual_weights(), self.second_order
         )
+        if newton_cg_steps > 0:
+            res = newton_cg(
+                problem, cand, tol=self.tol, max_iter=self.max_iter, cg_steps=newton_cg_steps
+            )
+            energy = max(res.objective + ref.const, 0.0)
+            return TargetResult(res.t, res.iterations, energy, res.converged)
         if second_order:
             res = newton_or_gauss_newton(
                 problem, cand, problem.second_order_matrix, tol=self.tol, max_iter=self.max_iter
