@@ -46,7 +46,7 @@ class InterpResult:
         converged: Whether the target solve met its tolerance (``True`` in linear mode).
         alignment_iterations: Newton iterations of the rotation alignment (0 without).
         warm_started: Whether the previous target's predictor was offered as a start (the
-            solve starts from the lower-energy of it and ``cR``).
+            solve starts from the lowest-energy of it, ``cR`` and the linear blend).
         example_set: Name of the example set used.
     """
 
@@ -119,6 +119,9 @@ class ExampleInterpolator:
         rotation_invariant: See above.
         linear: See above.
         warm_start: See above (may be changed between steps).
+        blend_start: Offer the linear blend :math:`\sum_i w_i e_i` as a start of every
+            target solve, evaluated first (default ``True``; may be changed between steps).
+            With one example it is the minimiser, found with no iteration.
     """
 
     def __init__(
@@ -334,8 +337,9 @@ class ExampleInterpolator:
 
         Predictor: the previous target's offset from its blend, extrapolated (constant
         rate) and carried to the new blend; also the aligned configuration ``y`` unless the
-        weights moved by at most :attr:`warm_radius`. Quasi-Newton: the previous solve's
-        :math:`S` and (while younger than :attr:`gauss_newton_every`) its :math:`H_0`.
+        weights moved by at most :attr:`warm_radius`; and the blend (:attr:`blend_start`).
+        Quasi-Newton: the previous solve's :math:`S` and (while younger than
+        :attr:`gauss_newton_every`) its :math:`H_0`.
         """
         ws = st.state
         starts = [y]
@@ -348,8 +352,8 @@ class ExampleInterpolator:
             warm_started = True
             near = float(np.abs(w - ws.w_prev).sum()) <= self.warm_radius
             starts = [pred] if near else [pred, y]
-        if self.blend_start:
-            starts.append(lin)
+        if self.blend_start:  # first: with one example it is the minimiser (no other residual)
+            starts.insert(0, lin)
         curv = gn = None
         if self.quasi_newton:
             m3 = 3 * self.m

@@ -92,8 +92,8 @@ def levenberg_marquardt(
     m3 = 3 * m
     smat, hess = _secant_state(curvature, gauss_newton, m3)
     secant = smat is not None
-    t, r, state, f = _best_start(problem, starts)
     tiny = 1e-28 * problem.n_residuals
+    t, r, state, f = _best_start(problem, starts, tiny)
     it = 0  # Gauss--Newton iterations = Jacobian evaluations
     rejected = 0  # consecutive rejected (damped) trial steps
     converged = f <= tiny
@@ -185,8 +185,8 @@ def newton_or_gauss_newton(
         max_iter: Bound on Jacobian (and :math:`S`) evaluations.
     """
     m = starts.shape[1]
-    t, r, state, f = _best_start(problem, starts)
     tiny = 1e-28 * problem.n_residuals
+    t, r, state, f = _best_start(problem, starts, tiny)
     it = 0
     converged = f <= tiny
     mu = 0.0
@@ -260,8 +260,8 @@ def newton_cg(
         cg_steps: CG steps (Hessian-vector products) per iteration.
     """
     m = starts.shape[1]
-    t, r, state, f = _best_start(problem, starts)
     tiny = 1e-28 * problem.n_residuals
+    t, r, state, f = _best_start(problem, starts, tiny)
     root_eps = float(np.sqrt(np.finfo(float).eps))
     it = 0
     converged = f <= tiny
@@ -373,9 +373,10 @@ def _secant_state(
 
 
 def _best_start(
-    problem: LeastSquaresProblem, starts: np.ndarray
+    problem: LeastSquaresProblem, starts: np.ndarray, tiny: float = 0.0
 ) -> tuple[np.ndarray, np.ndarray, Any, float]:
-    """``(t, r, state, |r|^2)`` of the candidate with the lowest objective (the first on ties)."""
+    """``(t, r, state, |r|^2)`` of the candidate with the lowest objective (the first on ties;
+    the first at most ``tiny``, without evaluating the rest)."""
     t = r = state = None
     f = np.inf
     for c0 in starts:
@@ -383,6 +384,8 @@ def _best_start(
         f0 = float(r0 @ r0)
         if f0 < f or t is None:
             t, r, state, f = c0.copy(), r0, s0, f0
+        if f <= tiny:
+            break
     return t, r, state, f
 
 
