@@ -189,6 +189,7 @@ class ReducedJacobian:
         :math:`c_1 = -t_1 c_2 - t_2 c_3`, row ``h`` is :math:`\sum_a c_a \otimes g_a =
         c_2 \otimes (g_2 - t_1 g_1) + c_3 \otimes (g_3 - t_2 g_1)` (:math:`g_a = R_{v_a}
         - R_{v_0}`): two products of ``(m, b)`` and two of ``(3, m, b)`` broadcasts.
+        ``b`` at most the block size (``row_block.size // 3m``; :meth:`dense` forms all).
         """
         m = self.m
         rows = self._buffer(out, 3 * m * b).reshape(3, m, b)
