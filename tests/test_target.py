@@ -16,7 +16,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fem_lb.interpolation import DiscreteShells, TargetSolver, wrap_angle
+from fem_lb.interpolation import (
+    DiscreteShells,
+    ReducedJacobian,
+    SecondOrderTerm,
+    TargetSolver,
+    wrap_angle,
+)
 from fem_lb.shape_space import project, reconstruct
 
 from _lb_reference import lb_eigenpairs
@@ -279,6 +285,52 @@ def test_reduced_jacobian_fd(bar, jacobian_dtype):
     assert np.abs(fd - jac).max() < 1e-6 * np.abs(jac).max()
 
 
+@pytest.mark.parametrize("jacobian_dtype", [np.float64, np.float32])
+@pytest.mark.parametrize("block", [None, 97])
+def test_gauss_newton_matrix_is_jt_j(bar, jacobian_dtype, block, monkeypatch):
+    """The blocked J^T J (transposed row blocks, rank-2 hinge rows, one syrk a block) equals
+    J^T J of the rows formed at once, on a random configuration, also with blocks that do
+    not divide the edge and hinge counts."""
+    if block is not None:
+        monkeypatch.setattr(ReducedJacobian, "BLOCK", block)
+    x, tri, lam, phi, mass, c_rest = _basis(bar, 14)
+    ex = _examples(x, phi, lam, mass)[:3]
+    solver = TargetSolver(x, tri, lam, phi, c_rest, ex, jacobian_dtype=jacobian_dtype)
+    w = np.array([0.2, 0.3, 0.5])
+    t = solver.linear_interpolation(w) + 0.05 * np.random.default_rng(11).standard_normal(
+        c_rest.shape
+    )
+    _, jac = solver.residual_jacobian(t, w)  # also leaves the rows' factors at t
+    jflat = jac.transpose(0, 2, 1).reshape(jac.shape[0], 3 * t.shape[0])  # columns d*m + i
+    ref = jflat.T @ jflat
+    got = solver.jacobian.gauss_newton_matrix()
+    tol = 1e-13 if jacobian_dtype == np.float64 else 1e-6
+    assert got.dtype == np.float64 and got.shape == ref.shape
+    assert np.abs(got - got.T).max() <= tol * np.abs(ref).max()
+    assert np.abs(got - ref).max() <= tol * np.abs(ref).max()
+    # not trivially equal: the matrix has a spread spectrum
+    ev = np.linalg.eigvalsh(ref)
+    assert ev[0] > 0.0 and ev[-1] / ev[0] > 10.0
+
+
+def test_second_order_term_precision(bar):
+    """The hinge part of S in single precision equals the double-precision one to its
+    round-off (S only steers the step, like J^T J)."""
+    x, tri, lam, phi, mass, c_rest = _basis(bar, 8)
+    ex = _examples(x, phi, lam, mass)[:3]
+    solver = TargetSolver(x, tri, lam, phi, c_rest, ex, jacobian_dtype=np.float64)
+    w = np.array([0.3, 0.5, 0.2])
+    t = solver.linear_interpolation(w)
+    weights = solver.combined_reference(w).residual_weights()
+    r, _ = solver.geometry.residual(t, weights)
+    s64 = SecondOrderTerm(solver.geometry, phi / lam, np.float64).hinge_term(t, r, weights)
+    s32 = SecondOrderTerm(solver.geometry, phi / lam, np.float32).hinge_term(t, r, weights)
+    assert s32.dtype == np.float64
+    assert np.abs(s64 - s64.T).max() == 0.0
+    err = np.abs(s32 - s64).max() / np.abs(s64).max()
+    assert 0.0 < err < 1e-5
+
+
 # ------------------------------------------------------------------------------------------------
 # 2. Energy: invariances and hand-computed values
 # ------------------------------------------------------------------------------------------------
@@ -388,8 +440,7 @@ def test_cost_independent_of_k(bar):
     for a, b in zip(one.combined_reference(w2)[:-1], rep.combined_reference(w12)[:-1], strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-13)
     jo, jr = one.jacobian, rep.jacobian
-    assert jo.edge_block.shape == jr.edge_block.shape
-    assert jo.hinge_block.shape == jr.hinge_block.shape
+    assert jo.row_block.shape == jr.row_block.shape
     start = one.linear_interpolation(w2)
     np.testing.assert_allclose(rep.linear_interpolation(w12), start, rtol=1e-14)
     r1, r12 = one.solve(w2, start), rep.solve(w12, start)
@@ -580,5 +631,37 @@ def test_newton_mode_converges_within_the_budget_with_twelve_examples(bar):
     # one example: the Newton mode keeps the exact fixed point
     one = TargetSolver(x, tri, lam, phi, c_rest, ex[:1], tol=1e-13, max_iter=20)
     res = one.solve(np.ones(1), c_rest, second_order=True)
+    assert res.converged
+    assert np.linalg.norm(res.t - ex[0]) <= 1e-8 * np.linalg.norm(ex[0])
+
+
+def test_newton_cg_converges_within_the_budget_with_twelve_examples(bar):
+    """Newton-CG (J^T J-preconditioned CG on the exact Hessian, Hessian-vector products by
+    differences of the gradient, no S formed) reaches the long-budget minimum within the
+    5-iteration budget where Gauss-Newton is still far (counts, not times), and keeps the
+    exact one-example fixed point."""
+    x, tri, lam, phi, mass, c_rest = _basis(bar, 14)
+    ex = _twelve_examples(x, phi, lam, mass)
+    solver = TargetSolver(x, tri, lam, phi, c_rest, ex, tol=1e-13, max_iter=500)
+    w = np.full(12, 1.0 / 12)
+    ref = solver.solve(w, c_rest)
+    solver.tol, solver.max_iter = 0.0, 0
+    excess0 = solver.solve(w, c_rest).energy - ref.energy
+    solver.max_iter = 5
+    ncg = solver.solve(w, c_rest, newton_cg_steps=4)
+    gn = solver.solve(w, c_rest)
+    assert ncg.iterations == gn.iterations == 5
+    left_cg = (ncg.energy - ref.energy) / excess0
+    left_gn = (gn.energy - ref.energy) / excess0
+    assert left_cg < 1e-8
+    assert left_gn > 1e3 * max(left_cg, 1e-14)
+    # fewer CG steps: between the two
+    two = solver.solve(w, c_rest, newton_cg_steps=1)
+    assert left_cg < (two.energy - ref.energy) / excess0 < left_gn
+    one = TargetSolver(x, tri, lam, phi, c_rest, ex[:1], tol=1e-13, max_iter=50)
+    start = ex[0] + 0.02 * np.abs(ex[0]).max() * np.random.default_rng(3).standard_normal(
+        ex[0].shape
+    )
+    res = one.solve(np.ones(1), start, newton_cg_steps=4)
     assert res.converged
     assert np.linalg.norm(res.t - ex[0]) <= 1e-8 * np.linalg.norm(ex[0])

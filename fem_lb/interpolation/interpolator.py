@@ -46,7 +46,7 @@ class InterpResult:
         converged: Whether the target solve met its tolerance (``True`` in linear mode).
         alignment_iterations: Newton iterations of the rotation alignment (0 without).
         warm_started: Whether the previous target's predictor was offered as a start (the
-            solve starts from the lower-energy of it and ``cR``).
+            solve starts from the lowest-energy of it, ``cR`` and the linear blend).
         example_set: Name of the example set used.
     """
 
@@ -119,6 +119,9 @@ class ExampleInterpolator:
         rotation_invariant: See above.
         linear: See above.
         warm_start: See above (may be changed between steps).
+        blend_start: Offer the linear blend :math:`\sum_i w_i e_i` as a start of every
+            target solve, evaluated first (default ``True``; may be changed between steps).
+            With one example it is the minimiser, found with no iteration.
     """
 
     def __init__(
@@ -151,6 +154,7 @@ class ExampleInterpolator:
         self.gauss_newton_every = max(int(gauss_newton_every), 1)
         self.warm_radius = float(warm_radius)
         self.extrapolate = True
+        self.blend_start = True
         self.align_tol = float(align_tol)
         self.align_max_iter = int(align_max_iter)
         self._solver_kw = {
@@ -333,11 +337,12 @@ class ExampleInterpolator:
 
         Predictor: the previous target's offset from its blend, extrapolated (constant
         rate) and carried to the new blend; also the aligned configuration ``y`` unless the
-        weights moved by at most :attr:`warm_radius`. Quasi-Newton: the previous solve's
-        :math:`S` and (while younger than :attr:`gauss_newton_every`) its :math:`H_0`.
+        weights moved by at most :attr:`warm_radius`; and the blend (:attr:`blend_start`).
+        Quasi-Newton: the previous solve's :math:`S` and (while younger than
+        :attr:`gauss_newton_every`) its :math:`H_0`.
         """
         ws = st.state
-        starts = y[None]
+        starts = [y]
         warm_started = False
         if warm and ws.t_prev is not None:
             off = ws.t_prev - ws.lin_prev  # the target's offset from its linear blend
@@ -346,7 +351,9 @@ class ExampleInterpolator:
             pred = off @ rot + lin
             warm_started = True
             near = float(np.abs(w - ws.w_prev).sum()) <= self.warm_radius
-            starts = pred[None] if near else np.stack([pred, y])
+            starts = [pred] if near else [pred, y]
+        if self.blend_start:  # first: with one example it is the minimiser (no other residual)
+            starts.insert(0, lin)
         curv = gn = None
         if self.quasi_newton:
             m3 = 3 * self.m
@@ -356,7 +363,7 @@ class ExampleInterpolator:
                     gn = ws.gauss_newton
             else:
                 curv = np.zeros((m3, m3))
-        res = st.solver.solve(w, starts, curvature=curv, gauss_newton=gn)
+        res = st.solver.solve(w, np.stack(starts), curvature=curv, gauss_newton=gn)
         if self.quasi_newton:
             ws.gn_age = ws.gn_age + 1 if gn is not None else 1
             if not res.converged or res.iterations > 3:  # refresh J^T J at the next step
