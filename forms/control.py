@@ -27,6 +27,21 @@ which the caller may assemble once (:func:`control_hessian`) and reuse: the resi
 invariant under translating :math:`\\mathbf u` and/or :math:`\\mathbf u_{target}`
 (but, being linear elasticity, not under finite rotations of the difference).
 
+Frame-indifferent variant (:func:`green_control_energy`, for free bodies): the same density
+of the difference of the Green strains,
+
+.. math:: W_p^G(\\mathbf u) = \\alpha\\int_\\Omega
+    \\psi(\\mathbf E(\\mathbf u) - \\mathbf E(\\mathbf u_{target}))\\,dX, \\qquad
+    \\mathbf E(\\mathbf w) = \\tfrac12(\\mathbf F^T\\mathbf F - \\mathbf I),\\
+    \\mathbf F = \\mathbf I + \\nabla\\mathbf w,
+
+with :math:`\\psi(\\mathbf A) = \\mu\\mathbf A:\\mathbf A + \\frac\\lambda2(\\operatorname{tr}
+\\mathbf A)^2`. It depends on the current shape only through its strain, so it is
+unchanged by any rigid motion of the current configuration: its forces have no net force
+and no net torque about the current positions, and a free body keeps its momenta. It
+agrees with :math:`W_p` to second order at the rest state (same Hessian there) and is not
+quadratic (its Hessian goes with the body's nonlinear part).
+
 Quadrature: degree 0 is exact when :math:`\\mathbf u` and :math:`\\mathbf u_{target}`
 are P1 on affine tetrahedra (all gradients cell-wise constant).
 
@@ -46,6 +61,8 @@ __all__ = [
     "control_hessian",
     "control_residual",
     "control_rhs",
+    "green_control_energy",
+    "green_strain",
     "psi_linear",
     "strain",
     "stress",
@@ -102,6 +119,20 @@ def psi_linear(w: Expr, mu: ScalarLike, lmbda: ScalarLike) -> Expr:
     return mu * ufl.inner(eps, eps) + 0.5 * lmbda * ufl.tr(eps) ** 2
 
 
+def green_strain(w: Expr) -> Expr:
+    """Green--Lagrange strain :math:`\\tfrac12(\\mathbf F^T\\mathbf F - \\mathbf I)`,
+    :math:`\\mathbf F = \\mathbf I + \\nabla\\mathbf w`.
+
+    Args:
+        w: Displacement.
+
+    Returns:
+        Symmetric rank-2 UFL tensor.
+    """
+    F = ufl.Identity(w.ufl_shape[0]) + ufl.grad(w)
+    return 0.5 * (F.T * F - ufl.Identity(w.ufl_shape[0]))
+
+
 def _cell_measure(
     domain_of: Expr, quadrature_degree: int | None, dx: ufl.Measure | None
 ) -> ufl.Measure:
@@ -142,6 +173,40 @@ def control_energy(
     """
     measure = _cell_measure(u, quadrature_degree, dx)
     return alpha * psi_linear(u - u_target, mu, lmbda) * measure
+
+
+def green_control_energy(
+    u: Expr,
+    u_target: Expr,
+    mu: ScalarLike,
+    lmbda: ScalarLike,
+    alpha: ScalarLike,
+    *,
+    quadrature_degree: int | None = 0,
+    dx: ufl.Measure | None = None,
+) -> ufl.Form:
+    """Frame-indifferent example-control energy.
+
+    .. math:: W_p^G = \\alpha\\int_\\Omega\\psi(\\mathbf E(\\mathbf u)
+        - \\mathbf E(\\mathbf u_{target}))\\,dX
+
+    (module docstring). Its residual and Hessian are ``ufl.derivative`` of it.
+
+    Args:
+        u: Displacement Function (the unknown).
+        u_target: Target displacement.
+        mu: Shear modulus of the control material.
+        lmbda: First Lame parameter of the control material.
+        alpha: Example strength :math:`\\alpha \\ge 0`.
+        quadrature_degree: Quadrature degree (0 is exact for P1).
+        dx: Cell measure, see :func:`control_energy`.
+
+    Returns:
+        A rank-0 UFL form.
+    """
+    measure = _cell_measure(u, quadrature_degree, dx)
+    a = green_strain(u) - green_strain(u_target)
+    return alpha * (mu * ufl.inner(a, a) + 0.5 * lmbda * ufl.tr(a) ** 2) * measure
 
 
 def control_residual(
@@ -265,4 +330,6 @@ _alpha = ufl.Constant(_mesh)
 _R = control_residual(_u, _u_target, _mu, _lmbda, _alpha)
 _K = control_hessian(_V, _mu, _lmbda, _alpha)
 _b = control_rhs(_u_target, _mu, _lmbda, _alpha, _V)
-forms = [_R, _K, _b]
+_W_G = green_control_energy(_u, _u_target, _mu, _lmbda, _alpha)
+_R_G = ufl.derivative(_W_G, _u, ufl.TestFunction(_V))
+forms = [_R, _K, _b, _R_G, ufl.derivative(_R_G, _u, ufl.TrialFunction(_V))]

@@ -69,6 +69,8 @@ def energies(
     if operator.contact_energy is not None:
         contact = allreduce(comm, dolfinx.fem.assemble_scalar(operator.contact_energy))
     control = 0.0
-    if potential.alpha is not None:
+    if operator.control_energy is not None:  # the Green-strain control
+        control = allreduce(comm, dolfinx.fem.assemble_scalar(operator.control_energy))
+    elif potential.alpha is not None:
         control = matrices.control_energy(u - potential.u_target.x.array, potential.alpha)
     return Energies(float(kinetic), float(elastic), float(gravity), float(contact), control)

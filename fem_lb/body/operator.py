@@ -52,6 +52,8 @@ class Operator:
         bcs: The Dirichlet conditions.
         elastic_energy: Compiled :math:`W_i` of a non-quadratic material, else ``None``.
         contact_energy: Compiled penalty energy of the obstacles, or ``None``.
+        control_energy: Compiled Green-strain control energy, or ``None`` (none, or the
+            linear one: a constant matrix).
         jacobian_assemblies: Jacobians assembled so far.
         reuses_jacobian: Whether a solve may keep a Jacobian (modified Newton).
     """
@@ -73,6 +75,9 @@ class Operator:
             self.elastic_energy = dolfinx.fem.form(potential.elastic_energy())
         cen = potential.contact_energy()
         self.contact_energy = dolfinx.fem.form(cen) if cen is not None else None
+        self.control_energy: dolfinx.fem.Form | None = None
+        if potential.alpha is not None and potential.green_control:
+            self.control_energy = dolfinx.fem.form(potential.control_energy())
         self.jacobian_assemblies = 0
         self.reuses_jacobian = False
 
@@ -130,7 +135,8 @@ class FastOperator(Operator):
     Residual :math:`\\mathbf C\\mathbf x - \\mathbf r + \\mathbf R_{nl}(\\mathbf x)` and
     Jacobian :math:`\\mathbf C + \\mathbf J_{nl}(\\mathbf x)` with
     :math:`\\mathbf C = \\rho(w + a_m/h)\\mathbf M_1 + \\mathbf K + (a_k/h)\\mathbf K_{lin}
-    + \\alpha\\mathbf K_c + \\mathbf S` (:math:`w = 1/h^2`; :math:`\\mathbf S` the diagonal of the
+    + \\alpha\\mathbf K_c + \\mathbf S` (:math:`\\alpha\\mathbf K_c` only for the linear control;
+    :math:`w = 1/h^2`; :math:`\\mathbf S` the diagonal of the
     active handle springs; rebuilt only when :math:`h`, :math:`\\alpha`, the damping or the
     active springs change). The Jacobian is reused while the residual norm contracts by the
     refresh ratio. In serial :math:`\\mathbf J_{nl}` goes through :class:`BlockCSRJacobian`.
@@ -211,7 +217,7 @@ class FastOperator(Operator):
             C.axpy(1.0, mats.stiffness, SAME)
         if a_k > 0:
             C.axpy(a_k * wd, mats.damping_stiffness, SAME)
-        if pot.alpha is not None:
+        if pot.alpha is not None and not pot.green_control:
             C.axpy(pot.alpha, mats.control, SAME)
         if any(active):
             diag = C.createVecLeft()
@@ -249,7 +255,7 @@ class FastOperator(Operator):
                 rhs.axpy(a_k / h, work2)
         else:
             rhs.set(0.0)
-        if pot.alpha is not None:
+        if pot.alpha is not None and not pot.green_control:
             work.array_w[:] = pot.u_target.x.array[: 3 * n]
             mats.control.mult(work, work2)
             rhs.axpy(pot.alpha, work2)

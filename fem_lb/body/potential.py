@@ -21,6 +21,7 @@ from fem_lb.body.dirichlet import Prescribed
 from fem_lb.forms import contact, control, damping, elasticity, inertia, spring
 
 __all__ = [
+    "CONTROL_STRAINS",
     "DEFAULT_DT",
     "DEFAULT_KAPPA",
     "DEFAULT_SLIP_VELOCITY",
@@ -36,6 +37,10 @@ __all__ = [
 
 #: Default time step (s).
 DEFAULT_DT = 0.005
+#: Strains of the example control :math:`W_p`: ``"linear"`` (the paper's linear elasticity
+#: of the rest frame), ``"green"`` (the frame-indifferent Green-strain form: no net torque,
+#: for free bodies), ``"auto"`` (``"green"`` exactly when no vertex is prescribed).
+CONTROL_STRAINS = ("auto", "linear", "green")
 #: Elastic models of a body: the canonical names of :data:`fem_lb.forms.elasticity.MODELS`
 #: at import (a model registered later is accepted too).
 MATERIALS = elasticity.model_names()
@@ -216,7 +221,8 @@ class Potential:
             ``damping_k`` their Constants.
         alpha: Example strength or ``None`` (no control); ``alpha_c``, ``control_mu``,
             ``control_lmbda`` its Constants; ``u_target`` the target Function (``None``
-            before :meth:`add_control`).
+            before :meth:`add_control`); ``control_strain`` the strain of :math:`W_p`
+            (:data:`CONTROL_STRAINS`).
         revision: Number of changes that need new forms.
     """
 
@@ -265,6 +271,7 @@ class Potential:
         self.control_mu = self.const(0.0)
         self.control_lmbda = self.const(0.0)
         self.u_target: dolfinx.fem.Function | None = None
+        self.control_strain = "auto"
         self.revision = 0
 
     # ---------------------------------------------------------------------------------
@@ -502,6 +509,31 @@ class Potential:
             self.u_target = dolfinx.fem.Function(self.V, name="u_target")
         self.revision += 1
 
+    def set_control_strain(self, strain: str) -> None:
+        """The strain of :math:`W_p`, one of :data:`CONTROL_STRAINS`."""
+        if strain not in CONTROL_STRAINS:
+            raise ValueError(
+                f"{self.name}: control strain must be one of {CONTROL_STRAINS}, got {strain!r}"
+            )
+        if strain != self.control_strain:
+            self.revision += 1
+        self.control_strain = strain
+
+    @property
+    def green_control(self) -> bool:
+        """Whether :math:`W_p` is the frame-indifferent Green-strain form: ``"green"``, or
+        ``"auto"`` on a body without prescribed vertices (a free body)."""
+        if self.control_strain == "auto":
+            return not self.dirichlet.fixed.any()
+        return self.control_strain == "green"
+
+    def control_energy(self) -> ufl.Form:
+        """:math:`W_p` of the unknown (:attr:`green_control`: the Green-strain form)."""
+        if self.u_target is None:
+            raise RuntimeError(f"{self.name}: add_control first")
+        make = control.green_control_energy if self.green_control else control.control_energy
+        return make(self.u, self.u_target, self.control_mu, self.control_lmbda, self.alpha_c)
+
     def check_alpha(self, alpha: float) -> None:
         """Raise ``ValueError`` unless ``alpha >= 0``."""
         if not alpha >= 0:
@@ -601,9 +633,7 @@ class Potential:
                 scale=sp.scale,
             )  # fmt: skip
         if self.alpha is not None:
-            Pi += control.control_energy(
-                u, self.u_target, self.control_mu, self.control_lmbda, self.alpha_c
-            )
+            Pi += self.control_energy()
         for term in (self.contact_energy(), self.friction_energy()):
             if term is not None:
                 Pi += term
@@ -653,9 +683,13 @@ class Potential:
         return sum(terms[1:], terms[0]) if terms else None
 
     def nonlinear_energy(self) -> ufl.Form | None:
-        """The non-quadratic part: elasticity (unless quadratic), contact and friction."""
+        """The non-quadratic part: elasticity (unless quadratic), contact, friction and the
+        Green-strain control (:attr:`green_control`)."""
         nl = None if self.quadratic else self.elastic_energy()
-        for term in (self.contact_energy(), self.friction_energy()):
+        terms = [self.contact_energy(), self.friction_energy()]
+        if self.alpha is not None and self.green_control:
+            terms.append(self.control_energy())
+        for term in terms:
             if term is not None:
                 nl = term if nl is None else nl + term
         return nl

@@ -13,8 +13,10 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import dolfinx.fem
+import dolfinx.fem.petsc
 import dolfinx.mesh
 import numpy as np
+import ufl
 from mpi4py import MPI
 from petsc4py import PETSc
 
@@ -534,7 +536,12 @@ class SoftBody:
         return self
 
     def add_control(
-        self, alpha: float, *, E: float | None = None, nu: float | None = None
+        self,
+        alpha: float,
+        *,
+        E: float | None = None,
+        nu: float | None = None,
+        strain: str = "auto",
     ) -> SoftBody:
         """Example control :math:`W_p = \\alpha\\int\\psi_{lin}(\\mathbf u - \\mathbf u_{target})`.
 
@@ -542,9 +549,15 @@ class SoftBody:
             alpha: Example strength :math:`\\alpha \\ge 0` (:meth:`set_alpha` changes it).
             E: Young's modulus of the control material (default: the body's).
             nu: Poisson's ratio of the control material (default: the body's).
+            strain: The strain of :math:`W_p` (:data:`~fem_lb.body.potential.CONTROL_STRAINS`):
+                ``"linear"`` is the paper's, ``"green"`` the frame-indifferent form of the
+                Green strains (no net force or torque: a free body keeps its momenta),
+                ``"auto"`` the Green form exactly when no vertex is prescribed
+                (docs/design/control.md).
         """
         pot = self.potential
         pot.check_alpha(alpha)
+        pot.set_control_strain(strain)
         mu, lmbda = elasticity.lame_from_youngs(
             self.E if E is None else E, self.nu if nu is None else nu
         )
@@ -597,7 +610,8 @@ class SoftBody:
         return energies(self.potential, self.matrices, self.stepper.operator, self._rest)
 
     def control_force(self) -> np.ndarray:
-        """Control force :math:`-\\alpha\\mathbf K_c(\\mathbf u - \\mathbf u_{target})`.
+        """Control force :math:`-\\alpha\\mathbf K_c(\\mathbf u - \\mathbf u_{target})` (of the
+        Green-strain form, :math:`-\\partial W_p^G/\\partial\\mathbf u`, when that is in use).
 
         Returns:
             ``(N, 3)`` nodal forces in input order on every rank. Collective.
@@ -605,5 +619,14 @@ class SoftBody:
         pot = self.potential
         if pot.alpha is None:
             raise RuntimeError(f"{self.name}: add_control first")
+        if pot.green_control:
+            form = dolfinx.fem.form(
+                ufl.derivative(pot.control_energy(), self.u, ufl.TestFunction(self.V))
+            )
+            b = dolfinx.fem.petsc.assemble_vector(form)
+            b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+            f = -b.array_r.reshape(-1, 3).copy()
+            b.destroy()
+            return self.state.gather(f)
         d = self.u.x.array - self.u_target.x.array
         return self.state.gather(self.matrices.control_force(d, pot.alpha))
