@@ -133,7 +133,7 @@ def test_rest_frame_control_would_spin_it():
 
 
 def test_spinning_body_keeps_its_angular_momentum():
-    _, mass, xs, vs, _ = simulate('[initial]\nangular_velocity = [0.3, 0.0, 1.5]\n')
+    _, mass, xs, vs, _ = simulate("[initial]\nangular_velocity = [0.3, 0.0, 1.5]\n")
     _, l0, _ = momenta(mass, xs[0], vs[0])
     _, l1, _ = momenta(mass, xs[-1], vs[-1])
     assert np.linalg.norm(l0) > 1e3
