@@ -11,6 +11,7 @@ from fem_lb.body.energies import Energies, energies
 from fem_lb.body.matrices import ConstantMatrices
 from fem_lb.body.operator import BlockCSRJacobian, FastOperator, Operator, ReferenceOperator
 from fem_lb.body.potential import (
+    CONTROL_STRAINS,
     DEFAULT_DT,
     DEFAULT_KAPPA,
     DEFAULT_SLIP_VELOCITY,
@@ -43,6 +44,7 @@ from fem_lb.body.stepper import (
 
 __all__ = [
     "ATOL_PER_WEIGHT",
+    "CONTROL_STRAINS",
     "DEFAULT_DT",
     "DEFAULT_KAPPA",
     "DEFAULT_REFRESH_RATIO",
