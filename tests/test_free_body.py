@@ -21,7 +21,9 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
+from fem_lb.body import SoftBody
 from fem_lb.geometry import tet_mass
+from fem_lb.meshes.bars import cuboid_bar
 from fem_lb.scene import parse_scene
 from fem_lb.simulation import Simulation
 
@@ -159,3 +161,53 @@ def test_rotated_start_gives_the_rotated_trajectory(at_rest):
     moved = np.abs(xs[-1] - xs[0]).max()
     for a, b in zip(xs, turned, strict=True):
         assert np.abs(b - ((a - c) @ q.T + c_t)).max() < 1e-5 * moved
+
+
+# ---------------------------------------------------------------------------------------
+# the Green-strain form on a small free bar (SoftBody directly)
+# ---------------------------------------------------------------------------------------
+def small_free_bar(**kwargs) -> SoftBody:
+    mesh = cuboid_bar(1.0, 0.3, 0.3, h=0.15, volume=True)
+    args = {"material": "stable_neo_hookean", "E": 1e5, "nu": 0.3, "rho": RHO} | kwargs
+    return SoftBody(COMM, mesh.points, mesh.cells[0].data, **args)
+
+
+def smooth_target(x: np.ndarray) -> np.ndarray:
+    return np.column_stack([x[:, 0] ** 2, x[:, 0] * x[:, 1], np.sin(2.0 * x[:, 0])])
+
+
+def test_green_control_is_the_paper_s_to_first_order_at_rest():
+    """At u = 0 the Green-strain force of a target eps * t differs from the linear one by
+    O(eps^2): the relative difference halves with eps."""
+    forces = {}
+    for strain in ("green", "linear"):
+        body = small_free_bar().add_control(3.0, strain=strain)
+        assert body.potential.green_control == (strain == "green")
+        for eps in (1e-2, 5e-3):
+            body.set_target_displacement(eps * smooth_target(body.points))
+            forces[strain, eps] = body.control_force()
+    rel = {
+        eps: np.abs(forces["green", eps] - forces["linear", eps]).max()
+        / np.abs(forces["linear", eps]).max()
+        for eps in (1e-2, 5e-3)
+    }
+    assert rel[1e-2] < 0.05
+    assert rel[1e-2] / rel[5e-3] == pytest.approx(2.0, rel=0.1)
+
+
+def test_green_control_fast_assembly_matches_ufl_reference():
+    results = {}
+    for assembly in ("fast", "ufl"):
+        body = small_free_bar(assembly=assembly, velocity_tol=None, options={"snes_rtol": 1e-11})
+        x = body.points
+        body.add_control(2.0).add_gravity((0.0, 0.0, -9.81))
+        assert body.potential.green_control
+        body.set_target_displacement(0.2 * smooth_target(x))
+        body.set_state(velocity=np.cross([0.0, 0.0, 2.0], x - x.mean(axis=0)))
+        for _ in range(6):
+            body.step(0.005)
+        results[assembly] = (body.displacement(), body.energies())
+    (u_fast, e_fast), (u_ufl, e_ufl) = results["fast"], results["ufl"]
+    assert np.abs(u_fast - u_ufl).max() < 1e-9 * np.abs(u_ufl).max()
+    assert e_fast.control > 0
+    assert e_fast.control == pytest.approx(e_ufl.control, rel=1e-8)
