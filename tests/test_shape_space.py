@@ -382,6 +382,33 @@ def _eq9_error(surface, spec, m, y):
     ) / m_norm(basis, u)
 
 
+def _cluster_alignment(lam: np.ndarray, f: np.ndarray, g: np.ndarray, rel: float = 1e-5):
+    """Block-diagonal orthogonal ``R`` with ``f @ R`` closest to ``g``: one block per cluster of
+    eigenvalues within ``rel`` of each other (the polar factor of ``f_C^T g_C``)."""
+    rot = np.zeros((len(lam), len(lam)))
+    start = 0
+    for j in range(1, len(lam) + 1):
+        if j == len(lam) or abs(lam[j] - lam[j - 1]) > rel * abs(lam[j]):
+            c = slice(start, j)
+            u, _, vt = np.linalg.svd(f[:, c].T @ g[:, c])
+            rot[c, c] = u @ vt
+            start = j
+    return rot
+
+
+def test_cluster_alignment_undoes_a_rotation_within_a_pair():
+    """The test helper: a pair rotated by 30 degrees and a flipped single are restored."""
+    rng = np.random.default_rng(1)
+    g = np.linalg.qr(rng.standard_normal((40, 3)))[0]
+    t = np.radians(30.0)
+    r = np.array([[np.cos(t), -np.sin(t), 0.0], [np.sin(t), np.cos(t), 0.0], [0.0, 0.0, -1.0]])
+    f = g @ r
+    rot = _cluster_alignment(np.array([1.0, 1.0 + 1e-9, 2.0]), f, g)
+    assert np.abs(f @ rot - g).max() <= 1e-12
+    rot = _cluster_alignment(np.array([1.0, 1.5, 2.0]), f, g)  # no pair: signs only
+    assert np.abs(f @ rot - g).max() > 0.1
+
+
 def test_higher_degree_projection_is_consistent():
     """P2/P3 eigenfunctions enter through their P1 loads (int f phi_v): orthogonal to the
     constants to round-off (the corner values with a P1 mass leak O(h^2)), and scale
@@ -401,9 +428,12 @@ def test_higher_degree_projection_is_consistent():
         assert np.abs(basis.coefficients(x + 3.0) - c).max() <= 1e-12 * np.abs(c).max()
         big = from_arrays(surface.points * 2.0, surface.triangles, name="bar x2")
         s_big = eigenpairs(big, 8, degree=degree)
-        signs = np.sign(np.einsum("ij,ij->j", s_big.eigenvectors, spec.eigenvectors))
+        # the square bar's eigenvalues come in pairs: within a pair the solver's basis is
+        # arbitrary (it differs between runs and rank counts), so the scaled basis is aligned
+        # to the first by an orthogonal map per cluster (Procrustes), a sign for a single one
+        rot = _cluster_alignment(s_big.eigenvalues * 4.0, s_big.eigenvectors, spec.eigenvectors)
         s_big = dataclasses.replace(
-            s_big, eigenvectors=s_big.eigenvectors * signs, loads=s_big.loads * signs
+            s_big, eigenvectors=s_big.eigenvectors @ rot, loads=s_big.loads @ rot
         )
         assert (
             np.abs(ShapeBasis(big, s_big).coefficients(2.0 * x) - c).max() <= 1e-8 * np.abs(c).max()
