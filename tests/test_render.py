@@ -127,3 +127,65 @@ def test_scene_strip_and_animation(out):
 def test_no_panels_raises(out):
     with pytest.raises(ValueError, match="no panels"):
         R.render_panels([], out / "e.png")
+
+
+def test_obstacle_is_drawn_where_it_is(bar, out):
+    """A red sphere obstacle beside the bar (seen from the front, x to the right): red pixels
+    appear right of the bar's pixels, inside the frame; without it there are none."""
+    pts, tri = bar
+    right = float(pts[:, 0].max())
+    centre = np.array([right + 1.5, 0.5, 0.5])
+    ball = R.Obstacle(*R.sphere_mesh(centre, 0.6), color="#ff0000", opacity=1.0)
+
+    def red(img):
+        rgb = img[..., :3].astype(int)
+        r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+        return (r > 120) & (g < 0.5 * r) & (b < 0.5 * r)
+
+    kw = dict(elev=0.0, azim=-90.0)
+    plain = imageio.imread(R.render_panels([R.Panel(pts, tri)], out / "p.png", **kw))
+    img = imageio.imread(R.render_panels([R.Panel(pts, tri, obstacles=(ball,))], out / "o.png",
+                                         **kw))  # fmt: skip
+    assert not red(plain).any()
+    assert_framed(img)
+    cols = np.arange(img.shape[1])[None, :].repeat(img.shape[0], axis=0)
+    r, g, b = (img[..., k].astype(int) for k in range(3))
+    body = (r > 100) & (g > 0.6 * r) & (b < 0.8 * g)
+    assert body.sum() > 1000  # the bar, surface colour
+    assert red(img).sum() > 200
+    assert cols[red(img)].min() > cols[body].max()  # the ball is right of the bar
+
+
+def test_obstacle_meshes_are_where_the_scene_puts_them():
+    """The gallery's obstacles of a scene at time t: the sphere centred on its path's point
+    with its radius, the torus's tube at its minor radius from the core circle, the box's
+    corners at its half-extents, the ground at its height, the wall on its plane."""
+    from pathlib import Path
+
+    from fem_lb.bench.gallery import scene_obstacles
+    from fem_lb.scene import parse_scene
+
+    data = {
+        "object": {"generator": "cuboid_bar", "params": {"h": 0.5}},
+        "time": {"h": 0.01, "steps": 1},
+        "ground": {"height": -0.5},
+        "walls": [{"normal": [1.0, 0.0, 0.0], "offset": -1.0}],
+        "spheres": [{"radius": 0.3, "path": {"type": "linear", "start": [0, 0, 2],
+                                              "velocity": [0, 0, -1]}}],
+        "tori": [{"major_radius": 1.0, "minor_radius": 0.1, "axis": [1, 0, 0],
+                  "path": {"type": "linear", "start": [2, 0, 0]}}],
+        "boxes": [{"half_extents": [1.0, 0.5, 0.1], "path": {"type": "linear",
+                                                              "start": [0, 0, 3]}}],
+    }  # fmt: skip
+    scene = parse_scene(data, Path("obstacles.toml"))
+    ground, wall, ball, hoop, plate = scene_obstacles(scene, 0.5, np.zeros(3), np.ones(3))
+    np.testing.assert_allclose(ground.points[:, 2], -0.5)
+    np.testing.assert_allclose(wall.points[:, 0], -1.0)
+    # the ground spans the body's extent and more
+    assert ground.points[:, 0].min() < 0.0 and ground.points[:, 0].max() > 1.0
+    np.testing.assert_allclose(np.linalg.norm(ball.points - [0, 0, 1.5], axis=1), 0.3)
+    rho = np.hypot(hoop.points[:, 1], hoop.points[:, 2])
+    np.testing.assert_allclose(np.hypot(rho - 1.0, hoop.points[:, 0] - 2.0), 0.1, atol=1e-12)
+    np.testing.assert_allclose(np.abs(plate.points - [0, 0, 3]), [[1.0, 0.5, 0.1]] * 8)
+    for o in (ground, wall, ball, hoop, plate):
+        assert o.triangles.max() < len(o.points)

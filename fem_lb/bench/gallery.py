@@ -22,8 +22,19 @@ from fem_lb import meshes as M
 from fem_lb.geometry import from_meshio
 from fem_lb.interpolation import TargetSolver
 from fem_lb.parallel import on_root
-from fem_lb.render import Panel, render_animation, render_fields, render_frames, render_panels
-from fem_lb.scene import parse_scene
+from fem_lb.render import (
+    Obstacle,
+    Panel,
+    box_mesh,
+    plane_quad,
+    render_animation,
+    render_fields,
+    render_frames,
+    render_panels,
+    sphere_mesh,
+    torus_mesh,
+)
+from fem_lb.scene import Scene, parse_scene
 from fem_lb.shape_space import ShapeBasis
 from fem_lb.simulation import Simulation
 from fem_lb.simulation.demo import DEMO_SCENE
@@ -43,6 +54,7 @@ __all__ = [
     "fig16_registered_eigenfunctions",
     "s_shape_pose",
     "scene_data",
+    "scene_obstacles",
     "scene_pictures",
     "stand_ins",
     "write_gallery",
@@ -56,6 +68,8 @@ BAR = {"length": 4.0, "width": 1.0, "height": 1.0}
 SCENES_DIR = Path(__file__).resolve().parents[2] / "scenes"
 #: ``--quick``: every generator's ``h`` times this (and no separate eigen-surface).
 QUICK_COARSEN = 1.5
+#: Colour of the ground (the other obstacles: :data:`fem_lb.render.OBSTACLE_COLOR`).
+GROUND_COLOR = "#b9b4a8"
 
 
 def _bar_basis(comm: MPI.Intracomm, m: int, h: float = 0.25) -> ShapeBasis:
@@ -251,11 +265,56 @@ def scene_data(name: str, quick: bool = False) -> tuple[dict, Path]:
     return data, path
 
 
+def scene_obstacles(scene: Scene, t: float, lo: np.ndarray, hi: np.ndarray,
+                    margin: float = 0.15) -> tuple[Obstacle, ...]:  # fmt: skip
+    """The scene's obstacles at time ``t`` as meshes: the ground and the walls as rectangles
+    over the box ``[lo, hi]`` (the body's extent over the run) widened by ``margin`` of its
+    size, the spheres, tori and boxes (plates) where their paths put them.
+
+    Args:
+        scene: The scene.
+        t: Time (s).
+        lo: Lower corner of the body's extent.
+        hi: Upper corner.
+        margin: Widening of the ground and walls (fraction of the extent's largest side).
+
+    Returns:
+        The obstacles, ground first.
+    """
+    lo, hi = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
+    pad = margin * float((hi - lo).max())
+    lo, hi = lo - pad, hi + pad
+    out = []
+    if scene.ground is not None:
+        out.append(Obstacle(*plane_quad((0.0, 0.0, 1.0), scene.ground.height, lo, hi),
+                            color=GROUND_COLOR, opacity=0.6))  # fmt: skip
+    for w in scene.walls:
+        out.append(Obstacle(*plane_quad(w.normal, w.offset, lo, hi)))
+    for sph in scene.spheres:
+        out.append(Obstacle(*sphere_mesh(sph.path.position(t), sph.radius)))
+    for tor in scene.tori:
+        out.append(Obstacle(*torus_mesh(tor.path.position(t), tor.axis, tor.major_radius,
+                                        tor.minor_radius)))  # fmt: skip
+    for box in scene.boxes:
+        rot = None if box.rotate is None else box.rotate.matrix()
+        out.append(Obstacle(*box_mesh(box.path.position(t), box.half_extents, rot)))
+    return tuple(out)
+
+
+def _obstacle_frames(scene: Scene, frames: Sequence[tuple[float, np.ndarray]],
+                     vv: np.ndarray) -> list[tuple[Obstacle, ...]]:  # fmt: skip
+    """:func:`scene_obstacles` of every frame, over the body's extent of all of them."""
+    pts = np.concatenate([x[vv] for _, x in frames])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    return [scene_obstacles(scene, t, lo, hi) for t, _ in frames]
+
+
 def scene_pictures(out: str | os.PathLike, names: Sequence[str],
                    comm: MPI.Intracomm | None = None, *, quick: bool = False,
                    gif_frames: int = 30, steps: int | None = None) -> list[str]:  # fmt: skip
     """A frame strip ``<name>_frames.png`` (6 frames) and an animation ``<name>.gif`` of
-    every scene ``names`` (files of ``scenes/``) run over its duration. Collective.
+    every scene ``names`` (files of ``scenes/``) run over its duration, with its obstacles
+    (:func:`scene_obstacles`). Collective.
 
     Args:
         out: Output directory (created).
@@ -282,12 +341,16 @@ def scene_pictures(out: str | os.PathLike, names: Sequence[str],
         surf = sim.body.surface
         tri, vv = surf.corner_triangles, surf.volume_vertices
         rest = sim.points[vv]
-        strip = [frames[i] for i in np.linspace(0, len(frames) - 1, 6).round().astype(int)]
+        idx = np.linspace(0, len(frames) - 1, 6).round().astype(int)
+        strip = [frames[i] for i in idx]
+        obstacles = _obstacle_frames(sim.scene, frames, vv)
         files.append(render_frames([x[vv] for _, x in strip], tri, out / f"{name}_frames.png",
                                    times=[t for t, _ in strip], rest=rest,
-                                   title=name.replace("_", " ")))  # fmt: skip
+                                   title=name.replace("_", " "),
+                                   obstacles=[obstacles[i] for i in idx]))  # fmt: skip
         files.append(render_animation([x[vv] for _, x in frames], tri, out / f"{name}.gif",
-                                      rest=rest, size=(360, 270)))  # fmt: skip
+                                      rest=rest, size=(360, 270),
+                                      obstacles=obstacles))  # fmt: skip
     return files
 
 

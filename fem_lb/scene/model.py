@@ -98,6 +98,10 @@ class ShapeSpace:
         initial_set: Example set active at t = 0 (``None``: the first example's set).
         interpolation: ``"energy"`` (the weighted-energy target, Eq. 6) or ``"linear"`` (the
             linear blend of the examples' coefficients, the baseline of Fig. 4).
+        parts: Named parts the eigen-surface is restricted to (the object's and every
+            example's: the triangles with all corners in them); empty: the whole surface.
+            The whole body is simulated; the other parts follow through its elasticity and
+            the spread of the control's displacement.
     """
 
     m: int = key_field(14, ge=1)
@@ -111,6 +115,7 @@ class ShapeSpace:
     mu: float = key_field(1.0, gt=0.0)
     initial_set: str | None = None
     interpolation: str = key_field("energy", choices=INTERPOLATIONS)
+    parts: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -288,7 +293,9 @@ class Scene:
         )
         lines = [
             f"scene {self.name} ({self.path})",
-            f"  object: {self.object.source.describe()} [eigen surface: {surface}]",
+            f"  object: {self.object.source.describe()} [eigen surface: {surface}"
+            + (f", parts {', '.join(ss.parts)}" if ss.parts else "")
+            + "]",
             f"  material: {mat.model} E={mat.E:g} Pa nu={mat.nu:g} rho={mat.rho:g} kg/m^3"
             + (
                 f" damping a_m={mat.mass_damping:g}/s a_k={mat.stiffness_damping:g} s"
@@ -354,7 +361,8 @@ class Scene:
         out: dict[str, Any] = {
             "object": self.object.to_dict(),
             "material": _plain(self.material),
-            "shape_space": _plain(self.shape_space),
+            "shape_space": {k: v for k, v in _plain(self.shape_space).items()
+                            if k != "parts" or v},  # fmt: skip
             "time": self.time.to_dict(),
         }
         if self.examples:

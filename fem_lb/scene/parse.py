@@ -236,7 +236,8 @@ def _material(ctx: Context, data: Any) -> Material:
 
 def _shape_space(ctx: Context, data: Any) -> ShapeSpace:
     t = Table(ctx, "shape_space", data, keys_of(ShapeSpace))
-    ss = ShapeSpace(**t.fields(ShapeSpace))
+    scalars = tuple(n for n in ShapeSpace.__dataclass_fields__ if n != "parts")
+    ss = ShapeSpace(**t.fields(ShapeSpace, scalars), parts=_part_names(t))
     if ss.kernel_radius is not None and ss.transfer != "kernel":
         raise t.error("kernel_radius only applies to transfer = 'kernel'")
     if ss.degree not in (1, 2, 3):
@@ -246,6 +247,19 @@ def _shape_space(ctx: Context, data: Any) -> ShapeSpace:
     if ss.lumped and ss.degree > 1 and ss.transfer == "volumetric":
         raise t.error("lumped = true needs degree 1 with transfer = 'volumetric'")
     return ss
+
+
+def _part_names(t: Table) -> tuple[str, ...]:
+    """``[shape_space] parts``: distinct non-empty part names (empty: none given)."""
+    names = t.array("parts", [])
+    if "parts" in t.data and not names:
+        raise t.error("parts: expected at least one part name (leave the key out for all)")
+    for v in names:
+        if not isinstance(v, str) or not v:
+            raise t.type_error("parts", "an array of part names (non-empty strings)", names)
+    if len(set(names)) != len(names):
+        raise t.error(f"parts: a part is named twice in {names}")
+    return tuple(names)
 
 
 def _array_of_tables(ctx: Context, name: str, data: Any) -> list[tuple[str, Any]]:

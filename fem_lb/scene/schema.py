@@ -450,7 +450,15 @@ def json_schema() -> dict[str, Any]:
         generator_only=("surface_h",),
     )
     obj["allOf"].append(_mesh_only(tet_keys))
-    shape_space = _flat(ShapeSpace)
+    shape_space = _flat(ShapeSpace, tuple(n for n in ShapeSpace.__dataclass_fields__
+                                          if n != "parts"))  # fmt: skip
+    shape_space["properties"]["parts"] = {
+        "type": "array",
+        "items": {"type": "string", "minLength": 1},
+        "minItems": 1,
+        "uniqueItems": True,
+        "description": _text(field_docs(ShapeSpace)["parts"]),
+    }
     shape_space["if"] = {
         "properties": {"transfer": {"not": {"const": "kernel"}}},
         "required": ["transfer"],

@@ -37,8 +37,14 @@ from fem_lb.simulation.checks import (
     check_time,
     region_vertices,
 )
-from fem_lb.simulation.correspondences import _region_on
-from fem_lb.simulation.examples import CacheDir, ExampleFactory, _tet_mesh, object_mesh
+from fem_lb.simulation.correspondences import _region_on, parts_on_surface
+from fem_lb.simulation.examples import (
+    CacheDir,
+    ExampleFactory,
+    _tet_mesh,
+    object_mesh,
+    restrict_to_parts,
+)
 from fem_lb.spectra import Spectrum, eigenpairs, volume_eigenpairs
 
 __all__ = [
@@ -76,6 +82,11 @@ def check_scene(scene: Scene) -> None:
     if scene.regions and scene.shape_space.degree != 1:
         raise ValueError(
             f"{scene.path}: [[regions]] (local examples, Sec. 7) need [shape_space] degree = 1"
+        )
+    if volumetric and scene.shape_space.parts:
+        raise ValueError(
+            f"{scene.path}: [shape_space] parts needs transfer = 'kernel' (it restricts the "
+            "eigen-surface); remove it"
         )
     if volumetric and scene.object.surface_h is not None:
         raise ValueError(
@@ -358,6 +369,11 @@ def _surface_space(
     if sc.object.surface_h is not None:
         kw = dict(src.kwargs(), h=sc.object.surface_h)
         surface = from_meshio(src.function(**kw), name=f"{sc.name} eigen-surface")
+    if ss.parts:  # the eigen-surface of the named parts only; the whole body is simulated
+        surface, _ = restrict_to_parts(
+            surface, parts_on_surface(surface, object_parts), ss.parts,
+            f"{sc.path}: [shape_space]", "the object's mesh",
+        )  # fmt: skip
     try:
         coupling = SurfaceCoupling(points, boundary, surface, radius=ss.kernel_radius)
     except ValueError as exc:

@@ -40,6 +40,7 @@ from fem_lb.shape_space import (
     RegionExample,
     ShapeBasis,
     VolumeBasis,
+    region_submesh,
 )
 from fem_lb.simulation.checks import check_posed_file
 from fem_lb.simulation.correspondences import (
@@ -58,6 +59,7 @@ __all__ = [
     "ExampleFactory",
     "ExampleGeometry",
     "object_mesh",
+    "restrict_to_parts",
 ]
 
 #: Extra eigenpairs computed for an example beyond the object's ``m`` (registration may
@@ -126,6 +128,50 @@ def _source_surface(source: MeshSource, name: str) -> SurfaceMesh:
     if source.generator is not None:
         return from_meshio(source.function(**source.kwargs()), name=name)
     return read_surface(source.path)
+
+
+def restrict_to_parts(
+    surface: SurfaceMesh,
+    parts: Mapping[str, np.ndarray],
+    names: tuple[str, ...],
+    where: str,
+    what: str,
+) -> tuple[SurfaceMesh, np.ndarray]:
+    """``surface`` restricted to the named parts ``names`` (``[shape_space] parts``): the
+    triangles whose corners all lie in them.
+
+    Args:
+        surface: The surface.
+        parts: Its named parts (name -> vertex indices).
+        names: The parts kept.
+        where: The scene (file and table), in messages.
+        what: The surface, in messages.
+
+    Returns:
+        ``(submesh, vertex_map)``: the submesh (with ``volume_vertices`` and ``parts``
+        carried over) and each of its vertices' index on ``surface``.
+
+    Raises:
+        ValueError: A part ``surface`` lacks (the message names the parts it has), or no
+            triangle in the parts.
+    """
+    missing = [p for p in names if p not in parts]
+    if missing:
+        have = ", ".join(sorted(parts)) if parts else "none"
+        raise ValueError(
+            f"{where}: parts: {what} has no part {missing[0]!r} (its parts: {have})"
+        )
+    keep = np.unique(np.concatenate([np.asarray(parts[p], dtype=np.int64) for p in names]))
+    label = f"{surface.name} [parts {', '.join(names)}]"
+    try:
+        sub, vmap = region_submesh(surface, keep, name=label)
+    except ValueError as exc:
+        raise ValueError(f"{where}: parts: {exc}") from None
+    if surface.volume_vertices is not None:
+        sub.volume_vertices = np.asarray(surface.volume_vertices, dtype=np.int64)[vmap]
+    sub.parts = {k: np.flatnonzero(np.isin(vmap, v)) for k, v in parts.items()}
+    sub.parts = {k: v for k, v in sub.parts.items() if v.size}
+    return sub, vmap
 
 
 def _posed(surface: SurfaceMesh, source: MeshSource, name: str, deform: Deform | None = None):
@@ -304,6 +350,11 @@ class ExampleFactory:
         base = _source_surface(rest_src, name)
         scale = rest_src.deform if _is_scale(rest_src.deform) else None
         pose, rest_pose = _example_poses(ex, base, rest_src, name, where)
+        if sc.shape_space.parts and not self.volumetric:  # the eigen-surface's parts only
+            base, vmap = restrict_to_parts(base, base.parts, sc.shape_space.parts,
+                                           f"{where}", "the example's mesh")  # fmt: skip
+            pose = pose[vmap]
+            rest_pose = None if rest_pose is None else rest_pose[vmap]
         obj = self.surface
         same = (
             scale is None
