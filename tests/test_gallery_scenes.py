@@ -16,18 +16,22 @@ from mpi4py import MPI
 from test_scenes import GALLERY_TESTED, check_run, reduced
 
 from fem_lb import meshes as M
-from fem_lb.scene import Deform, MeshSource, parse_scene
+from fem_lb.scene import Deform, MeshSource, SceneError, parse_scene
 from fem_lb.simulation import Simulation
 from fem_lb.simulation.mesh_sources import deformed
 
 SCENES = Path(__file__).parents[1] / "scenes"
 
 
-def run(name: str, steps: int, every: int = 0):
-    """Run the coarsened scene ``name`` for ``steps`` steps; return the simulation, its rest
-    positions and the positions after every ``every`` steps (``{step: positions}``)."""
+def run(name: str, steps: int, every: int = 0, dt: float | None = None, watch=None):
+    """Run the coarsened scene ``name`` for ``steps`` steps (of ``dt``, default the scene's);
+    return the simulation, its rest positions and the positions after every ``every`` steps
+    (``{step: positions}``); ``watch(positions)`` is called after every step."""
     path = SCENES / f"{name}.toml"
-    sim = Simulation(parse_scene(reduced(path, steps), path), MPI.COMM_WORLD, cache_dir=False,
+    data = reduced(path, steps)
+    if dt is not None:
+        data["time"]["h"] = dt
+    sim = Simulation(parse_scene(data, path), MPI.COMM_WORLD, cache_dir=False,
                      progress=False)  # fmt: skip
     x0 = sim.positions().copy()
     seen = {}
@@ -35,6 +39,8 @@ def run(name: str, steps: int, every: int = 0):
         sim.step()
         if every and k % every == 0:
             seen[k] = sim.positions().copy()
+        if watch is not None:
+            watch(sim.positions())
     check_run(sim, x0, steps, max_move=0.8)  # a raised arm travels most of the height
     return sim, x0, seen
 
@@ -145,13 +151,21 @@ def test_fig15_armadillo_three_eigenfunctions_spread_the_legs():
         assert np.sign(dx) == sign and abs(dx) > 0.05
 
 
-@pytest.mark.parametrize("kind", ["no_example", "arc", "wave", "twisted"])
-def test_fig10_car_is_stopped_by_the_wall(kind):
+CAR_STEPS = 130
+
+
+@pytest.fixture(scope="module", params=["no_example", "arc", "wave", "twisted"])
+def car(request):
+    """``(kind, simulation, rest positions)`` of a Fig. 10 car run to the wall and past."""
+    sim, x0, _ = run(f"fig10_car_{request.param}", CAR_STEPS)
+    return request.param, sim, x0
+
+
+def test_fig10_car_is_stopped_by_the_wall(car):
     """The car reaches the wall and is stopped there: no vertex beyond it by more than the
     penalty's estimate 3 E eps / kappa (eps = the drive's advance past contact over the
     car's length), while the driven rear keeps advancing."""
-    steps = 130
-    sim, x0, _ = run(f"fig10_car_{kind}", steps)
+    _, sim, x0 = car
     wall = sim.scene.walls[0]
     drive = sim.scene.dirichlet[0]
     n = np.asarray(wall.normal) / np.linalg.norm(wall.normal)
@@ -166,9 +180,36 @@ def test_fig10_car_is_stopped_by_the_wall(kind):
     assert float(np.ptp(x[:, 0])) < length - 0.5 * advance  # crushed, not passed through
 
 
-def test_fig11_plane_switches_sets_at_the_trigger():
+def torus_distance(x: np.ndarray, torus) -> np.ndarray:
+    """Signed distance of points to a solid torus at its t = 0 place (negative inside)."""
+    a = np.asarray(torus.axis) / np.linalg.norm(torus.axis)
+    q = x - torus.path.position(0.0)
+    along = q @ a
+    rho = np.linalg.norm(q - along[:, None] * a, axis=1)
+    return np.hypot(rho - torus.major_radius, along) - torus.minor_radius
+
+
+#: Fig. 11 at twice the scene's step: 1.6 s, the wings through the hoop.
+PLANE_DT, PLANE_STEPS = 0.01, 160
+
+
+@pytest.fixture(scope="module")
+def plane():
+    """The Fig. 11 run, with the closest approach of any vertex to the hoop over it."""
+    sc = parse_scene(reduced(SCENES / "fig11_plane.toml"), SCENES / "fig11_plane.toml")
+    hoop = sc.tori[0]
+    closest = [np.inf]
+
+    def watch(x):
+        closest[0] = min(closest[0], float(torus_distance(x, hoop).min()))
+
+    sim, x0, _ = run("fig11_plane", PLANE_STEPS, dt=PLANE_DT, watch=watch)
+    return sim, x0, closest[0]
+
+
+def test_fig11_plane_switches_sets_at_the_trigger(plane):
     """The bird set is active until the centroid crosses x = -0.4, the fish set after."""
-    sim, x0, _ = run("fig11_plane", 110)
+    sim, x0, _ = plane
     trig = sim.scene.triggers[0]
     assert len(sim.switches) == 1 and sim.switches[0][1] == "fish"
     k = sim.switches[0][0]
@@ -177,3 +218,83 @@ def test_fig11_plane_switches_sets_at_the_trigger():
     # the trigger fired at the step where the centroid crossed: about t = 0.4 s at 1 m/s
     assert abs(k * sim.scene.time.h - abs(trig.crosses) / 1.0) < 0.1
     assert sim.centroid()[0] < trig.crosses
+
+
+def test_fig11_plane_flies_through_the_hoop_without_touching_it(plane):
+    """The nose and both wings start in front of the hoop (x above its plane) and end
+    behind it, the wing tips fill most of its opening, and no vertex ever comes within the
+    tube (closest approach above 0: no contact, no penetration)."""
+    sim, x0, closest = plane
+    hoop = sim.scene.tori[0]
+    xh = hoop.path.position(0.0)[0]
+    x = sim.positions()
+    wings = np.abs(x0[:, 1]) > 0.3
+    nose = x0[:, 0] < x0[:, 0].min() + 0.05
+    for sel in (wings, nose):
+        assert sel.sum() >= 3
+        assert x0[sel, 0].min() > xh and x[sel, 0].max() < xh
+    tips = np.abs(x0[:, 1]) > 0.9
+    inner = hoop.major_radius - hoop.minor_radius
+    assert np.hypot(x0[tips, 1], x0[tips, 2] - hoop.path.position(0.0)[2]).max() > 0.8 * inner
+    assert closest > 0.0
+
+
+def test_fig10_car_eigen_surface_is_the_body_part(car):
+    """``[shape_space] parts = ["body"]``: the eigen-surface is the tet boundary's body part
+    (every boundary vertex labelled body that a body triangle uses, no wheel vertex), its
+    vertices at their tet-mesh positions, the eigenvectors on those vertices only; the whole
+    car (wheels included) is simulated."""
+    kind, sim, x0 = car
+    assert sim.scene.shape_space.parts == ("body",)
+    if kind == "no_example":
+        assert sim.basis is None  # no examples: no shape space, the key has no effect
+        return
+    h = reduced(SCENES / f"fig10_car_{kind}.toml")["object"]["params"]["h"]
+    tets = M.sports_car(h=h, volume=True)
+    np.testing.assert_allclose(tets.points, sim.points, atol=1e-12)
+    parts = M.part_vertices(tets)
+    boundary = sim.body.surface
+    bv = np.asarray(boundary.volume_vertices)
+    is_body = np.isin(bv[boundary.corner_triangles], parts["body"]).all(axis=1)
+    expected = np.unique(bv[boundary.corner_triangles[is_body]])
+    surf = sim.basis.surface
+    got = np.asarray(surf.volume_vertices)
+    np.testing.assert_array_equal(np.sort(got), expected)
+    assert not np.isin(got, np.concatenate([parts["front_wheels"], parts["rear_wheels"]])).any()
+    assert 0 < surf.n_vertices < boundary.n_vertices
+    np.testing.assert_allclose(surf.vertices, sim.points[got], atol=1e-12)
+    assert sim.basis.eigenvectors.shape == (surf.n_vertices, sim.basis.m)
+    # the wheels are simulated: they moved with the car
+    wheels = parts["front_wheels"]
+    assert sim.positions()[wheels, 0].mean() < x0[wheels, 0].mean() - 0.1
+
+
+def _car_data(parts) -> dict:
+    data = reduced(SCENES / "fig10_car_wave.toml", 1)
+    data["shape_space"]["parts"] = parts
+    return data
+
+
+@pytest.mark.parametrize(
+    "parts, message",
+    [
+        ([], "at least one part name"),
+        (["body", "body"], "named twice"),
+        ([3], "array of part names"),
+        ("body", "expected an array"),
+    ],
+)
+def test_shape_space_parts_key_is_checked(parts, message):
+    with pytest.raises(SceneError, match=message) as err:
+        parse_scene(_car_data(parts), SCENES / "fig10_car_wave.toml")
+    assert "fig10_car_wave.toml" in str(err.value) and "\n" not in str(err.value)
+
+
+def test_shape_space_unknown_part_names_the_file_and_the_parts():
+    path = SCENES / "fig10_car_wave.toml"
+    with pytest.raises(ValueError) as err:
+        Simulation(parse_scene(_car_data(["roof"]), path), MPI.COMM_WORLD, cache_dir=False,
+                   progress=False)  # fmt: skip
+    msg = str(err.value)
+    assert "\n" not in msg and str(path) in msg and "'roof'" in msg
+    assert "body, front_wheels, rear_wheels" in msg
