@@ -298,3 +298,20 @@ def test_shape_space_unknown_part_names_the_file_and_the_parts():
     msg = str(err.value)
     assert "\n" not in msg and str(path) in msg and "'roof'" in msg
     assert "body, front_wheels, rear_wheels" in msg
+
+
+def test_fig05_cross_regions_take_the_example_in_turn():
+    """Each local region takes the twisted example's weight while its own tip is twisted
+    and the other two keep the rest pose: the left arm first, the right arm next, the
+    vertical beam last (weights per region: rest, twisted)."""
+    sim, _, _ = run("fig05_cross", 180, dt=0.01)
+    w = {round(r.t, 6): np.asarray(r.weights).reshape(3, 2)[:, 1] for r in sim.records}
+    left, right, vertical = (np.array([w[t][i] for t in sorted(w)]) for i in range(3))
+    t = np.array(sorted(w))
+    for driven, win in ((0, (0.3, 0.6)), (1, (0.9, 1.2)), (2, (1.5, 1.8))):
+        sel = (t > win[0]) & (t <= win[1])
+        twisted = (left, right, vertical)
+        low = twisted[driven][sel].min()
+        assert low > 0.03, driven
+        for other in {0, 1, 2} - {driven}:  # coarse meshes: 0.1, 0.04, 0.2 against <= 0.021
+            assert twisted[other][sel].max() < 0.25 * low, (driven, other)
