@@ -23,14 +23,17 @@ from fem_lb.simulation.mesh_sources import deformed
 SCENES = Path(__file__).parents[1] / "scenes"
 
 
-def run(name: str, steps: int, every: int = 0, dt: float | None = None, watch=None):
-    """Run the coarsened scene ``name`` for ``steps`` steps (of ``dt``, default the scene's);
-    return the simulation, its rest positions and the positions after every ``every`` steps
-    (``{step: positions}``); ``watch(positions)`` is called after every step."""
+def run(name: str, steps: int, every: int = 0, dt: float | None = None, watch=None,
+        shape_space: dict | None = None):  # fmt: skip
+    """Run the coarsened scene ``name`` for ``steps`` steps (of ``dt``, default the scene's;
+    ``shape_space``: keys overriding the scene's); return the simulation, its rest
+    positions and the positions after every ``every`` steps (``{step: positions}``);
+    ``watch(positions)`` is called after every step."""
     path = SCENES / f"{name}.toml"
     data = reduced(path, steps)
     if dt is not None:
         data["time"]["h"] = dt
+    data.setdefault("shape_space", {}).update(shape_space or {})
     sim = Simulation(parse_scene(data, path), MPI.COMM_WORLD, cache_dir=False,
                      progress=False)  # fmt: skip
     x0 = sim.positions().copy()
@@ -303,15 +306,14 @@ def test_shape_space_unknown_part_names_the_file_and_the_parts():
 def test_fig05_cross_regions_take_the_example_in_turn():
     """Each local region takes the twisted example's weight while its own tip is twisted
     and the other two keep the rest pose: the left arm first, the right arm next, the
-    vertical beam last (weights per region: rest, twisted)."""
-    sim, _, _ = run("fig05_cross", 180, dt=0.01)
-    w = {round(r.t, 6): np.asarray(r.weights).reshape(3, 2)[:, 1] for r in sim.records}
-    left, right, vertical = (np.array([w[t][i] for t in sorted(w)]) for i in range(3))
-    t = np.array(sorted(w))
-    for driven, win in ((0, (0.3, 0.6)), (1, (0.9, 1.2)), (2, (1.5, 1.8))):
-        sel = (t > win[0]) & (t <= win[1])
-        twisted = (left, right, vertical)
-        low = twisted[driven][sel].min()
-        assert low > 0.03, driven
-        for other in {0, 1, 2} - {driven}:  # coarse meshes: 0.1, 0.04, 0.2 against <= 0.021
-            assert twisted[other][sel].max() < 0.25 * low, (driven, other)
+    vertical beam last (weights per region: rest, twisted). Cheap: coarse meshes, 8 local
+    eigenfunctions instead of 14, steps of 0.02 s."""
+    sim, _, _ = run("fig05_cross", 90, dt=0.02, shape_space={"m": 8})
+    t = np.array([r.t for r in sim.records])
+    twisted = np.array([np.asarray(r.weights).reshape(3, 2)[:, 1] for r in sim.records]).T
+    for driven, (a, b) in enumerate(((0.3, 0.6), (0.9, 1.2), (1.5, 1.8))):  # left, right, top
+        sel = (t > a + 1e-9) & (t < b + 1e-9)
+        low = twisted[driven, sel].min()
+        assert low > 0.1, driven
+        for other in {0, 1, 2} - {driven}:  # measured: 0.42, 0.24, 0.23 against <= 0.018
+            assert twisted[other, sel].max() < 0.25 * low, (driven, other)
