@@ -24,11 +24,12 @@ SCENES = Path(__file__).parents[1] / "scenes"
 
 
 def run(name: str, steps: int, every: int = 0, dt: float | None = None, watch=None,
-        shape_space: dict | None = None):  # fmt: skip
+        shape_space: dict | None = None, max_move: float = 0.8):  # fmt: skip
     """Run the coarsened scene ``name`` for ``steps`` steps (of ``dt``, default the scene's;
     ``shape_space``: keys overriding the scene's); return the simulation, its rest
     positions and the positions after every ``every`` steps (``{step: positions}``);
-    ``watch(positions)`` is called after every step."""
+    ``watch(positions)`` is called after every step; ``max_move``: the bound on any vertex's
+    travel over the body's size (:func:`test_scenes.check_run`)."""
     path = SCENES / f"{name}.toml"
     data = reduced(path, steps)
     if dt is not None:
@@ -44,7 +45,7 @@ def run(name: str, steps: int, every: int = 0, dt: float | None = None, watch=No
             seen[k] = sim.positions().copy()
         if watch is not None:
             watch(sim.positions())
-    check_run(sim, x0, steps, max_move=0.8)  # a raised arm travels most of the height
+    check_run(sim, x0, steps, max_move=max_move)  # 0.8: a raised arm travels most of the height
     return sim, x0, seen
 
 
@@ -192,8 +193,8 @@ def torus_distance(x: np.ndarray, torus) -> np.ndarray:
     return np.hypot(rho - torus.major_radius, along) - torus.minor_radius
 
 
-#: Fig. 11 at twice the scene's step: 1.6 s, the wings through the hoop.
-PLANE_DT, PLANE_STEPS = 0.01, 160
+#: Fig. 11 at twice the scene's step: 1.7 s, the wings through the hoop, then the switch.
+PLANE_DT, PLANE_STEPS = 0.01, 170
 
 
 @pytest.fixture(scope="module")
@@ -206,33 +207,34 @@ def plane():
     def watch(x):
         closest[0] = min(closest[0], float(torus_distance(x, hoop).min()))
 
-    sim, x0, _ = run("fig11_plane", PLANE_STEPS, dt=PLANE_DT, watch=watch)
+    # carried 1.7 m (0.83 of its span) at 1 m/s, and deformed on the way
+    sim, x0, _ = run("fig11_plane", PLANE_STEPS, dt=PLANE_DT, watch=watch, max_move=1.2)
     return sim, x0, closest[0]
 
 
 def test_fig11_plane_switches_sets_at_the_trigger(plane):
-    """The bird set is active until the centroid crosses x = -0.4, the fish set after."""
+    """The bird set is active until the centroid crosses x = -1.6, the fish set after."""
     sim, x0, _ = plane
     trig = sim.scene.triggers[0]
     assert len(sim.switches) == 1 and sim.switches[0][1] == "fish"
     k = sim.switches[0][0]
     sets = [r.example_set for r in sim.records]
     assert set(sets[:k]) == {"bird"} and set(sets[k:]) == {"fish"}
-    # the trigger fired at the step where the centroid crossed: about t = 0.4 s at 1 m/s
+    # the trigger fired at the step where the centroid crossed: about t = 1.6 s at 1 m/s
     assert abs(k * sim.scene.time.h - abs(trig.crosses) / 1.0) < 0.1
     assert sim.centroid()[0] < trig.crosses
 
 
 def test_fig11_plane_flies_through_the_hoop_without_touching_it(plane):
     """The nose and both wings start in front of the hoop (x above its plane) and end
-    behind it, the wing tips fill most of its opening, and no vertex ever comes within the
-    tube (closest approach above 0: no contact, no penetration)."""
+    behind it, the wing tips reach past 0.8 of its opening at rest, and no vertex ever
+    comes within the tube (closest approach above 0: no contact, no penetration)."""
     sim, x0, closest = plane
     hoop = sim.scene.tori[0]
     xh = hoop.path.position(0.0)[0]
     x = sim.positions()
     wings = np.abs(x0[:, 1]) > 0.3
-    nose = x0[:, 0] < x0[:, 0].min() + 0.05
+    nose = x0[:, 0] < x0[:, 0].min() + 0.15
     for sel in (wings, nose):
         assert sel.sum() >= 3
         assert x0[sel, 0].min() > xh and x[sel, 0].max() < xh
