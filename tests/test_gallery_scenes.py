@@ -21,6 +21,13 @@ from fem_lb.simulation import Simulation
 from fem_lb.simulation.mesh_sources import deformed
 
 SCENES = Path(__file__).parents[1] / "scenes"
+#: Time step of the runs below: twice the scenes' 0.005 s (backward Euler; the checks hold).
+DT = 0.01
+
+
+def steps_to(t: float) -> int:
+    """Steps of :data:`DT` to time ``t``."""
+    return int(round(t / DT))
 
 
 def run(name: str, steps: int, every: int = 0, dt: float | None = None, watch=None,
@@ -88,15 +95,16 @@ def test_every_gallery_scene_is_here():
 def test_fig08_gummy_bear_follows_each_drag():
     """Dragging the head forward gives the head-down example the weight and moves the head
     forward; dragging the hands up then gives it to the arms-up example and lifts both."""
-    sim, x0, seen = run("fig08_gummy_bear", 260, every=5)
+    mid, end = steps_to(0.38), steps_to(1.3)  # in the head drag; after the hands' drag
+    sim, x0, seen = run("fig08_gummy_bear", end, every=1, dt=DT)
     w = {r.step: r.weights for r in sim.records}  # rest, arms up, head down
     head = x0[:, 2] > 0.75
-    assert w[75][2] > 0.5 > w[75][1]
-    assert mean_move(x0, seen[75], head)[1] < -0.1  # forward is -y
-    assert w[260][1] > 0.5 > w[260][2]
+    assert w[mid][2] > 0.5 > w[mid][1]
+    assert mean_move(x0, seen[mid], head)[1] < -0.1  # forward is -y
+    assert w[end][1] > 0.5 > w[end][2]
     left, right = hands(x0)
-    assert mean_move(x0, seen[260], left)[2] > 0.05
-    assert mean_move(x0, seen[260], right)[2] > 0.05
+    assert mean_move(x0, seen[end], left)[2] > 0.05
+    assert mean_move(x0, seen[end], right)[2] > 0.05
 
 
 def test_fig09_teddy_local_regions_move_independently():
@@ -104,7 +112,7 @@ def test_fig09_teddy_local_regions_move_independently():
     the rest pose (weight 1) and its hand stays; global examples lift the right hand too."""
     rise = {}
     for kind in ("local", "global"):
-        sim, x0, _ = run(f"fig09_teddy_{kind}", 100)
+        sim, x0, _ = run(f"fig09_teddy_{kind}", steps_to(0.5), dt=DT)
         left, right = hands(x0)
         x = sim.positions()
         rise[kind] = (mean_move(x0, x, left)[2], mean_move(x0, x, right)[2])
@@ -133,7 +141,7 @@ POSE = {"arm_raise": 60.0, "leg_spread": 20.0}
 def test_fig01_gorilla_arms_rise_like_the_example():
     """Both hands rise (> 10 cm), the way the example's arms go (sign from the generator).
     The legs are not checked: with these box correspondences only the left one spreads."""
-    sim, x0, _ = run("fig01_gorilla", 100)
+    sim, x0, _ = run("fig01_gorilla", steps_to(0.5), dt=DT)
     x = sim.positions()
     up = np.sign(_part_shift(M.gorilla, "left_arm", 2, **POSE))
     assert up == np.sign(_part_shift(M.gorilla, "right_arm", 2, **POSE)) == 1.0
@@ -144,7 +152,7 @@ def test_fig01_gorilla_arms_rise_like_the_example():
 
 def test_fig15_armadillo_three_eigenfunctions_spread_the_legs():
     """With three eigenfunctions the armadillo's feet spread the example's way (> 5 cm)."""
-    sim, x0, _ = run("fig15_armadillo", 80)
+    sim, x0, _ = run("fig15_armadillo", steps_to(0.4), dt=DT)
     assert sim.basis.m == 3
     x = sim.positions()
     feet = x0[:, 2] < 0.15
@@ -155,13 +163,12 @@ def test_fig15_armadillo_three_eigenfunctions_spread_the_legs():
         assert np.sign(dx) == sign and abs(dx) > 0.05
 
 
-CAR_STEPS = 130
 
 
 @pytest.fixture(scope="module", params=["no_example", "arc", "wave", "twisted"])
 def car(request):
     """``(kind, simulation, rest positions)`` of a Fig. 10 car run to the wall and past."""
-    sim, x0, _ = run(f"fig10_car_{request.param}", CAR_STEPS)
+    sim, x0, _ = run(f"fig10_car_{request.param}", steps_to(0.65), dt=DT)
     return request.param, sim, x0
 
 
@@ -193,8 +200,6 @@ def torus_distance(x: np.ndarray, torus) -> np.ndarray:
     return np.hypot(rho - torus.major_radius, along) - torus.minor_radius
 
 
-#: Fig. 11 at twice the scene's step: 1.7 s, the wings through the hoop, then the switch.
-PLANE_DT, PLANE_STEPS = 0.01, 170
 
 
 @pytest.fixture(scope="module")
@@ -208,7 +213,8 @@ def plane():
         closest[0] = min(closest[0], float(torus_distance(x, hoop).min()))
 
     # carried 1.7 m (0.83 of its span) at 1 m/s, and deformed on the way
-    sim, x0, _ = run("fig11_plane", PLANE_STEPS, dt=PLANE_DT, watch=watch, max_move=1.2)
+    # 1.7 s: the wings through the hoop, then the switch
+    sim, x0, _ = run("fig11_plane", steps_to(1.7), dt=DT, watch=watch, max_move=1.2)
     return sim, x0, closest[0]
 
 
