@@ -168,7 +168,8 @@ def test_fig15_armadillo_three_eigenfunctions_spread_the_legs():
 @pytest.fixture(scope="module", params=["no_example", "arc", "wave", "twisted"])
 def car(request):
     """``(kind, simulation, rest positions)`` of a Fig. 10 car run to the wall and past."""
-    sim, x0, _ = run(f"fig10_car_{request.param}", steps_to(0.65), dt=DT)
+    # the scene's 0.005 s steps: at 0.01 s the twisted car ends 0.038 m in the wall (> 0.033)
+    sim, x0, _ = run(f"fig10_car_{request.param}", 130)
     return request.param, sim, x0
 
 
