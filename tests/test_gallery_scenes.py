@@ -16,18 +16,33 @@ from mpi4py import MPI
 from test_scenes import GALLERY_TESTED, check_run, reduced
 
 from fem_lb import meshes as M
-from fem_lb.scene import Deform, MeshSource, parse_scene
+from fem_lb.scene import Deform, MeshSource, SceneError, parse_scene
 from fem_lb.simulation import Simulation
 from fem_lb.simulation.mesh_sources import deformed
 
 SCENES = Path(__file__).parents[1] / "scenes"
+#: Time step of the runs below: twice the scenes' 0.005 s (backward Euler; the checks hold).
+DT = 0.01
 
 
-def run(name: str, steps: int, every: int = 0):
-    """Run the coarsened scene ``name`` for ``steps`` steps; return the simulation, its rest
-    positions and the positions after every ``every`` steps (``{step: positions}``)."""
+def steps_to(t: float) -> int:
+    """Steps of :data:`DT` to time ``t``."""
+    return int(round(t / DT))
+
+
+def run(name: str, steps: int, every: int = 0, dt: float | None = None, watch=None,
+        shape_space: dict | None = None, max_move: float = 0.8):  # fmt: skip
+    """Run the coarsened scene ``name`` for ``steps`` steps (of ``dt``, default the scene's;
+    ``shape_space``: keys overriding the scene's); return the simulation, its rest
+    positions and the positions after every ``every`` steps (``{step: positions}``);
+    ``watch(positions)`` is called after every step; ``max_move``: the bound on any vertex's
+    travel over the body's size (:func:`test_scenes.check_run`)."""
     path = SCENES / f"{name}.toml"
-    sim = Simulation(parse_scene(reduced(path, steps), path), MPI.COMM_WORLD, cache_dir=False,
+    data = reduced(path, steps)
+    if dt is not None:
+        data["time"]["h"] = dt
+    data.setdefault("shape_space", {}).update(shape_space or {})
+    sim = Simulation(parse_scene(data, path), MPI.COMM_WORLD, cache_dir=False,
                      progress=False)  # fmt: skip
     x0 = sim.positions().copy()
     seen = {}
@@ -35,7 +50,9 @@ def run(name: str, steps: int, every: int = 0):
         sim.step()
         if every and k % every == 0:
             seen[k] = sim.positions().copy()
-    check_run(sim, x0, steps, max_move=0.8)  # a raised arm travels most of the height
+        if watch is not None:
+            watch(sim.positions())
+    check_run(sim, x0, steps, max_move=max_move)  # 0.8: a raised arm travels most of the height
     return sim, x0, seen
 
 
@@ -78,15 +95,16 @@ def test_every_gallery_scene_is_here():
 def test_fig08_gummy_bear_follows_each_drag():
     """Dragging the head forward gives the head-down example the weight and moves the head
     forward; dragging the hands up then gives it to the arms-up example and lifts both."""
-    sim, x0, seen = run("fig08_gummy_bear", 260, every=5)
+    mid, end = steps_to(0.38), steps_to(1.3)  # in the head drag; after the hands' drag
+    sim, x0, seen = run("fig08_gummy_bear", end, every=1, dt=DT)
     w = {r.step: r.weights for r in sim.records}  # rest, arms up, head down
     head = x0[:, 2] > 0.75
-    assert w[75][2] > 0.5 > w[75][1]
-    assert mean_move(x0, seen[75], head)[1] < -0.1  # forward is -y
-    assert w[260][1] > 0.5 > w[260][2]
+    assert w[mid][2] > 0.5 > w[mid][1]
+    assert mean_move(x0, seen[mid], head)[1] < -0.1  # forward is -y
+    assert w[end][1] > 0.5 > w[end][2]
     left, right = hands(x0)
-    assert mean_move(x0, seen[260], left)[2] > 0.05
-    assert mean_move(x0, seen[260], right)[2] > 0.05
+    assert mean_move(x0, seen[end], left)[2] > 0.05
+    assert mean_move(x0, seen[end], right)[2] > 0.05
 
 
 def test_fig09_teddy_local_regions_move_independently():
@@ -94,7 +112,7 @@ def test_fig09_teddy_local_regions_move_independently():
     the rest pose (weight 1) and its hand stays; global examples lift the right hand too."""
     rise = {}
     for kind in ("local", "global"):
-        sim, x0, _ = run(f"fig09_teddy_{kind}", 100)
+        sim, x0, _ = run(f"fig09_teddy_{kind}", steps_to(0.5), dt=DT)
         left, right = hands(x0)
         x = sim.positions()
         rise[kind] = (mean_move(x0, x, left)[2], mean_move(x0, x, right)[2])
@@ -123,7 +141,7 @@ POSE = {"arm_raise": 60.0, "leg_spread": 20.0}
 def test_fig01_gorilla_arms_rise_like_the_example():
     """Both hands rise (> 10 cm), the way the example's arms go (sign from the generator).
     The legs are not checked: with these box correspondences only the left one spreads."""
-    sim, x0, _ = run("fig01_gorilla", 100)
+    sim, x0, _ = run("fig01_gorilla", steps_to(0.5), dt=DT)
     x = sim.positions()
     up = np.sign(_part_shift(M.gorilla, "left_arm", 2, **POSE))
     assert up == np.sign(_part_shift(M.gorilla, "right_arm", 2, **POSE)) == 1.0
@@ -134,7 +152,7 @@ def test_fig01_gorilla_arms_rise_like_the_example():
 
 def test_fig15_armadillo_three_eigenfunctions_spread_the_legs():
     """With three eigenfunctions the armadillo's feet spread the example's way (> 5 cm)."""
-    sim, x0, _ = run("fig15_armadillo", 80)
+    sim, x0, _ = run("fig15_armadillo", steps_to(0.4), dt=DT)
     assert sim.basis.m == 3
     x = sim.positions()
     feet = x0[:, 2] < 0.15
@@ -145,13 +163,21 @@ def test_fig15_armadillo_three_eigenfunctions_spread_the_legs():
         assert np.sign(dx) == sign and abs(dx) > 0.05
 
 
-@pytest.mark.parametrize("kind", ["no_example", "arc", "wave", "twisted"])
-def test_fig10_car_is_stopped_by_the_wall(kind):
+
+
+@pytest.fixture(scope="module", params=["no_example", "arc", "wave", "twisted"])
+def car(request):
+    """``(kind, simulation, rest positions)`` of a Fig. 10 car run to the wall and past."""
+    # the scene's 0.005 s steps: at 0.01 s the twisted car ends 0.038 m in the wall (> 0.033)
+    sim, x0, _ = run(f"fig10_car_{request.param}", 130)
+    return request.param, sim, x0
+
+
+def test_fig10_car_is_stopped_by_the_wall(car):
     """The car reaches the wall and is stopped there: no vertex beyond it by more than the
     penalty's estimate 3 E eps / kappa (eps = the drive's advance past contact over the
     car's length), while the driven rear keeps advancing."""
-    steps = 130
-    sim, x0, _ = run(f"fig10_car_{kind}", steps)
+    _, sim, x0 = car
     wall = sim.scene.walls[0]
     drive = sim.scene.dirichlet[0]
     n = np.asarray(wall.normal) / np.linalg.norm(wall.normal)
@@ -166,14 +192,137 @@ def test_fig10_car_is_stopped_by_the_wall(kind):
     assert float(np.ptp(x[:, 0])) < length - 0.5 * advance  # crushed, not passed through
 
 
-def test_fig11_plane_switches_sets_at_the_trigger():
-    """The bird set is active until the centroid crosses x = -0.4, the fish set after."""
-    sim, x0, _ = run("fig11_plane", 110)
+def torus_distance(x: np.ndarray, torus) -> np.ndarray:
+    """Signed distance of points to a solid torus at its t = 0 place (negative inside)."""
+    a = np.asarray(torus.axis) / np.linalg.norm(torus.axis)
+    q = x - torus.path.position(0.0)
+    along = q @ a
+    rho = np.linalg.norm(q - along[:, None] * a, axis=1)
+    return np.hypot(rho - torus.major_radius, along) - torus.minor_radius
+
+
+
+
+@pytest.fixture(scope="module")
+def plane():
+    """The Fig. 11 run, with the closest approach of any vertex to the hoop over it."""
+    sc = parse_scene(reduced(SCENES / "fig11_plane.toml"), SCENES / "fig11_plane.toml")
+    hoop = sc.tori[0]
+    closest = [np.inf]
+
+    def watch(x):
+        closest[0] = min(closest[0], float(torus_distance(x, hoop).min()))
+
+    # carried 1.7 m (0.83 of its span) at 1 m/s, and deformed on the way
+    # 1.7 s: the wings through the hoop, then the switch
+    sim, x0, _ = run("fig11_plane", steps_to(1.7), dt=DT, watch=watch, max_move=1.2)
+    return sim, x0, closest[0]
+
+
+def test_fig11_plane_switches_sets_at_the_trigger(plane):
+    """The bird set is active until the centroid crosses x = -1.6, the fish set after."""
+    sim, x0, _ = plane
     trig = sim.scene.triggers[0]
     assert len(sim.switches) == 1 and sim.switches[0][1] == "fish"
     k = sim.switches[0][0]
     sets = [r.example_set for r in sim.records]
     assert set(sets[:k]) == {"bird"} and set(sets[k:]) == {"fish"}
-    # the trigger fired at the step where the centroid crossed: about t = 0.4 s at 1 m/s
+    # the trigger fired at the step where the centroid crossed: about t = 1.6 s at 1 m/s
     assert abs(k * sim.scene.time.h - abs(trig.crosses) / 1.0) < 0.1
     assert sim.centroid()[0] < trig.crosses
+
+
+def test_fig11_plane_flies_through_the_hoop_without_touching_it(plane):
+    """The nose and both wings start in front of the hoop (x above its plane) and end
+    behind it, the wing tips reach past 0.8 of its opening at rest, and no vertex ever
+    comes within the tube (closest approach above 0: no contact, no penetration)."""
+    sim, x0, closest = plane
+    hoop = sim.scene.tori[0]
+    xh = hoop.path.position(0.0)[0]
+    x = sim.positions()
+    wings = np.abs(x0[:, 1]) > 0.3
+    nose = x0[:, 0] < x0[:, 0].min() + 0.15
+    for sel in (wings, nose):
+        assert sel.sum() >= 3
+        assert x0[sel, 0].min() > xh and x[sel, 0].max() < xh
+    tips = np.abs(x0[:, 1]) > 0.9
+    inner = hoop.major_radius - hoop.minor_radius
+    assert np.hypot(x0[tips, 1], x0[tips, 2] - hoop.path.position(0.0)[2]).max() > 0.8 * inner
+    assert closest > 0.0
+
+
+def test_fig10_car_eigen_surface_is_the_body_part(car):
+    """``[shape_space] parts = ["body"]``: the eigen-surface is the tet boundary's body part
+    (every boundary vertex labelled body that a body triangle uses, no wheel vertex), its
+    vertices at their tet-mesh positions, the eigenvectors on those vertices only; the whole
+    car (wheels included) is simulated."""
+    kind, sim, x0 = car
+    assert sim.scene.shape_space.parts == ("body",)
+    if kind == "no_example":
+        assert sim.basis is None  # no examples: no shape space, the key has no effect
+        return
+    h = reduced(SCENES / f"fig10_car_{kind}.toml")["object"]["params"]["h"]
+    tets = M.sports_car(h=h, volume=True)
+    np.testing.assert_allclose(tets.points, sim.points, atol=1e-12)
+    parts = M.part_vertices(tets)
+    boundary = sim.body.surface
+    bv = np.asarray(boundary.volume_vertices)
+    is_body = np.isin(bv[boundary.corner_triangles], parts["body"]).all(axis=1)
+    expected = np.unique(bv[boundary.corner_triangles[is_body]])
+    surf = sim.basis.surface
+    got = np.asarray(surf.volume_vertices)
+    np.testing.assert_array_equal(np.sort(got), expected)
+    assert not np.isin(got, np.concatenate([parts["front_wheels"], parts["rear_wheels"]])).any()
+    assert 0 < surf.n_vertices < boundary.n_vertices
+    np.testing.assert_allclose(surf.vertices, sim.points[got], atol=1e-12)
+    assert sim.basis.eigenvectors.shape == (surf.n_vertices, sim.basis.m)
+    # the wheels are simulated: they moved with the car
+    wheels = parts["front_wheels"]
+    assert sim.positions()[wheels, 0].mean() < x0[wheels, 0].mean() - 0.1
+
+
+def _car_data(parts) -> dict:
+    data = reduced(SCENES / "fig10_car_wave.toml", 1)
+    data["shape_space"]["parts"] = parts
+    return data
+
+
+@pytest.mark.parametrize(
+    "parts, message",
+    [
+        ([], "at least one part name"),
+        (["body", "body"], "named twice"),
+        ([3], "array of part names"),
+        ("body", "expected an array"),
+    ],
+)
+def test_shape_space_parts_key_is_checked(parts, message):
+    with pytest.raises(SceneError, match=message) as err:
+        parse_scene(_car_data(parts), SCENES / "fig10_car_wave.toml")
+    assert "fig10_car_wave.toml" in str(err.value) and "\n" not in str(err.value)
+
+
+def test_shape_space_unknown_part_names_the_file_and_the_parts():
+    path = SCENES / "fig10_car_wave.toml"
+    with pytest.raises(ValueError) as err:
+        Simulation(parse_scene(_car_data(["roof"]), path), MPI.COMM_WORLD, cache_dir=False,
+                   progress=False)  # fmt: skip
+    msg = str(err.value)
+    assert "\n" not in msg and str(path) in msg and "'roof'" in msg
+    assert "body, front_wheels, rear_wheels" in msg
+
+
+def test_fig05_cross_regions_take_the_example_in_turn():
+    """Each local region takes the twisted example's weight while its own tip is twisted
+    and the other two keep the rest pose: the left arm first, the right arm next, the
+    vertical beam last (weights per region: rest, twisted). Cheap: coarse meshes, 8 local
+    eigenfunctions instead of 14, steps of 0.02 s."""
+    sim, _, _ = run("fig05_cross", 90, dt=0.02, shape_space={"m": 8})
+    t = np.array([r.t for r in sim.records])
+    twisted = np.array([np.asarray(r.weights).reshape(3, 2)[:, 1] for r in sim.records]).T
+    for driven, (a, b) in enumerate(((0.3, 0.6), (0.9, 1.2), (1.5, 1.8))):  # left, right, top
+        sel = (t > a + 1e-9) & (t < b + 1e-9)
+        low = twisted[driven, sel].min()
+        assert low > 0.1, driven
+        for other in {0, 1, 2} - {driven}:  # measured: 0.42, 0.24, 0.23 against <= 0.018
+            assert twisted[other, sel].max() < 0.25 * low, (driven, other)
