@@ -27,7 +27,7 @@ COARSE_H = {"cuboid_bar": 0.5, "cylinder_bar": 0.4, "cross": 0.2, "round_stool":
             "digit_0": 0.12, "gummy_bear": 0.1, "teddy": 0.1, "gorilla": 0.12,
             "armadillo": 0.12, "toy_plane": 0.1, "bird": 0.1, "fish": 0.1}  # fmt: skip
 #: the scenes that tests/test_gallery_scenes.py runs (longer, with a check of their figure)
-GALLERY_TESTED = {"fig01_gorilla", "fig08_gummy_bear", "fig09_teddy_global",
+GALLERY_TESTED = {"fig01_gorilla", "fig05_cross", "fig08_gummy_bear", "fig09_teddy_global",
                   "fig09_teddy_local", "fig10_car_no_example", "fig10_car_arc",
                   "fig10_car_wave", "fig10_car_twisted", "fig11_plane",
                   "fig15_armadillo"}  # fmt: skip
