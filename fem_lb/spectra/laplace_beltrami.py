@@ -31,6 +31,7 @@ from fem_lb.spectra.spectrum import CLUSTER_RTOL, Spectrum, SpectrumError, clust
 __all__ = [
     "ASSEMBLY",
     "EPS_PREFIX",
+    "FRESH_COUNT_DOFS",
     "INERTIA_PREFIX",
     "LaplaceBeltrami",
     "RETRY_KEYS",
@@ -48,6 +49,12 @@ INERTIA_PREFIX = "fem_lb_inertia_"
 ASSEMBLY = ("auto", "arrays", "dolfinx")
 #: caller options that a retry overrides (the subspace is what it enlarges)
 RETRY_KEYS = ("eps_nev", "eps_ncv", "eps_mpd")
+#: from this many degrees of freedom on one process the inertia count is a fresh MUMPS
+#: LDL^T instead of the numeric refactorisation of PETSc's Cholesky (MUMPS's analysis plus
+#: its BLAS-3 numeric factorisation grow slower; docs/design/spectra.md)
+FRESH_COUNT_DOFS = 100_000
+#: METIS nested dissection for PETSc's Cholesky when PETSc has METIS (else its own ``nd``)
+_HAS_METIS = bool(PETSc.Sys.hasExternalPackage("metis"))
 
 #: one eigen-solve: :meth:`LaplaceBeltrami.krylov_schur`'s signature and result
 Eigensolve = Callable[..., tuple[np.ndarray, list[np.ndarray], np.ndarray, int]]
@@ -277,9 +284,12 @@ class LaplaceBeltrami:
 
         Factorises :math:`K - \\theta M = LDL^T`. Right after a :meth:`solve` attempt, the
         numeric factorisation reuses the ordering and symbolic factorisation of that
-        attempt's shift-and-invert; otherwise (or if that factorisation meets a zero pivot)
-        a fresh MUMPS :math:`LDL^T` with pivoting (prefix ``fem_lb_inertia_``).
+        attempt's shift-and-invert; otherwise (or if that factorisation meets a zero pivot,
+        or serially from :data:`FRESH_COUNT_DOFS` on) a fresh MUMPS :math:`LDL^T` with
+        pivoting (prefix ``fem_lb_inertia_``).
         """
+        if self.comm.size == 1 and self.n_dofs >= FRESH_COUNT_DOFS:
+            self._release_factor()  # large: a fresh MUMPS count is the cheaper one
         count = self._reused_inertia(theta)
         if count is not None:
             return count
@@ -641,10 +651,11 @@ def _shift_invert_eps(
         "st_type": "sinvert",
         "st_ksp_type": "preonly",
         "st_pc_type": "cholesky",
-        # PETSc's own Cholesky with nested dissection is the faster one on one process
-        # (docs/design/spectra.md); MUMPS is the parallel one
+        # PETSc's own Cholesky is the faster one on one process (its triangular solves are
+        # 3x MUMPS's, and Krylov-Schur is mostly solves); METIS nested dissection gives it
+        # the least fill (docs/design/spectra.md); MUMPS is the parallel one
         "st_pc_factor_mat_solver_type": "petsc" if K.getComm().getSize() == 1 else "mumps",
-        "st_pc_factor_mat_ordering_type": "nd",
+        "st_pc_factor_mat_ordering_type": "metisnd" if _HAS_METIS else "nd",
         # MUMPS: what the inertia count on the same factorisation needs (count_below)
         "st_mat_mumps_icntl_13": 1,
         "st_mat_mumps_icntl_24": 1,
