@@ -50,17 +50,24 @@ def table(rows):
     )  # fmt: skip
 
 
+def _cpu(r, key):
+    return "" if r.get(key) is None else f"{r[key]:.3f}"
+
+
 def versus_table(rows):
     return markdown_table(
         ["vertices", "fem-lb P1 s (median / mean)", "LaPy+CHOLMOD s (median / mean)",
-         "ratio (median / mean)", "fem-lb error", "LaPy error", "target ratio <= 1"],
+         "ratio (median / mean)", "CPU s fem-lb / LaPy (median)", "CPU ratio",
+         "fem-lb error", "LaPy error", "target ratio <= 1"],
         [[r["n_vertices"], f"{r['seconds']:.3f} / {r['seconds_mean']:.3f}",
           f"{r['peer_seconds']:.3f} / {r['peer_seconds_mean']:.3f}",
-          f"{r['ratio']:.2f} / {r['ratio_mean']:.2f}", f"{r['max_rel_error']:.3e}",
-          f"{r['peer_max_rel_error']:.3e}",
+          f"{r['ratio']:.2f} / {r['ratio_mean']:.2f}",
+          f"{_cpu(r, 'cpu_seconds')} / {_cpu(r, 'peer_cpu_seconds')}",
+          "" if r.get("ratio_cpu") is None else f"{r['ratio_cpu']:.2f}",
+          f"{r['max_rel_error']:.3e}", f"{r['peer_max_rel_error']:.3e}",
           "**met**" if r["ratio"] <= 1.0 and r["ratio_mean"] <= 1.0 else "**missed**"]
          for r in rows],
-        "rrrrrrl",
+        "rrrrrrrrl",
     )  # fmt: skip
 
 
@@ -81,12 +88,13 @@ def large_table(rows):
         return "" if v is None else format(v, fmt)
 
     return markdown_table(
-        ["method", "vertices", "k", "seconds", "peak memory (MB)", "max rel. error",
-         "verified", "failure"],
+        ["method", "vertices", "k", "seconds", "CPU seconds", "of which mesh object",
+         "peak memory (MB)", "max rel. error", "verified", "failure"],
         [[r["method"], r["n_vertices"], r["k"], cell(r["seconds"], ".2f"),
+          cell(r.get("cpu_seconds"), ".2f"), cell(r.get("mesh_seconds"), ".2f"),
           cell(r["peak_mb"], ".0f"), cell(r["max_rel_error"], ".3e"),
           "yes" if r["verified"] else "no", r["failure"] or ""] for r in rows],
-        "lrrrrrll",
+        "lrrrrrrrll",
     )  # fmt: skip
 
 
@@ -140,10 +148,12 @@ def _write(rep, res, *, p1_only, large_rerun=False):
         f"""
 ### A 200k-vertex sphere, k = {LARGE_K}
 
-{rerun}Each method in its own process from the mesh arrays (fem-lb: `from_arrays` validation,
-assembly, solve, inertia check; LaPy: `TriaMesh`, `Solver`, `eigs`), one run; peak memory
-is the process's maximum resident set (Python, libraries and mesh included); error
-against l(l+1) over the first {LARGE_K} nonzero eigenvalues.
+{rerun}Each method in its own process from the mesh arrays (fem-lb: `from_arrays` merging and
+validation, assembly, solve, inertia check; LaPy: `TriaMesh`, `Solver`, `eigs`), one run,
+timed after the imports; "of which mesh object" is `from_arrays` / `TriaMesh`; CPU seconds
+are the process time (the fairer number on a loaded machine); peak memory is the process's
+maximum resident set (Python, libraries and mesh included); error against l(l+1) over the
+first {LARGE_K} nonzero eigenvalues.
 
 {large_table(large)}
 """
@@ -154,13 +164,15 @@ against l(l+1) over the first {LARGE_K} nonzero eigenvalues.
 
 Error: max relative error of the first {N_EIGS} nonzero eigenvalues against l(l+1).
 "Total" is from the mesh arrays to the eigenpairs (assembly included, for every method);
-"solve only" starts from assembled matrices. Peers: LaPy (FEM, CHOLMOD through
+"solve only" starts from assembled matrices; CPU seconds are process times of the same
+runs (one thread each; on a loaded machine the fairer comparison). Peers: LaPy (FEM, CHOLMOD through
 cholespy), robust_laplacian (intrinsic Delaunay, lumped mass) with scipy `eigsh`.
 "fem-lb P1" includes the inertia count that proves no eigenvalue was skipped; "no inertia
 check" is the like-for-like comparison with the peers, which do not check. fem-lb P1 on
 flat triangles is assembled from the arrays (cotangent formula straight into PETSc AIJ,
-no DOLFINx mesh) and its inertia count refactorises the shift-and-invert's Cholesky
-numerically at the count's shift (docs/design/spectra.md).
+no DOLFINx mesh); its shift-and-invert is PETSc's Cholesky with METIS nested dissection
+and its inertia count refactorises that Cholesky numerically at the count's shift (from
+100k degrees of freedom a fresh MUMPS LDL^T; docs/design/spectra.md).
 
 ### fem-lb P1 (verified) against LaPy+CHOLMOD, total time
 

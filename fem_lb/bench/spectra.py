@@ -76,15 +76,18 @@ def _error(lam: np.ndarray, n: int = N_EIGS) -> float:
 
 
 def _round_robin(fns: dict[str, Callable[[], np.ndarray]], repeat: int) -> dict[str, tuple]:
-    """Wall times of ``repeat`` calls of each function, one call of each per round (load
-    changes hit all alike), after one warm-up round: ``label -> (times, last result)``."""
-    out = {label: ([], fn()) for label, fn in fns.items()}
+    """Wall and CPU (process) times of ``repeat`` calls of each function, one call of each
+    per round (load changes hit all alike), after one warm-up round: ``label -> (wall
+    times, last result, CPU times)``. On a loaded machine the CPU times are the fairer."""
+    out = {label: ([], fn(), []) for label, fn in fns.items()}
     for _ in range(repeat):
         for label, fn in fns.items():
-            t0 = time.perf_counter()
+            c0, t0 = time.process_time(), time.perf_counter()
             res = fn()
-            out[label][0].append(time.perf_counter() - t0)
-            out[label] = (out[label][0], res)
+            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+            out[label][0].append(wall)
+            out[label][2].append(cpu)
+            out[label] = (out[label][0], res, out[label][2])
     return out
 
 
@@ -177,8 +180,8 @@ def spectra_rows(
                 info[label] = (surfaces[1].n_vertices, 1, 1)
         timed_total = _round_robin(totals, repeat)
         timed_solve = _round_robin(solves, repeat)
-        for label, (times, lam) in timed_total.items():
-            rows.append(_row(label, *info[label], times, timed_solve[label][0], lam))
+        for label, (times, lam, cpu) in timed_total.items():
+            rows.append(_row(label, *info[label], times, timed_solve[label][0], lam, cpu))
     return rows
 
 
@@ -187,7 +190,9 @@ def versus_rows(rows: list[dict], method: str = "fem-lb P1", peer: str = "LaPy+C
 
     Returns:
         Rows ``n_vertices, seconds, seconds_mean, peer_seconds, peer_seconds_mean, ratio``
-        (of the medians), ``ratio_mean``, ``max_rel_error``, ``peer_max_rel_error``.
+        (of the medians), ``ratio_mean``, ``cpu_seconds``, ``peer_cpu_seconds``,
+        ``ratio_cpu`` (medians of the process times), ``max_rel_error``,
+        ``peer_max_rel_error``.
     """
     by = {(r["method"], r["n_vertices"]): r for r in rows}
     out = []
@@ -204,6 +209,13 @@ def versus_rows(rows: list[dict], method: str = "fem-lb P1", peer: str = "LaPy+C
                 "peer_seconds_mean": q["seconds_mean"],
                 "ratio": r["seconds"] / q["seconds"],
                 "ratio_mean": r["seconds_mean"] / q["seconds_mean"],
+                "cpu_seconds": r.get("cpu_seconds"),
+                "peer_cpu_seconds": q.get("cpu_seconds"),
+                "ratio_cpu": (
+                    r["cpu_seconds"] / q["cpu_seconds"]
+                    if r.get("cpu_seconds") and q.get("cpu_seconds")
+                    else None
+                ),
                 "max_rel_error": r["max_rel_error"],
                 "peer_max_rel_error": q["max_rel_error"],
             }
@@ -279,24 +291,31 @@ import json, resource, sys, time
 import numpy as np
 d = np.load(sys.argv[2])
 pts, tri, k = d["points"], d["triangles"], int(d["k"])
-t0 = time.perf_counter()
+if sys.argv[1] == "fem-lb P1":  # imports before the clock, as for LaPy
+    import fem_lb
+    from mpi4py import MPI
+    from fem_lb.geometry import from_arrays
+    from fem_lb.spectra import eigenpairs
+else:
+    import lapy
+t0, c0 = time.perf_counter(), time.process_time()
+mesh_s = None
 try:
     if sys.argv[1] == "fem-lb P1":
-        import fem_lb
-        from mpi4py import MPI
-        from fem_lb.geometry import from_arrays
-        from fem_lb.spectra import eigenpairs
-        spec = eigenpairs(from_arrays(pts, tri, name="large sphere"), k, comm=MPI.COMM_SELF)
+        surface = from_arrays(pts, tri, name="large sphere")
+        mesh_s = time.perf_counter() - t0
+        spec = eigenpairs(surface, k, comm=MPI.COMM_SELF)
         lam, ok = spec.eigenvalues, bool(spec.verified)
     else:
-        import lapy
-        solver = lapy.Solver(lapy.TriaMesh(pts, tri), lump=False, use_cholmod=True)
+        mesh = lapy.TriaMesh(pts, tri)
+        mesh_s = time.perf_counter() - t0
+        solver = lapy.Solver(mesh, lump=False, use_cholmod=True)
         lam, ok = solver.eigs(k=k + 1)[0][1:], False
-    out = {"seconds": time.perf_counter() - t0, "eigenvalues": [float(x) for x in lam],
-           "verified": ok, "failure": None}
+    out = {"eigenvalues": [float(x) for x in lam], "verified": ok, "failure": None}
 except Exception as exc:
-    out = {"seconds": time.perf_counter() - t0, "eigenvalues": [], "verified": False,
-           "failure": f"{type(exc).__name__}: {exc}"[:200]}
+    out = {"eigenvalues": [], "verified": False, "failure": f"{type(exc).__name__}: {exc}"[:200]}
+out.update(seconds=time.perf_counter() - t0, cpu_seconds=time.process_time() - c0,
+           mesh_seconds=mesh_s)
 with open("/proc/self/status") as f:  # VmHWM: this process's peak (ru_maxrss is the parent's)
     hwm = [ln for ln in f if ln.startswith("VmHWM:")]
 out["peak_mb"] = (int(hwm[0].split()[1]) if hwm else
@@ -313,7 +332,9 @@ def large_rows(h: float = LARGE_H, k: int = LARGE_K, timeout: float = 1800.0) ->
     failure (reported, not raised).
 
     Returns:
-        Rows ``method, n_vertices, k, seconds, peak_mb, max_rel_error, verified, failure``.
+        Rows ``method, n_vertices, k, seconds, cpu_seconds, mesh_seconds`` (of the seconds:
+        the mesh object from the arrays, fem-lb's ``from_arrays`` with its merging and
+        validation, LaPy's ``TriaMesh``), ``peak_mb, max_rel_error, verified, failure``.
     """
     surface = from_meshio(sphere(h=h, order=1), name=f"sphere h={h}")
     pts, tri = surface.vertices, surface.corner_triangles
@@ -343,6 +364,8 @@ def large_rows(h: float = LARGE_H, k: int = LARGE_K, timeout: float = 1800.0) ->
             lam = res.get("eigenvalues") or []
             row.update(
                 seconds=res.get("seconds"),
+                cpu_seconds=res.get("cpu_seconds"),
+                mesh_seconds=res.get("mesh_seconds"),
                 peak_mb=res.get("peak_mb"),
                 max_rel_error=_error(np.asarray(lam), k) if len(lam) >= k else None,
                 verified=bool(res.get("verified", False)),
@@ -352,8 +375,9 @@ def large_rows(h: float = LARGE_H, k: int = LARGE_K, timeout: float = 1800.0) ->
     return rows
 
 
-def _row(method, n, degree, order, times, solve_times, lam) -> dict:
+def _row(method, n, degree, order, times, solve_times, lam, cpu_times) -> dict:
     return {
+        "cpu_seconds": float(statistics.median(cpu_times)),
         "method": method,
         "n_vertices": int(n),
         "degree": int(degree),
