@@ -351,6 +351,35 @@ def test_reused_factorisation_counts_like_dense_reference(monkeypatch):
         assert lb.count_below(0.5 * (exact[i] + exact[i + 1])) == i + 1
 
 
+def test_large_problems_count_with_a_fresh_factorisation(monkeypatch):
+    """From ``FRESH_COUNT_DOFS`` on, one process counts with a fresh MUMPS LDL^T of
+    K - theta M (the kept Cholesky released first), and a solve through it is verified and
+    equals the default one; under MPI the solve's MUMPS factor is still reused. Both paths
+    count exactly (dense reference)."""
+    surface = from_meshio(primitives.icosphere(subdivisions=2), name="icosphere")
+    exact, _, _ = _dense_reference(surface)
+    default = LaplaceBeltrami(surface, COMM).solve(20)
+    monkeypatch.setattr(lb_module, "FRESH_COUNT_DOFS", 1)
+    fresh = []
+    real = lb_module._inertia_count
+
+    def counting(*args, **kwargs):
+        fresh.append(1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(lb_module, "_inertia_count", counting)
+    lb = LaplaceBeltrami(surface, COMM)
+    lb.krylov_schur(12, 34, -0.1, 1e-10, None, want=12)  # keeps its factorisation
+    gaps = [i for i in range(60) if exact[i + 1] - exact[i] > 1e-6 * exact[i + 1]]
+    thetas = gaps[:: max(1, len(gaps) // 6)]
+    for i in thetas:
+        assert lb.count_below(0.5 * (exact[i] + exact[i + 1])) == i + 1
+    assert len(fresh) == (len(thetas) if COMM.size == 1 else 0)
+    spec = lb.solve(20)
+    assert spec.verified and spec.attempts == default.attempts
+    assert np.max(np.abs(spec.eigenvalues - default.eigenvalues) / default.eigenvalues) < 1e-10
+
+
 def test_eigenfunctions_of_both_assemblies_agree():
     """``eigenfunctions()`` (DOLFINx functions, as fem_lb.io writes them) hold the same values
     whichever assembly solved (a 2.5 x 1 rectangle: simple eigenvalues, signs fixed)."""
