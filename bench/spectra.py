@@ -88,10 +88,11 @@ def large_table(rows):
         return "" if v is None else format(v, fmt)
 
     return markdown_table(
-        ["method", "vertices", "k", "seconds", "CPU seconds", "of which mesh object",
+        ["method", "vertices", "k", "seconds", "CPU seconds", "of which mesh object (CPU)",
          "peak memory (MB)", "max rel. error", "verified", "failure"],
         [[r["method"], r["n_vertices"], r["k"], cell(r["seconds"], ".2f"),
-          cell(r.get("cpu_seconds"), ".2f"), cell(r.get("mesh_seconds"), ".2f"),
+          cell(r.get("cpu_seconds"), ".2f"),
+          f"{cell(r.get('mesh_seconds'), '.2f')} ({cell(r.get('mesh_cpu_seconds'), '.2f')})",
           cell(r["peak_mb"], ".0f"), cell(r["max_rel_error"], ".3e"),
           "yes" if r["verified"] else "no", r["failure"] or ""] for r in rows],
         "lrrrrrrrll",

@@ -299,23 +299,23 @@ if sys.argv[1] == "fem-lb P1":  # imports before the clock, as for LaPy
 else:
     import lapy
 t0, c0 = time.perf_counter(), time.process_time()
-mesh_s = None
+mesh_s = mesh_cpu = None
 try:
     if sys.argv[1] == "fem-lb P1":
         surface = from_arrays(pts, tri, name="large sphere")
-        mesh_s = time.perf_counter() - t0
+        mesh_s, mesh_cpu = time.perf_counter() - t0, time.process_time() - c0
         spec = eigenpairs(surface, k, comm=MPI.COMM_SELF)
         lam, ok = spec.eigenvalues, bool(spec.verified)
     else:
         mesh = lapy.TriaMesh(pts, tri)
-        mesh_s = time.perf_counter() - t0
+        mesh_s, mesh_cpu = time.perf_counter() - t0, time.process_time() - c0
         solver = lapy.Solver(mesh, lump=False, use_cholmod=True)
         lam, ok = solver.eigs(k=k + 1)[0][1:], False
     out = {"eigenvalues": [float(x) for x in lam], "verified": ok, "failure": None}
 except Exception as exc:
     out = {"eigenvalues": [], "verified": False, "failure": f"{type(exc).__name__}: {exc}"[:200]}
 out.update(seconds=time.perf_counter() - t0, cpu_seconds=time.process_time() - c0,
-           mesh_seconds=mesh_s)
+           mesh_seconds=mesh_s, mesh_cpu_seconds=mesh_cpu)
 with open("/proc/self/status") as f:  # VmHWM: this process's peak (ru_maxrss is the parent's)
     hwm = [ln for ln in f if ln.startswith("VmHWM:")]
 out["peak_mb"] = (int(hwm[0].split()[1]) if hwm else
@@ -332,9 +332,10 @@ def large_rows(h: float = LARGE_H, k: int = LARGE_K, timeout: float = 1800.0) ->
     failure (reported, not raised).
 
     Returns:
-        Rows ``method, n_vertices, k, seconds, cpu_seconds, mesh_seconds`` (of the seconds:
-        the mesh object from the arrays, fem-lb's ``from_arrays`` with its merging and
-        validation, LaPy's ``TriaMesh``), ``peak_mb, max_rel_error, verified, failure``.
+        Rows ``method, n_vertices, k, seconds, cpu_seconds, mesh_seconds,
+        mesh_cpu_seconds`` (of the totals: the mesh object from the arrays, fem-lb's
+        ``from_arrays`` with its merging and validation, LaPy's ``TriaMesh``), ``peak_mb,
+        max_rel_error, verified, failure``.
     """
     surface = from_meshio(sphere(h=h, order=1), name=f"sphere h={h}")
     pts, tri = surface.vertices, surface.corner_triangles
@@ -366,6 +367,7 @@ def large_rows(h: float = LARGE_H, k: int = LARGE_K, timeout: float = 1800.0) ->
                 seconds=res.get("seconds"),
                 cpu_seconds=res.get("cpu_seconds"),
                 mesh_seconds=res.get("mesh_seconds"),
+                mesh_cpu_seconds=res.get("mesh_cpu_seconds"),
                 peak_mb=res.get("peak_mb"),
                 max_rel_error=_error(np.asarray(lam), k) if len(lam) >= k else None,
                 verified=bool(res.get("verified", False)),
