@@ -49,9 +49,10 @@ INERTIA_PREFIX = "fem_lb_inertia_"
 ASSEMBLY = ("auto", "arrays", "dolfinx")
 #: caller options that a retry overrides (the subspace is what it enlarges)
 RETRY_KEYS = ("eps_nev", "eps_ncv", "eps_mpd")
-#: from this many degrees of freedom on one process the inertia count is a fresh MUMPS
-#: LDL^T instead of the numeric refactorisation of PETSc's Cholesky (MUMPS's analysis plus
-#: its BLAS-3 numeric factorisation grow slower; docs/design/spectra.md)
+#: from this many degrees of freedom the inertia count is a fresh MUMPS LDL^T instead of the
+#: numeric refactorisation of PETSc's own Cholesky (one process; MUMPS's analysis plus its
+#: BLAS-3 numeric factorisation grow slower; a kept MUMPS factor is still reused;
+#: docs/design/spectra.md)
 FRESH_COUNT_DOFS = 100_000
 #: METIS nested dissection for PETSc's Cholesky when PETSc has METIS (else its own ``nd``)
 _HAS_METIS = bool(PETSc.Sys.hasExternalPackage("metis"))
@@ -285,11 +286,15 @@ class LaplaceBeltrami:
         Factorises :math:`K - \\theta M = LDL^T`. Right after a :meth:`solve` attempt, the
         numeric factorisation reuses the ordering and symbolic factorisation of that
         attempt's shift-and-invert; otherwise (or if that factorisation meets a zero pivot,
-        or serially from :data:`FRESH_COUNT_DOFS` on) a fresh MUMPS :math:`LDL^T` with
-        pivoting (prefix ``fem_lb_inertia_``).
+        or from :data:`FRESH_COUNT_DOFS` on where the kept factor is PETSc's own) a fresh
+        MUMPS :math:`LDL^T` with pivoting (prefix ``fem_lb_inertia_``).
         """
-        if self.comm.size == 1 and self.n_dofs >= FRESH_COUNT_DOFS:
-            self._release_factor()  # large: a fresh MUMPS count is the cheaper one
+        if (
+            self._factor is not None
+            and self.n_dofs >= FRESH_COUNT_DOFS
+            and self._factor[0].getPC().getFactorSolverType() == "petsc"
+        ):
+            self._release_factor()  # large: a fresh MUMPS count beats PETSc's refactorisation
         count = self._reused_inertia(theta)
         if count is not None:
             return count
