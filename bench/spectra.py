@@ -161,9 +161,17 @@ first {LARGE_K} nonzero eigenvalues.
         if large
         else ""
     )
+    loads = [x[0] for x in load] + [res.get("large_load_average", [0.0])[0]]
+    loaded = (
+        f"**Loaded machine** (1-minute load average up to {max(loads):.1f} on"
+        f" {os.cpu_count()} cores): wall times are inflated several fold and noisy; compare"
+        " the CPU (process) times and the ratios within the run.\n\n"
+        if max(loads) > (os.cpu_count() or 1)
+        else ""
+    )
     rep.write_section(f"""{head}
 
-Error: max relative error of the first {N_EIGS} nonzero eigenvalues against l(l+1).
+{loaded}Error: max relative error of the first {N_EIGS} nonzero eigenvalues against l(l+1).
 "Total" is from the mesh arrays to the eigenpairs (assembly included, for every method);
 "solve only" starts from assembled matrices; CPU seconds are process times of the same
 runs (one thread each; on a loaded machine the fairer comparison). Peers: LaPy (FEM, CHOLMOD through
