@@ -25,6 +25,7 @@ from fem_lb.body.state import BodyState, Snapshot
 from fem_lb.body.stepper import (
     ATOL_PER_WEIGHT,
     DEFAULT_REFRESH_RATIO,
+    DEFAULT_TIME_ERROR_RATIO,
     DEFAULT_VELOCITY_TOL,
     DIRECT_DEFAULTS,
     ITERATIVE_DEFAULTS,
@@ -46,6 +47,7 @@ __all__ = [
     "DEFAULT_DT",
     "DEFAULT_KAPPA",
     "DEFAULT_REFRESH_RATIO",
+    "DEFAULT_TIME_ERROR_RATIO",
     "DEFAULT_SLIP_VELOCITY",
     "DEFAULT_VELOCITY_TOL",
     "DIRECT_DEFAULTS",

@@ -30,6 +30,7 @@ from fem_lb.body.state import BodyState
 from fem_lb.body.stepper import (
     DEFAULT_REFRESH_EXCESS,
     DEFAULT_REFRESH_RATIO,
+    DEFAULT_TIME_ERROR_RATIO,
     DEFAULT_VELOCITY_TOL,
     MAX_HALVINGS,
     Stepper,
@@ -131,6 +132,12 @@ class SoftBody:
             (:attr:`size`) per second: converged once the last update has
             :math:`\\|\\delta\\mathbf u\\|_\\infty \\le` ``velocity_tol`` :math:`L h` (besides
             PETSc's ``rtol``/``atol``/``stol``); ``None``: PETSc's tests only.
+        time_error_ratio: The increment test also stops once the update is at most this
+            fraction of the step's backward-Euler local error estimate
+            :math:`\\tfrac12\\|\\mathbf u - \\mathbf u_n - h\\mathbf v_n\\|_\\infty` (default
+            :data:`~fem_lb.body.stepper.DEFAULT_TIME_ERROR_RATIO`: the Newton error of a step
+            is a hundredth of its time-discretisation error); ``None``: ``velocity_tol``
+            alone. No effect with ``velocity_tol=None``.
         predictor: Initial guess of a step: ``"extrapolated"``
             :math:`\\mathbf u_n + h\\mathbf v_n + h^2\\mathbf a_n` with the last step's
             acceleration :math:`\\mathbf a_n` (default), or ``"constant_velocity"``
@@ -172,9 +179,10 @@ class SoftBody:
         predictor: str = "extrapolated",
         solver: str = "auto",
         refresh_excess: int | None = DEFAULT_REFRESH_EXCESS,
+        time_error_ratio: float | None = DEFAULT_TIME_ERROR_RATIO,
     ):
         points, tets = _checked_input(name, material, E, nu, rho, points, tets)
-        check_settings(name, assembly, velocity_tol, predictor, solver)
+        check_settings(name, assembly, velocity_tol, predictor, solver, time_error_ratio)
         self.comm = comm
         self.name = name
         self.material = material
@@ -204,7 +212,7 @@ class SoftBody:
             s, self.potential, self.matrices, name=name, size=self.size, assembly=assembly,
             options=options, refresh_ratio=refresh_ratio, max_halvings=max_halvings,
             velocity_tol=velocity_tol, predictor=predictor, solver=solver,
-            refresh_excess=refresh_excess,
+            refresh_excess=refresh_excess, time_error_ratio=time_error_ratio,
         )  # fmt: skip
 
     # -----------------------------------------------------------------------------------
@@ -225,6 +233,9 @@ class SoftBody:
     max_halvings = _delegated("stepper", "max_halvings", "Step halvings before a StepError.")
     velocity_tol = _delegated(
         "stepper", "velocity_tol", "Newton increment tolerance (body lengths per second)."
+    )
+    time_error_ratio = _delegated(
+        "stepper", "time_error_ratio", "Newton error allowed per time-discretisation error."
     )
     predictor = _delegated("stepper", "predictor", "Initial guess of a step's Newton solve.")
     linear_solver = _delegated(

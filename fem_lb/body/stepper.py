@@ -28,6 +28,7 @@ __all__ = [
     "ATOL_PER_WEIGHT",
     "DEFAULT_REFRESH_EXCESS",
     "DEFAULT_REFRESH_RATIO",
+    "DEFAULT_TIME_ERROR_RATIO",
     "DEFAULT_VELOCITY_TOL",
     "DIRECT_DEFAULTS",
     "ITERATIVE_DEFAULTS",
@@ -55,7 +56,12 @@ DEFAULT_REFRESH_RATIO = 0.5
 #: more than one above the step of that refresh (docs/design/body.md).
 DEFAULT_REFRESH_EXCESS = 8
 #: Default Newton increment tolerance, in body lengths per second (docs/design/body.md).
-DEFAULT_VELOCITY_TOL = 1e-5
+DEFAULT_VELOCITY_TOL = 1e-3
+#: Default ratio of the Newton error of a time step to its time-discretisation error: the
+#: increment test accepts an update of at most this fraction of the backward-Euler local
+#: error estimate :math:`\tfrac12\|\mathbf u - \mathbf u_n - h\mathbf v_n\|_\infty`
+#: (docs/design/body.md).
+DEFAULT_TIME_ERROR_RATIO = 0.01
 #: Initial guesses of a time step's Newton iteration.
 PREDICTORS = ("extrapolated", "constant_velocity")
 #: Library defaults under :data:`SNES_PREFIX`, whatever the linear solver (``snes_atol`` is
@@ -115,14 +121,23 @@ for _key, _val in vars(PETSc.SNES.ConvergedReason).items():
 
 
 def check_settings(
-    name: str, assembly: str, velocity_tol: float | None, predictor: str, solver: str = "auto"
+    name: str,
+    assembly: str,
+    velocity_tol: float | None,
+    predictor: str,
+    solver: str = "auto",
+    time_error_ratio: float | None = None,
 ) -> None:
     """Raise ``ValueError`` for an unknown ``assembly``, ``predictor`` or ``solver`` or a
-    negative ``velocity_tol``."""
+    negative ``velocity_tol`` or ``time_error_ratio``."""
     if assembly not in ("fast", "ufl"):
         raise ValueError(f"{name}: assembly must be 'fast' or 'ufl', got {assembly!r}")
     if velocity_tol is not None and not velocity_tol >= 0:
         raise ValueError(f"{name}: velocity_tol must be >= 0 or None, got {velocity_tol}")
+    if time_error_ratio is not None and not (0 <= time_error_ratio < 1):
+        raise ValueError(
+            f"{name}: time_error_ratio must be in [0, 1) or None, got {time_error_ratio}"
+        )
     if predictor not in PREDICTORS:
         raise ValueError(f"{name}: predictor must be one of {PREDICTORS}, got {predictor!r}")
     if solver not in SOLVERS:
@@ -185,7 +200,12 @@ class Stepper:
             this many Newton iterations in excess of ``b + 1`` each (``b``: the iterations
             of the step that refreshed it). Counts only, so the same on every rank and run.
         max_halvings: Step halvings before :class:`StepError`.
-        velocity_tol: Newton increment tolerance (body lengths per second) or ``None``.
+        velocity_tol: Newton increment tolerance (body lengths per second) or ``None`` (no
+            increment test at all: PETSc's tests alone).
+        time_error_ratio: The increment test also accepts an update of at most this
+            fraction of the step's time-discretisation error estimate
+            :math:`\\tfrac12\\|\\mathbf u - \\mathbf u_n - h\\mathbf v_n\\|_\\infty`
+            (``None``: ``velocity_tol`` alone).
         predictor: One of :data:`PREDICTORS`.
         solver: One of :data:`SOLVERS`: the defaults of the linear solver
             (:data:`DIRECT_DEFAULTS` or :data:`ITERATIVE_DEFAULTS`; ``"auto"``: iterative
@@ -217,8 +237,9 @@ class Stepper:
         predictor: str,
         solver: str = "auto",
         refresh_excess: int | None = DEFAULT_REFRESH_EXCESS,
+        time_error_ratio: float | None = DEFAULT_TIME_ERROR_RATIO,
     ):
-        check_settings(name, assembly, velocity_tol, predictor, solver)
+        check_settings(name, assembly, velocity_tol, predictor, solver, time_error_ratio)
         if refresh_excess is not None and not refresh_excess >= 0:
             raise ValueError(f"{name}: refresh_excess must be >= 0 or None, got {refresh_excess}")
         self.state = state
@@ -232,6 +253,7 @@ class Stepper:
         self.refresh_excess = refresh_excess
         self.max_halvings = int(max_halvings)
         self.velocity_tol = velocity_tol
+        self.time_error_ratio = time_error_ratio
         self.predictor = predictor
         self.solver = solver
         self.iterative = self.choose_iterative(constant_jacobian=potential.quadratic)
@@ -240,6 +262,7 @@ class Stepper:
         self._stats = StepStats(h=0.0)  # of the step in progress
         self._w = 0.0  # 1/h^2 of the solve in progress (0: static)
         self._f0 = 0.0  # its initial residual norm
+        self._inertial: np.ndarray | None = None  # u_n + h v_n (owned) of the step in progress
         self._operator: Operator | None = None
         self._revision = -1  # the potential's revision the operator was built for
         self._base_its = 0  # Newton iterations of the last step that assembled a Jacobian
@@ -304,9 +327,12 @@ class Stepper:
         r"""PETSc's default test (atol, rtol, stol, divtol) plus the increment test.
 
         Increment test (time steps only, ``velocity_tol`` not ``None``): converged when
-        the last Newton update satisfies :math:`\|\delta\mathbf u\|_\infty \le`
-        ``velocity_tol`` :math:`\cdot L\,h`, i.e. the step's velocity is known to
-        ``velocity_tol`` body lengths per second.
+        the last Newton update satisfies :math:`\|\delta\mathbf u\|_\infty \le
+        \max(\epsilon_v L h, \theta e)`: the step's velocity is known to ``velocity_tol``
+        body lengths per second, or its Newton error is at most ``time_error_ratio``
+        :math:`\theta` of the backward-Euler local error estimate
+        :math:`e = \tfrac12\|\mathbf u - \mathbf u_n - h\mathbf v_n\|_\infty
+        \approx \tfrac12 h^2\|\mathbf a\|_\infty`.
         """
         xnorm, ynorm, fnorm = norms
         R = PETSc.SNES.ConvergedReason
@@ -328,8 +354,14 @@ class Stepper:
             return R.DIVERGED_DTOL
         if self.velocity_tol is not None and self._w > 0.0:
             dinf = snes.getSolutionUpdate().norm(PETSc.NormType.NORM_INFINITY)
-            if dinf <= self.velocity_tol * self.size / math.sqrt(self._w):
+            tol = self.velocity_tol * self.size / math.sqrt(self._w)
+            if dinf <= tol:
                 return R.CONVERGED_SNORM_RELATIVE
+            if self.time_error_ratio and self._inertial is not None:
+                x = snes.getSolution().array_r
+                local = float(np.abs(x - self._inertial).max()) if x.size else 0.0
+                if dinf <= self.time_error_ratio * 0.5 * allreduce(self.comm, local, "max"):
+                    return R.CONVERGED_SNORM_RELATIVE
         return R.ITERATING
 
     # ---------------------------------------------------------------------------------
@@ -346,8 +378,10 @@ class Stepper:
             atol = self._tolerances[1]
             snes.setTolerances(atol=max(atol, ROUNDING_FLOOR * load))
         u = state.u.x.array
+        self._inertial = None
         if h is not None:
             u[:] = state.u_n.x.array + h * state.v_n.x.array
+            self._inertial = u[: op.x.getLocalSize()].copy()
             if self.predictor == "extrapolated" and state.acceleration is not None:
                 u[:] += h * h * state.acceleration
         for bc in op.bcs:
