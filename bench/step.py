@@ -42,10 +42,12 @@ def plot_speed_error(res, path):
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     ax = axes[1]
-    _sweep(ax, se["vtol"], "velocity_tol", "o-", "velocity_tol (default 1e-5): error vs tight "
-           "solve", lw=2)  # fmt: skip
+    _sweep(ax, se["vtol"], "velocity_tol", "o-", "velocity_tol alone (default 1e-3): error vs "
+           "tight solve", lw=2)  # fmt: skip
+    if se.get("theta"):
+        _sweep(ax, se["theta"], "time_error_ratio", "d-", "time_error_ratio (default 0.01)")
     _sweep(ax, se["tol"], "snes_rtol", "s-", "SNES rtol alone (no increment test)")
-    _sweep(ax, se["refresh"], "refresh_ratio", "^--", "Jacobian refresh ratio (velocity_tol 1e-5)")
+    _sweep(ax, se["refresh"], "refresh_ratio", "^--", "Jacobian refresh ratio (defaults)")
     h005 = next(r for r in hs if r["h"] == 0.005)
     ax.axhline(h005["error_ref"], color="gray", ls=":", label="time-discretisation error, h=0.005")
     ax.set_xlabel("ms per step (median), h = 0.005")
@@ -167,23 +169,25 @@ def h_table(se):
 
 
 def solver_table(se):
-    def row(vtol, rtol, ratio, r):
+    def row(vtol, theta, rtol, ratio, r):
         jac = "" if "jacobians" not in r else f"{r['jacobians']:.2f}"
-        return [vtol, rtol, ratio, f"{r['t_tot_ms']:.2f}", f"{r['newton_its']:.2f}", jac,
+        return [vtol, theta, rtol, ratio, f"{r['t_tot_ms']:.2f}", f"{r['newton_its']:.2f}", jac,
                 f"{r['error_solver']:.1e}", f"{r['error_ref']:.2e}"]  # fmt: skip
 
-    rows = [row(f"{r['velocity_tol']:g}", "1e-8", "0.5", r) for r in se["vtol"]]
-    rows += [row("none", f"{r['snes_rtol']:g}", "0.5", r) for r in se["tol"]]
+    rows = [row(f"{r['velocity_tol']:g}", "none", "1e-8", "0.5", r) for r in se["vtol"]]
+    rows += [row("1e-3", f"{r['time_error_ratio']:g}", "1e-8", "0.5", r)
+             for r in se.get("theta", [])]  # fmt: skip
+    rows += [row("none", "none", f"{r['snes_rtol']:g}", "0.5", r) for r in se["tol"]]
     rows += [
-        row(f"{r['velocity_tol']:g}", "1e-8",
+        row(f"{r['velocity_tol']:g}", "0.01", "1e-8",
             "full Newton" if r["refresh_ratio"] is None else f"{r['refresh_ratio']:g}", r)
         for r in se["refresh"]
     ]  # fmt: skip
     return markdown_table(
-        ["velocity_tol (1/s)", "SNES rtol", "Jacobian refresh ratio", "ms per step",
-         "Newton its", "Jacobians per step", "error_solver", "error vs reference"],
+        ["velocity_tol (1/s)", "time_error_ratio", "SNES rtol", "Jacobian refresh ratio",
+         "ms per step", "Newton its", "Jacobians per step", "error_solver", "error vs reference"],
         rows,
-        "rrrrrrrr",
+        "rrrrrrrrr",
     )  # fmt: skip
 
 
@@ -221,8 +225,9 @@ def tables(res):
         "Euler damps the more the larger h (the reference keeps it), and by the explicit "
         "target (computed from the state at the start of each step).",
         "Solver settings at h = 0.005 (error_solver: against the same h with rtol 1e-11 and "
-        "no increment test; the defaults are velocity_tol 1e-5, rtol 1e-8, refresh "
-        f"0.5):\n\n{solver_table(se)}",
+        "no increment test; the defaults are velocity_tol 1e-3, time_error_ratio 0.01 (the "
+        "increment test stops at max(velocity_tol L h, 0.01 |u - u_n - h v_n|/2)), rtol 1e-8, "
+        f"refresh 0.5):\n\n{solver_table(se)}",
     ]
     if res["scaling"]:
         out.append(
@@ -251,8 +256,9 @@ What is timed: `Simulation.step` as `fem-lb run` calls it: t_interp = the
 t_tot = the whole step (surface sampling, interpolation, kernel transfer, target, backward-Euler
 SNES step of the stable neo-Hookean body, triggers). Scenes: bars clamped at x = 0 under gravity
 with one example at another resolution, h = 0.005 s (`fem_lb/bench/step.py`). "fem-lb" uses the
-SoftBody defaults (Newton increment test velocity_tol = 1e-5 body lengths per second, SNES rtol
-1e-8, Jacobian refresh ratio 0.5, extrapolated predictor); "loose" uses {tuned} (its error
+SoftBody defaults (Newton increment test velocity_tol = 1e-3 body lengths per second or 0.01 of
+the step's local time-discretisation error estimate, SNES rtol 1e-8, Jacobian refresh ratio 0.5,
+extrapolated predictor); "loose" uses {tuned} (its error
 against the tight solve is in error_solver); "naive DOLFINx" assembles the whole residual and
 Jacobian with DOLFINx every Newton iteration (full Newton, rtol 1e-8 alone). t_tot is the
 median step; "mean t_tot" includes the steps that refresh the Jacobian (the amortised cost).

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 from mpi4py import MPI
 
+from fem_lb.body import DEFAULT_VELOCITY_TOL
 from fem_lb.scene import Scene, parse_scene
 from fem_lb.simulation import DEMO_SCENE, Simulation
 
@@ -128,8 +129,8 @@ TIGHT = {"snes_rtol": 1e-11}
 #: body options of the reference runs (no increment test: PETSc's rtol alone)
 TIGHT_BODY = {"velocity_tol": None}
 #: "loose" solver setting of the second fem-lb rows (the defaults are SoftBody's): a ten
-#: times looser Newton increment test
-TUNED = {"body_options": {"velocity_tol": 1e-4}}
+#: times looser Newton increment test (the time-error ratio at its default)
+TUNED = {"body_options": {"velocity_tol": 1e-2}}
 
 
 def scene(
@@ -280,14 +281,21 @@ def speed_vs_error(
                      "newton_its", solver=tight, ref=ref)}
         for tol in tols
     ]  # fmt: skip
-    out["vtol"] = [
+    out["vtol"] = [  # the velocity floor alone
         {"velocity_tol": vtol,
-         **_measured(run_05(body_options={"velocity_tol": vtol}), "t_tot_ms", "t_tot_mean_ms",
-                     "newton_its", "jacobians", solver=tight, ref=ref)}
+         **_measured(run_05(body_options={"velocity_tol": vtol, "time_error_ratio": None}),
+                     "t_tot_ms", "t_tot_mean_ms", "newton_its", "jacobians", solver=tight,
+                     ref=ref)}
         for vtol in (1e-2, 1e-3, 1e-4, 1e-5, 1e-6)
     ]  # fmt: skip
+    out["theta"] = [  # the time-error ratio above the default velocity floor
+        {"time_error_ratio": theta,
+         **_measured(run_05(body_options={"time_error_ratio": theta}), "t_tot_ms",
+                     "t_tot_mean_ms", "newton_its", "jacobians", solver=tight, ref=ref)}
+        for theta in (0.001, 0.01, 0.1)
+    ]  # fmt: skip
     out["refresh"] = [
-        {"refresh_ratio": ratio, "velocity_tol": 1e-5,
+        {"refresh_ratio": ratio, "velocity_tol": DEFAULT_VELOCITY_TOL,
          **_measured(run_05(body_options={"refresh_ratio": ratio}), "t_tot_ms", "newton_its",
                      "jacobians", solver=tight, ref=ref)}
         for ratio in (None, 0.1, 0.3, 0.5, 0.8)
