@@ -183,6 +183,12 @@ class FastOperator(Operator):
         self._ratio = 0.0
         self._assembled_at_start = False
         self._last_fnorm = 0.0
+        #: the next residual evaluation is of an iterate the increment test accepts already:
+        #: it is not assembled (``b = 0``), see :meth:`Stepper._precheck
+        #: <fem_lb.body.stepper.Stepper>`
+        self.skip_next_residual = False
+        #: whether the last residual evaluation was skipped
+        self.skipped = False
         self.block_csr: BlockCSRJacobian | None = None
         if self.J_nl is not None and potential.mesh.comm.size == 1:
             self.block_csr = BlockCSRJacobian.create(self.J_nl, self.C_bc)
@@ -285,7 +291,13 @@ class FastOperator(Operator):
     # SNES callbacks
     # ---------------------------------------------------------------------------------
     def residual(self, snes: PETSc.SNES, x: PETSc.Vec, b: PETSc.Vec) -> None:
-        """``C x - r + R_nl(x)``, Dirichlet rows ``x - g``."""
+        """``C x - r + R_nl(x)``, Dirichlet rows ``x - g`` (zero, not assembled, when
+        ``skip_next_residual`` is set: the iterate is accepted whatever its residual)."""
+        self.skipped = self.skip_next_residual
+        self.skip_next_residual = False
+        if self.skipped:
+            b.set(0.0)
+            return
         x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
         dolfinx.fem.petsc.assign(x, self.state.u)
         self.C_full.mult(x, b)

@@ -322,6 +322,27 @@ class Stepper:
         self.linear_solver = f"{ksp.getType()}+{ksp.getPC().getType()}"
         self._tolerances = self.snes.getTolerances()
         self.snes.setConvergenceTest(weak(self._converged))
+        self.snes.setLineSearchPreCheck(weak(self._precheck))
+
+    def _increment_small(self, dinf: float, x_next: np.ndarray) -> bool:
+        """Whether an update of max norm ``dinf`` to the (owned) iterate ``x_next`` passes
+        the increment test (see :meth:`_converged`). Collective."""
+        if dinf <= self.velocity_tol * self.size / math.sqrt(self._w):
+            return True
+        if self.time_error_ratio and self._inertial is not None:
+            local = float(np.abs(x_next - self._inertial).max()) if x_next.size else 0.0
+            return dinf <= self.time_error_ratio * 0.5 * allreduce(self.comm, local, "max")
+        return False
+
+    def _precheck(self, x: PETSc.Vec, y: PETSc.Vec, *args: Any) -> None:
+        """Before the line search of a time step: when the full Newton update ``x - y``
+        already passes the increment test, the residual there is not assembled (the SNES
+        sees ``0`` and :meth:`_converged` accepts it), saving one residual per step."""
+        op = self._operator
+        if self.velocity_tol is None or self._w == 0.0 or not isinstance(op, FastOperator):
+            return
+        dinf = y.norm(PETSc.NormType.NORM_INFINITY)
+        op.skip_next_residual = self._increment_small(dinf, x.array_r - y.array_r)
 
     def _converged(self, snes: PETSc.SNES, it: int, norms: tuple[float, float, float]) -> int:
         r"""PETSc's default test (atol, rtol, stol, divtol) plus the increment test.
@@ -337,6 +358,9 @@ class Stepper:
         xnorm, ynorm, fnorm = norms
         R = PETSc.SNES.ConvergedReason
         rtol, atol, stol, _ = snes.getTolerances()
+        op = self._operator
+        if it > 0 and isinstance(op, FastOperator) and op.skipped and fnorm == 0.0:
+            return R.CONVERGED_SNORM_RELATIVE  # accepted by _precheck, residual not assembled
         if it == 0:
             self._f0 = fnorm
         if not math.isfinite(fnorm):
@@ -354,14 +378,8 @@ class Stepper:
             return R.DIVERGED_DTOL
         if self.velocity_tol is not None and self._w > 0.0:
             dinf = snes.getSolutionUpdate().norm(PETSc.NormType.NORM_INFINITY)
-            tol = self.velocity_tol * self.size / math.sqrt(self._w)
-            if dinf <= tol:
+            if self._increment_small(dinf, snes.getSolution().array_r):
                 return R.CONVERGED_SNORM_RELATIVE
-            if self.time_error_ratio and self._inertial is not None:
-                x = snes.getSolution().array_r
-                local = float(np.abs(x - self._inertial).max()) if x.size else 0.0
-                if dinf <= self.time_error_ratio * 0.5 * allreduce(self.comm, local, "max"):
-                    return R.CONVERGED_SNORM_RELATIVE
         return R.ITERATING
 
     # ---------------------------------------------------------------------------------
