@@ -109,9 +109,14 @@ def unique_edges(triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     Returns:
         ``(edges (E, 2) sorted, counts (E,))``.
     """
-    t = triangles[:, :3]
+    t = np.asarray(triangles[:, :3], dtype=np.int64)
     e = np.sort(np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), axis=1)
-    edges, counts = np.unique(e, axis=0, return_counts=True)
+    if e.size == 0:
+        return e.reshape(0, 2), np.zeros(0, dtype=np.int64)
+    # one int64 key per edge: a flat sort, much faster than np.unique's row sort (axis=0)
+    n = int(e.max()) + 1
+    keys, counts = np.unique(e[:, 0] * n + e[:, 1], return_counts=True)
+    edges = np.stack([keys // n, keys % n], axis=1).astype(triangles.dtype, copy=False)
     return edges, counts
 
 
