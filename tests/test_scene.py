@@ -371,6 +371,17 @@ def test_solver_velocity_tol(tmp):
     )
 
 
+def test_solver_time_error_ratio(tmp):
+    s = load_scene(write(tmp, BAR + "[solver]\ntime_error_ratio = 0.1\n"))
+    assert s.time_error_ratio == 0.1 and dict(s.solver) == {}
+    assert "solver: time_error_ratio=0.1" in s.describe()
+    assert s.to_dict()["solver"] == {"time_error_ratio": 0.1}
+    off = load_scene(write(tmp, BAR + "[solver]\ntime_error_ratio = 'none'\n"))
+    assert off.time_error_ratio == "none"
+    assert load_scene(write(tmp, BAR)).time_error_ratio is None  # the body's default
+    bad(tmp, BAR + "[solver]\ntime_error_ratio = -0.1\n", r"time_error_ratio must be a float >= 0")
+
+
 def test_damping_friction_and_moving_dirichlet(tmp):
     text = BAR + "[material]\nmass_damping = 0.5\nstiffness_damping = 2e-3\n"
     s = load_scene(write(tmp, text))

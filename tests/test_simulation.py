@@ -108,7 +108,8 @@ def test_damping_friction_moving_clamp_and_refresh_ratio_reach_the_body():
         + "[gravity]\n[ground]\nheight = -0.5\nfriction = 0.4\nslip_velocity = 0.01\n"
         + "[[dirichlet]]\nregion = { box = [[3.99, -1.0, -1.0], [4.01, 1.0, 1.0]] }\n"
         + "value = [0.0, 0.0, 0.05]\nvelocity = [0.2, 0.0, 0.0]\n"
-        + "[solver]\nrefresh_ratio = 0.3\nvelocity_tol = 1e-4\nsnes_max_it = 20\n"
+        + "[solver]\nrefresh_ratio = 0.3\nvelocity_tol = 1e-4\ntime_error_ratio = 0.05\n"
+        + "snes_max_it = 20\n"
         + "[time]\nh = 0.01\nsteps = 5\n"
     )
     sim = Simulation(scene_from(text), COMM)
@@ -118,7 +119,7 @@ def test_damping_friction_moving_clamp_and_refresh_ratio_reach_the_body():
     )  # fmt: skip
     assert sim.terms == ["damping", "gravity", "ground", "friction", "dirichlet"]
     assert body.damping == (0.5, 1e-3) and body.refresh_ratio == 0.3
-    assert body.velocity_tol == 1e-4
+    assert body.velocity_tol == 1e-4 and body.time_error_ratio == 0.05
     (ground,) = body.potential.planes
     assert (ground.friction, ground.slip_velocity) == (0.4, 0.01)
     assert body.snes.getTolerances()[3] == 20

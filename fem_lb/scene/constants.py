@@ -103,7 +103,8 @@ DEFAULT_CHECKPOINT_EVERY = 50
 EXAMPLE_MESH_SUFFIXES = (".msh", ".vtu", ".vtk", ".obj", ".off", ".stl", ".ply")
 OBJECT_MESH_SUFFIXES = EXAMPLE_MESH_SUFFIXES
 #: ``[solver]`` value that switches a body feature off: ``refresh_ratio = "none"`` asks for
-#: full Newton, ``velocity_tol = "none"`` for PETSc's tests alone.
+#: full Newton, ``velocity_tol = "none"`` for PETSc's tests alone, ``time_error_ratio =
+#: "none"`` for the velocity bound alone.
 OFF = "none"
 FULL_NEWTON = OFF
 #: The body's ``[solver]`` keys: name -> (lower bound, exclusive upper bound or ``None``) of
@@ -111,6 +112,7 @@ FULL_NEWTON = OFF
 BODY_SOLVER_KEYS: dict[str, tuple[float, float | None]] = {
     "refresh_ratio": (0.0, 1.0),
     "velocity_tol": (0.0, None),
+    "time_error_ratio": (0.0, None),
 }
 #: Any other ``[solver]`` key: a PETSc option name without the leading ``-``.
 PETSC_KEY_PATTERN = r"^[A-Za-z][A-Za-z0-9_]*$"

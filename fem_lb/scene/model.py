@@ -15,6 +15,7 @@ from typing import Any
 from fem_lb.body import DEFAULT_DT, MAX_HALVINGS
 from fem_lb.forms.elasticity import model_names
 from fem_lb.scene.constants import (
+    BODY_SOLVER_KEYS,
     DEFAULT_CHECKPOINT_EVERY,
     INTERPOLATIONS,
     REGISTRATIONS,
@@ -215,6 +216,9 @@ class Scene:
             ``None`` when the scene does not set it (the body's default).
         velocity_tol: ``[solver] velocity_tol``: a float, ``"none"`` (no increment test),
             or ``None`` when the scene does not set it (the body's default).
+        time_error_ratio: ``[solver] time_error_ratio``: a float (the Newton increment bound
+            as a fraction of the step's time-error estimate), ``"none"`` (the velocity bound
+            alone), or ``None`` when the scene does not set it (the body's default).
         initial: Initial placement and velocity, or ``None`` (at rest, in place).
         tori: Kinematic tori.
         boxes: Kinematic boxes (plates).
@@ -239,6 +243,7 @@ class Scene:
     output: Output
     refresh_ratio: float | str | None = None
     velocity_tol: float | str | None = None
+    time_error_ratio: float | str | None = None
     initial: Initial | None = None
     tori: tuple[Torus, ...] = ()
     boxes: tuple[Box, ...] = ()
@@ -340,8 +345,10 @@ class Scene:
         inactive = [t for t in all_optional if t not in self.active_terms()]
         lines.append("  active: " + "; ".join(active))
         lines.append("  inactive: " + (", ".join(inactive) if inactive else "-"))
-        if self.solver or self.refresh_ratio is not None or self.velocity_tol is not None:
+        if self.solver or self._body_solver_keys():
             opts = [f"{k}={v}" for k, v in self.solver.items()]
+            if self.time_error_ratio is not None:
+                opts.insert(0, f"time_error_ratio={self.time_error_ratio}")
             if self.velocity_tol is not None:
                 opts.insert(0, f"velocity_tol={self.velocity_tol}")
             if self.refresh_ratio is not None:
@@ -351,6 +358,10 @@ class Scene:
         kinds = [k for k in ("vtx", "png", "csv") if getattr(out, k)]
         lines.append(f"  output: {out.dir} ({', '.join(kinds) or 'nothing'}; every {out.every})")
         return "\n".join(lines)
+
+    def _body_solver_keys(self) -> dict[str, float | str]:
+        """The body's ``[solver]`` keys the scene sets (:data:`BODY_SOLVER_KEYS`)."""
+        return {k: getattr(self, k) for k in BODY_SOLVER_KEYS if getattr(self, k) is not None}
 
     def to_dict(self) -> dict[str, Any]:
         """A TOML-ready dict; loading its dump gives an equal :class:`Scene`.
@@ -369,12 +380,9 @@ class Scene:
             out["examples"] = [e.to_dict() for e in self.examples]
         if self.regions:
             out["regions"] = [r.to_dict() for r in self.regions]
-        if self.solver or self.refresh_ratio is not None or self.velocity_tol is not None:
+        if self.solver or self._body_solver_keys():
             out["solver"] = dict(self.solver)
-            if self.refresh_ratio is not None:
-                out["solver"]["refresh_ratio"] = self.refresh_ratio
-            if self.velocity_tol is not None:
-                out["solver"]["velocity_tol"] = self.velocity_tol
+            out["solver"].update(self._body_solver_keys())
         if self.initial is not None:
             out["initial"] = self.initial.to_dict()
         if self.gravity is not None:

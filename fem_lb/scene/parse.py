@@ -387,7 +387,8 @@ def _solver(ctx: Context, data: Any) -> tuple[FrozenMap, float | str | None, flo
             check_solver_option(key, value)
         except ValueError as exc:
             raise ctx.error("solver", str(exc)) from None
-    return FrozenMap(data), body.get("refresh_ratio"), body.get("velocity_tol")
+    return (FrozenMap(data), body.get("refresh_ratio"), body.get("velocity_tol"),
+            body.get("time_error_ratio"))  # fmt: skip
 
 
 def _flat(ctx: Context, where: str, data: Any, cls: type) -> Any:
@@ -581,7 +582,7 @@ def parse_scene(data: Mapping[str, Any], path: str | Path) -> Scene:
         if names.count(n) > 1:
             raise ctx.error("regions", f"region name {n!r} is used twice")
     time = _time(ctx, data.get("time", {}))
-    solver, refresh_ratio, velocity_tol = _solver(ctx, data.get("solver", {}))
+    solver, refresh_ratio, velocity_tol, time_error_ratio = _solver(ctx, data.get("solver", {}))
     gravity = _flat(ctx, "gravity", data["gravity"], Gravity) if "gravity" in data else None
     ground = _ground(ctx, data["ground"]) if "ground" in data else None
     walls = tuple(_wall(ctx, w, d) for w, d in items("walls"))
@@ -608,6 +609,7 @@ def parse_scene(data: Mapping[str, Any], path: str | Path) -> Scene:
         output=_output(ctx, data.get("output", {}), path.stem),
         refresh_ratio=refresh_ratio,
         velocity_tol=velocity_tol,
+        time_error_ratio=time_error_ratio,
         initial=initial,
     )
 

@@ -26,7 +26,7 @@ from fem_lb.control import SurfaceCoupling
 from fem_lb.geometry import SurfaceMesh, TetMesh, from_meshio, tet_volumes
 from fem_lb.interpolation import ExampleInterpolator, RegionalInterpolator
 from fem_lb.registration import Registration, alignment_correlation, check_registration
-from fem_lb.scene import OFF, Region, Scene
+from fem_lb.scene import BODY_SOLVER_KEYS, OFF, Region, Scene
 from fem_lb.shape_space import Example, LocalRegion, MaskedRegion, ShapeBasis, VolumeBasis
 from fem_lb.simulation.checks import (
     ObjectNumbering,
@@ -170,7 +170,7 @@ def build_body(
     check_obstacles(sc, points if start is None else start[0], tets)
     numbering = object_numbering(sc, len(points))
     extra = dict(options or {})
-    for key in ("refresh_ratio", "velocity_tol"):  # [solver] keys of the body: "none"
+    for key in BODY_SOLVER_KEYS:  # [solver] keys of the body: "none"
         value = getattr(sc, key)  # switches the feature off, absent keeps its default
         if value is not None:
             extra.setdefault(key, None if value == OFF else value)
