@@ -185,3 +185,73 @@ def test_a_local_region_may_be_a_part(tmp_path):
     assert cKDTree(sim.space.surface.vertices[arm.vertices]).query(x_arm)[0].max() < 1e-12
     sim.step()
     assert np.abs(sim.displacement()).max() < 1e-3  # the example is the rest shape
+
+
+def _two_boxes_msh(path, surface: bool = False) -> None:
+    """Write (rank 0) a gmsh file of two unit boxes side by side along x, as named physical
+    volumes "left" and "right" (``surface``: the boundary triangles only, as physical
+    surfaces of those names), and a physical line that is no part."""
+    if COMM.rank == 0:
+        import gmsh
+
+        own = not gmsh.isInitialized()
+        if own:
+            gmsh.initialize(readConfigFiles=False, interruptible=False)
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.model.add("two_boxes")
+        a = gmsh.model.occ.addBox(0, 0, 0, 1, 1, 1)
+        b = gmsh.model.occ.addBox(1, 0, 0, 1, 1, 1)
+        gmsh.model.occ.fragment([(3, a)], [(3, b)])
+        gmsh.model.occ.synchronize()
+        gmsh.model.addPhysicalGroup(1, [1], name="edge")
+        for tag, name in ((a, "left"), (b, "right")):
+            if surface:
+                faces = [t for d, t in gmsh.model.getBoundary([(3, tag)], oriented=False)]
+                others = [t for d, t in gmsh.model.getBoundary([(3, a + b - tag)], oriented=False)]
+                gmsh.model.addPhysicalGroup(2, [f for f in faces if f not in others], name=name)
+            else:
+                gmsh.model.addPhysicalGroup(3, [tag], name=name)
+        gmsh.option.setNumber("Mesh.MeshSizeMax", 0.34)
+        gmsh.model.mesh.generate(2 if surface else 3)
+        gmsh.write(str(path))
+        gmsh.model.remove()
+        if own:
+            gmsh.finalize()
+    COMM.barrier()
+
+
+def test_gmsh_physical_groups_are_parts(tmp_path):
+    """A user's .msh with named physical volumes "left" and "right" (and a physical line,
+    no part) gives those two parts on its points: on the surface read from it
+    (``SurfaceMesh.parts``, the boundary vertices of each box: x <= 1 and x >= 1) and on the
+    object's tet mesh (``ObjectMesh.parts``, every vertex of each box, the interface in
+    both); physical surfaces of a triangle .msh are parts as well; and ``[[regions]] part =
+    "right"`` selects exactly the right box's eigen-surface vertices."""
+    d = shared_dir(tmp_path)
+    _two_boxes_msh(d / "boxes.msh")
+    _two_boxes_msh(d / "shell.msh", surface=True)
+    from fem_lb.geometry import read_surface
+
+    for name in ("boxes.msh", "shell.msh"):
+        s = read_surface(d / name)
+        assert sorted(s.parts) == ["left", "right"], name
+        x = s.vertices
+        for part, inside in (("left", x[:, 0] <= 1.0 + 1e-12), ("right", x[:, 0] >= 1.0 - 1e-12)):
+            assert np.array_equal(s.parts[part], np.flatnonzero(inside)), (name, part)
+    obj = read_object(MeshSource(path=str(d / "boxes.msh")))
+    x = obj.points
+    assert sorted(obj.parts) == ["left", "right"]
+    assert np.array_equal(obj.parts["left"], np.flatnonzero(x[:, 0] <= 1.0 + 1e-12))
+    assert np.array_equal(obj.parts["right"], np.flatnonzero(x[:, 0] >= 1.0 - 1e-12))
+    both = np.intersect1d(obj.parts["left"], obj.parts["right"])
+    assert both.size > 0 and np.abs(x[both, 0] - 1.0).max() < 1e-12  # the interface
+    text = (
+        '[object]\nmesh = "boxes.msh"\n[shape_space]\nm = 6\n'
+        '[[examples]]\nmesh = "boxes.msh"\n'
+        '[[regions]]\nname = "r"\npart = "right"\n[time]\nh = 0.005\nsteps = 1\n'
+    )
+    sim = Simulation(parse_scene(tomllib.loads(text), d / "boxes.toml"), COMM, cache_dir=False,
+                     progress=False)  # fmt: skip
+    region = sim.space.regions["r"].vertices
+    on_right = np.flatnonzero(sim.space.surface.vertices[:, 0] >= 1.0 - 1e-12)
+    assert np.array_equal(np.sort(region), on_right)

@@ -1,7 +1,8 @@
 """Mesh files in: one reader for every format, every failure one line naming the file.
 
 ``read_mesh(path)`` reads OBJ, STL, PLY, OFF, MSH, VTU and legacy VTK (POLYDATA included,
-which meshio does not read) into a checked ``meshio.Mesh``. Numpy layer, local (every rank
+which meshio does not read) into a checked ``meshio.Mesh``, with its named parts
+(:func:`mesh_parts`: a generator's labels, gmsh physical groups). Numpy layer, local (every rank
 reads the file itself, so a bad file gives the same error on every rank).
 """
 
@@ -21,6 +22,7 @@ from fem_lb.parallel import default_comm, info
 __all__ = [
     "MeshError",
     "expand_path",
+    "mesh_parts",
     "oriented_tetrahedra",
     "read_mesh",
     "read_vtk_polydata",
@@ -42,6 +44,8 @@ _CORNERS = {
 }
 #: cell types that are annotations (gmsh physical points and lines), dropped
 _ANNOTATIONS = {"vertex", "line", "line3", "line4"}
+#: cell type prefix -> the dimension of a gmsh physical group of such cells (parts)
+_GROUP_DIMS = {"triangle": 2, "tetra": 3}
 _BOM = b"\xef\xbb\xbf"
 #: legacy VTK data type -> big-endian numpy dtype
 _VTK_TYPES = {
@@ -93,7 +97,8 @@ def read_mesh(
 
     Returns:
         The mesh: ``points`` ``(N, 3)`` finite, its cell blocks (one per type; points and
-        lines dropped) non-empty with indices in ``0..N-1``. Other cell types than triangles
+        lines dropped) non-empty with indices in ``0..N-1``, its named parts
+        (:func:`mesh_parts`) as ``point_sets``. Other cell types than triangles
         and tetrahedra are kept: the caller refuses them.
 
     Raises:
@@ -127,6 +132,60 @@ def read_mesh(
     else:
         mesh = _meshio_read(name, data, ext)
     return _checked(mesh, name, linear, volume_rtol)
+
+
+def mesh_parts(mesh: meshio.Mesh) -> dict[str, np.ndarray]:
+    """Named parts of a mesh: name -> the indices of its points (sorted).
+
+    In this order, the first that the mesh has:
+
+    * a generator's labels (``fem_lb.meshes``): ``point_data["part"]`` named by
+      ``field_data[name] = [label, 0]``;
+    * gmsh physical groups of surfaces and volumes: ``cell_data["gmsh:physical"]`` of the
+      triangle and tetrahedron blocks named by ``field_data[name] = [tag, dim]`` (dim 2 or
+      3; a part is the points of its cells, so parts that touch share their interface);
+    * named point sets (``point_sets``: what :func:`read_mesh` keeps of the above).
+
+    Args:
+        mesh: The mesh.
+
+    Returns:
+        Part name -> point indices of ``mesh.points`` (empty parts left out; an empty dict
+        without names).
+    """
+    fields = {str(k): np.asarray(v).reshape(-1) for k, v in (mesh.field_data or {}).items()}
+    labels = (mesh.point_data or {}).get("part")
+    if labels is not None:
+        labels = np.asarray(labels).reshape(-1)
+        out = {}
+        for part, v in fields.items():
+            if v.size == 2 and int(v[1]) == 0:
+                idx = np.flatnonzero(labels == int(v[0]))
+                if idx.size:
+                    out[part] = idx
+        return out
+    tags = (mesh.cell_data or {}).get("gmsh:physical")
+    if tags is not None and len(tags) == len(mesh.cells):
+        groups = {
+            (int(v[1]), int(v[0])): k for k, v in fields.items() if v.size == 2 and v[1] > 0
+        }
+        found: dict[str, list[np.ndarray]] = {}
+        for block, tag in zip(mesh.cells, tags, strict=True):
+            dim = next((d for t, d in _GROUP_DIMS.items() if block.type.startswith(t)), None)
+            if dim is None:
+                continue
+            data, tag = np.asarray(block.data), np.asarray(tag).reshape(-1)
+            for t in np.unique(tag):
+                name = groups.get((dim, int(t)))
+                if name is not None:
+                    found.setdefault(name, []).append(data[tag == t].reshape(-1))
+        out = {k: np.unique(np.concatenate(v)).astype(np.int64) for k, v in found.items()}
+        if out:
+            return out
+    sets = mesh.point_sets or {}
+    return {
+        str(k): np.unique(np.asarray(v, dtype=np.int64)) for k, v in sets.items() if len(v)
+    }
 
 
 def _meshio_read(name: str, data: bytes, ext: str) -> meshio.Mesh:
@@ -208,7 +267,7 @@ def _checked(mesh: meshio.Mesh, name: str, linear: bool, volume_rtol: float) -> 
         if kind == "tetra":
             data = oriented_tetrahedra(points, data, name, volume_rtol)
         cells.append(meshio.CellBlock(kind, data))
-    return meshio.Mesh(points, cells)
+    return meshio.Mesh(points, cells, point_sets=mesh_parts(mesh))
 
 
 def oriented_tetrahedra(

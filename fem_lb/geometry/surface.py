@@ -15,7 +15,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components as _graph_components
 
-from fem_lb.geometry.files import MeshError, read_mesh
+from fem_lb.geometry.files import MeshError, mesh_parts, read_mesh
 from fem_lb.geometry.simplices import tet_volumes, triangle_areas
 
 __all__ = [
@@ -245,33 +245,6 @@ def from_arrays(
     pts, tri, nv, idx = _merge_and_compact(points, triangles, merge_tol)
     surface = SurfaceMesh(pts, tri, order, nv, name, None, idx)
     return validate(surface) if check else surface
-
-
-def mesh_parts(mesh: meshio.Mesh) -> dict[str, np.ndarray]:
-    """Named parts of a mesh: ``point_data["part"]`` labels named by ``field_data``.
-
-    The convention of the generators (``fem_lb.meshes``): ``field_data[name] = [label, 0]``
-    names the points whose ``point_data["part"]`` is ``label``.
-
-    Args:
-        mesh: The mesh.
-
-    Returns:
-        Part name -> point indices of ``mesh.points`` (sorted; empty parts left out; an
-        empty dict without labels).
-    """
-    labels = (mesh.point_data or {}).get("part")
-    if labels is None:
-        return {}
-    labels = np.asarray(labels).reshape(-1)
-    out = {}
-    for part, v in (mesh.field_data or {}).items():
-        v = np.asarray(v).reshape(-1)
-        if v.size == 2 and int(v[1]) == 0:
-            idx = np.flatnonzero(labels == int(v[0]))
-            if idx.size:
-                out[str(part)] = idx
-    return out
 
 
 def _parts_on(parts: dict[str, np.ndarray], index: np.ndarray) -> dict[str, np.ndarray]:
