@@ -17,8 +17,8 @@ from mpi4py import MPI
 from scipy.spatial import cKDTree
 
 from fem_lb.geometry import boundary_of_tetrahedra, from_arrays, from_meshio, mesh_parts
-from fem_lb.meshes import BEAR_PARTS, gummy_bear
-from fem_lb.registration import automatic_correspondences, register
+from fem_lb.meshes import BEAR_PARTS, bars, gummy_bear
+from fem_lb.registration import AlignmentError, automatic_correspondences, register
 from fem_lb.scene import MeshSource, SceneError, parse_scene
 from fem_lb.scene.fields import FrozenMap
 from fem_lb.simulation import Simulation
@@ -255,3 +255,101 @@ def test_gmsh_physical_groups_are_parts(tmp_path):
     region = sim.space.regions["r"].vertices
     on_right = np.flatnonzero(sim.space.surface.vertices[:, 0] >= 1.0 - 1e-12)
     assert np.array_equal(np.sort(region), on_right)
+
+
+#: An oblique turn of 70 degrees (the example is given in other axes than the object's).
+TURN = np.radians(70.0) * np.array([1.0, 2.0, 3.0]) / np.sqrt(14.0)
+
+
+def _turn(x: np.ndarray) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    return 1.7 * x @ Rotation.from_rotvec(TURN).as_matrix().T + np.array([1.0, -2.0, 0.5])
+
+
+def _quadrants(x: np.ndarray) -> np.ndarray:
+    """Part label of points of the 2 x 1 x 0.6 box: its four quadrants in x and y."""
+    return 2 * (x[:, 0] >= 1.0) + (x[:, 1] >= 0.0)
+
+
+def _box_msh(path, h: float, labels, names: dict[str, list[int]], turn: bool) -> None:
+    """Write (rank 0) the 2 x 1 x 0.6 box's tet mesh as a gmsh 2.2 file whose physical
+    volumes ``names`` (name -> labels of :func:`_quadrants` at the tet centroids) are its
+    parts; ``turn``: in other axes (:func:`_turn`)."""
+    if COMM.rank == 0:
+        m = bars.cuboid_bar(2.0, 1.0, 0.6, h=h, volume=True)
+        x = np.asarray(m.points)[:, :3]
+        tets = np.concatenate([c.data for c in m.cells if c.type == "tetra"])
+        q = labels(x[tets].mean(axis=1))
+        tag = np.zeros(len(tets), dtype=np.int64)
+        for k, quads in enumerate(names.values()):
+            tag[np.isin(q, quads)] = k + 1
+        mesh = meshio.Mesh(
+            _turn(x) if turn else x,
+            [("tetra", tets)],
+            cell_data={"gmsh:physical": [tag], "gmsh:geometrical": [tag]},
+            field_data={name: np.array([k + 1, 3]) for k, name in enumerate(names)},
+        )
+        meshio.write(str(path), mesh, file_format="gmsh22", binary=False)
+    COMM.barrier()
+
+
+def test_parts_break_a_symmetric_tie_or_are_refused(tmp_path):
+    """A 2 x 1 x 0.6 box against itself on another mesh, turned by 70 degrees about an
+    oblique axis, x1.7 and moved: the box is symmetric under half turns about its three
+    axes, so the alignment alone ties (refused, asking for correspondences). Its four
+    quadrants as distinct parts decide it: the chosen alignment maps the example back onto
+    its unturned mesh to 3 % of the size (measured 1 %), and a scene with ``correspondences
+    = "parts"`` registers and runs. Two halves ("left", "right") do not break the half
+    turn about the long axis: refused in one line naming the scene and the parts."""
+    d = shared_dir(tmp_path)
+    obj = from_meshio(bars.cuboid_bar(2.0, 1.0, 0.6, h=0.2))
+    ex0 = from_meshio(bars.cuboid_bar(2.0, 1.0, 0.6, h=0.17))
+    xe = _turn(ex0.vertices)
+
+    def parts(x, names):
+        q = _quadrants(x)
+        return {k: np.flatnonzero(np.isin(q, v)) for k, v in names.items()}
+
+    quads = {"a": [0], "b": [1], "c": [2], "d": [3]}
+    halves = {"left": [0, 1], "right": [2, 3]}
+    args = (obj.vertices, xe, obj.corner_triangles, ex0.corner_triangles)
+    with pytest.raises(AlignmentError, match=r"two alignments 180 degrees apart fit") as tie:
+        automatic_correspondences(*args)
+    assert tie.value.reason == "tie"
+    _, al = automatic_correspondences(
+        *args, parts_obj=parts(obj.vertices, quads), parts_ex=parts(ex0.vertices, quads)
+    )
+    back = np.linalg.norm(al.map(xe) - ex0.vertices, axis=1).max() / 2.0
+    assert back < 0.03, back
+    with pytest.raises(AlignmentError, match=r"the parts \(left, right\) do not tell") as exc:
+        automatic_correspondences(
+            *args, parts_obj=parts(obj.vertices, halves), parts_ex=parts(ex0.vertices, halves)
+        )
+    assert exc.value.reason == "parts"
+
+    def scene(names) -> Simulation:
+        _box_msh(d / "obj.msh", 0.25, _quadrants, names, turn=False)
+        _box_msh(d / "ex.msh", 0.2, _quadrants, names, turn=True)
+        text = (
+            '[object]\nmesh = "obj.msh"\n[shape_space]\nm = 6\n'
+            '[[examples]]\nmesh = "ex.msh"\ncorrespondences = "parts"\n'
+            "[time]\nh = 0.005\nsteps = 1\n"
+        )
+        return Simulation(parse_scene(tomllib.loads(text), d / "box.toml"), COMM,
+                          cache_dir=False, progress=False)  # fmt: skip
+
+    sim = scene(quads)
+    assert sorted(sim.space.examples[0].basis.surface.parts) == ["a", "b", "c", "d"]
+    reg = sim.registrations[0]
+    assert reg is not None and np.min(reg.correlation) > 0.9, reg.correlation
+    sim.step()
+    assert np.abs(sim.displacement()).max() < 0.02 * sim.size  # the example is its shape
+    with pytest.raises(
+        ValueError,
+        match=r"^\S+box\.toml: \[examples\[0\]\]: cannot register automatically: two "
+        r"alignments 180 degrees apart fit equally well \(a symmetry\) and the parts \(left, "
+        r"right\) do not tell them apart .*give 'correspondences', or parts that differ on "
+        r"the two sides$",
+    ):
+        scene(halves)

@@ -44,7 +44,17 @@ _REFINED = 6
 
 
 class AlignmentError(ValueError):
-    """The shapes could not be aligned automatically (a tie or a poor match)."""
+    """The shapes could not be aligned automatically (a tie or a poor match).
+
+    Attributes:
+        reason: ``"poor"`` (no alignment fits), ``"tie"`` (a symmetry the geometry cannot
+            decide) or ``"parts"`` (named parts that cannot decide it either, or that
+            disagree with the alignment).
+    """
+
+    def __init__(self, message: str, reason: str = "poor"):
+        super().__init__(message)
+        self.reason = reason
 
 
 def vertex_weights(points: ArrayLike, triangles: ArrayLike | None = None) -> np.ndarray:
@@ -124,6 +134,18 @@ def _angle_deg(R1: np.ndarray, R2: np.ndarray) -> float:
     return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
 
 
+def _part_centroids(
+    y: np.ndarray, w: np.ndarray, parts: Mapping[str, ArrayLike], names: list[str]
+) -> np.ndarray:
+    """``(k, 3)`` weighted centroids of the named parts of the points ``y``."""
+    out = []
+    for k in names:
+        i = np.unique(np.asarray(parts[k], dtype=np.int64))
+        wi = w[i] if w[i].sum() > 0 else np.ones(i.size)
+        out.append(wi @ y[i] / wi.sum())
+    return np.asarray(out).reshape(len(names), 3)
+
+
 @dataclass(frozen=True)
 class ShapeAlignment:
     r"""A similarity that maps the example onto the object.
@@ -184,6 +206,8 @@ def align_shapes(
     bound: float = CHAMFER_BOUND,
     margin: float = TIE_MARGIN,
     name: str = "the example",
+    parts_obj: Mapping[str, ArrayLike] | None = None,
+    parts_ex: Mapping[str, ArrayLike] | None = None,
 ) -> ShapeAlignment:
     """Align the example's points to the object's (a similarity), or say why not.
 
@@ -193,6 +217,11 @@ def align_shapes(
     symmetric Chamfer distance. The frame as given wins when it scores within ``margin``
     of the best (the user's axes decide a symmetric shape's ambiguity).
 
+    With named parts on both shapes the parts decide instead: of the alignments that fit
+    within ``margin`` of the best, the one that puts every shared part's centroid closest
+    to its namesake's (root mean square) wins; another one more than 25 degrees away that
+    does so as well (within ``margin``) is a symmetry the parts do not break (refused).
+
     Args:
         x_obj: ``(n, 3)`` object vertices.
         x_ex: ``(n_ex, 3)`` example vertices.
@@ -201,11 +230,14 @@ def align_shapes(
         bound: Largest Chamfer distance accepted (units of the RMS radius).
         margin: Relative score difference below which two distinct alignments tie.
         name: The example, in messages.
+        parts_obj: Part name -> object point indices (optional).
+        parts_ex: Part name -> example point indices (optional; only the names both have
+            count).
 
     Raises:
         AlignmentError: The best alignment's Chamfer distance exceeds ``bound`` (the shapes
             are not similar enough), or two distinct alignments tie (a symmetry that the
-            geometry cannot decide).
+            geometry, or the parts, cannot decide).
     """
     xo = np.asarray(x_obj, dtype=np.float64)
     xe = np.asarray(x_ex, dtype=np.float64)
@@ -241,6 +273,12 @@ def align_shapes(
     best = min(found, key=lambda f: f[0])
     given = next(f for f in found if f[3])
     chosen = given if given[0] <= best[0] * (1.0 + margin) + 1e-12 else best
+    shared = sorted(set(parts_obj or {}) & set(parts_ex or {}))
+    if shared and best[0] <= bound:
+        chosen = _by_parts(
+            found, best, (xo - co) / so, wo, (xe - ce) / se, we, parts_obj, parts_ex, shared,
+            margin, name,
+        )  # fmt: skip
     rivals = [f[0] for f in found if _angle_deg(f[1], chosen[1]) > DISTINCT_DEG]
     runner_up = min(rivals) if rivals else float("inf")
     if chosen[0] > bound:
@@ -249,14 +287,63 @@ def align_shapes(
             f"differ by a Chamfer distance of {chosen[0]:.3f} of their size (bound {bound}); "
             "give 'correspondences'"
         )
-    if not chosen[3] and runner_up <= chosen[0] * (1.0 + margin):
+    if not chosen[3] and not shared and runner_up <= chosen[0] * (1.0 + margin):
         raise AlignmentError(
             f"{name}: cannot register automatically: two alignments "
             f"{_angle_deg(chosen[1], next(f[1] for f in found if f[0] == runner_up)):.0f} "
             f"degrees apart fit equally well (Chamfer {chosen[0]:.3f} and {runner_up:.3f}; a "
-            "symmetry); give 'correspondences' or the example in the object's axes"
+            "symmetry); give 'correspondences' or the example in the object's axes",
+            "tie",
         )
     return ShapeAlignment(co, so, ce, se, chosen[1], chosen[2], chosen[0], runner_up, chosen[3])
+
+
+def _by_parts(
+    found: list[tuple[float, np.ndarray, np.ndarray, bool]],
+    best: tuple[float, np.ndarray, np.ndarray, bool],
+    yo: np.ndarray,
+    wo: np.ndarray,
+    ye: np.ndarray,
+    we: np.ndarray,
+    parts_obj: Mapping[str, ArrayLike] | None,
+    parts_ex: Mapping[str, ArrayLike] | None,
+    shared: list[str],
+    margin: float,
+    name: str,
+) -> tuple[float, np.ndarray, np.ndarray, bool]:
+    """The alignment of :func:`align_shapes` that the named parts choose among those that
+    fit within ``margin`` of the ``best``: the smallest RMS distance of the shared parts'
+    centroids to their namesakes' (normalised units).
+
+    Raises:
+        AlignmentError: Another alignment more than 25 degrees away places the parts as
+            well (within ``margin``, or 0.02 of the RMS radius): a symmetry the parts do
+            not break (``reason = "parts"``).
+    """
+    po = _part_centroids(yo, wo, parts_obj or {}, shared)
+    pe = _part_centroids(ye, we, parts_ex or {}, shared)
+
+    def miss(f: tuple[float, np.ndarray, np.ndarray, bool]) -> float:
+        return float(np.sqrt(np.mean(np.sum((pe @ f[1] + f[2] - po) ** 2, axis=1))))
+
+    fits = [f for f in found if f[0] <= best[0] * (1.0 + margin) + 1e-12]
+    chosen = min(fits, key=miss)
+    tied = [
+        f
+        for f in fits
+        if _angle_deg(f[1], chosen[1]) > DISTINCT_DEG
+        and miss(f) <= max(miss(chosen) * (1.0 + margin), miss(chosen) + 0.02)
+    ]
+    if tied:
+        raise AlignmentError(
+            f"{name}: cannot register automatically: two alignments "
+            f"{_angle_deg(chosen[1], tied[0][1]):.0f} degrees apart fit equally well (a "
+            f"symmetry) and the parts ({', '.join(shared)}) do not tell them apart (their "
+            f"centroids lie {miss(chosen):.3f} and {miss(tied[0]):.3f} RMS radii from their "
+            "namesakes'); give 'correspondences', or parts that differ on the two sides",
+            "parts",
+        )
+    return chosen
 
 
 def _farthest_points(x: np.ndarray, k: int) -> np.ndarray:
@@ -291,8 +378,9 @@ def automatic_correspondences(
     example region ``r`` the example vertices whose nearest aligned object vertex lies in
     that cell. Pairs with an empty side are dropped. With named parts on both shapes (a
     generator's part labels: ``head``, ``arm_left``, ...), parts of the same name are paired
-    as a whole too, and an example vertex of a part the object also has takes its nearest
-    object vertex in that part only.
+    as a whole too, an example vertex of a part the object also has takes its nearest
+    object vertex in that part only, and the parts decide a symmetric tie of the alignment
+    (:func:`align_shapes`).
 
     Args:
         x_obj: ``(n, 3)`` object vertices (surface or volume).
@@ -322,6 +410,8 @@ def automatic_correspondences(
         bound=bound,
         margin=margin,
         name=name,
+        parts_obj=parts_obj,
+        parts_ex=parts_ex,
     )
     yo = al.normalised_object(xo)
     ye = al.normalised_example(xe)
