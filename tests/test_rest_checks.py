@@ -1,9 +1,10 @@
 """Pre-run checks of registered examples (issue 9 item 3): an example of the object's own
-shape must keep the body at rest (its rest shape's reconstructed displacement within 2 % of
-the body size, else refused before the run: the coarse volumetric transfer), and a single
-posed file with automatic correspondences is refused (its pose would be undone) while the
-same pose with its rest file keeps it. Serial and ``mpiexec -n 2`` (simulations on
-``COMM_WORLD``; files written by rank 0 into a shared folder).
+shape, from a mesh file or a generator, must keep the body at rest (its rest shape's
+reconstructed displacement within 2 % of the body size, falling as both meshes are refined;
+else refused before the run: the coarse volumetric transfer), and a single posed file with
+automatic correspondences is refused (its pose would be undone) while the same pose with
+its rest file keeps it. Serial and ``mpiexec -n 2`` (simulations on ``COMM_WORLD``; files
+written by rank 0 into a shared folder).
 """
 
 from __future__ import annotations
@@ -151,3 +152,58 @@ def test_a_single_posed_file_is_refused_and_its_rest_file_keeps_the_pose(tmp_pat
     if COMM.rank == 0:
         print(f"\nrest + pose file, 120 deg: the free end turns {angle:.1f} deg in 40 steps")
     assert 80.0 < angle < 125.0, angle
+
+
+def _generator_rest(h_obj: float, h_ex: float, transfer: str = "kernel") -> str:
+    """The clamped bar with its rest shape as a generator example of another resolution
+    (no ``correspondences``: the automatic regions on the surface, the bar slabs and
+    sectors on volume vertices)."""
+    example = (
+        'generator = "cuboid_bar"\n'
+        f"params = {{ length = 4.0, width = 1.0, height = 1.0, h = {h_ex} }}"
+    )
+    return _bar_text(example, h_obj, f'transfer = "{transfer}"\n')
+
+
+def test_rest_shape_generator_example_keeps_the_body_at_rest_and_converges(tmp_path):
+    """The rest-shape bar as a generator example of another resolution (surface transfer,
+    automatic regions): at h 0.5 / 0.4 its predicted drift and the body's motion in 20
+    steps are within 2 % of the size (measured 0.98 % and 1.00 %); both meshes halved
+    (0.25 / 0.2), both fall (0.50 % and 0.33 %: the drift by at least a quarter, the
+    motion below the coarse one). With the bar slabs and sectors the coarse pair drifted
+    2.5 %."""
+    d = shared_dir(tmp_path)
+    out = {}
+    for h_obj, h_ex in ((0.5, 0.4), (0.25, 0.2)):
+        scene = parse_scene(tomllib.loads(_generator_rest(h_obj, h_ex)), d / "gen.toml")
+        sim = Simulation(scene, COMM, cache_dir=False, progress=False)
+        assert sim.registrations[0] is not None
+        drift, gap = check_rest_drift(sim.space.basis, sim.space.examples[0].basis, "x")
+        assert gap < 0.01
+        worst = 0.0
+        for _ in range(sim.scene.time.n_steps):
+            sim.step()
+            worst = max(worst, float(np.abs(sim.displacement()).max()) / 4.0)
+        out[h_obj] = drift, worst
+    if COMM.rank == 0:
+        print("\ngenerator rest-shape example (drift, moves): " + ", ".join(
+            f"h {h}: {a:.4f}, {b:.4f}" for h, (a, b) in out.items()))  # fmt: skip
+    (d0, w0), (d1, w1) = out[0.5], out[0.25]
+    assert max(d0, w0) <= REST_DRIFT_BOUND, out
+    assert d1 <= 0.75 * d0 and w1 < w0, out
+
+
+def test_rest_shape_generator_example_refused_where_the_bound_cannot_hold(tmp_path):
+    """``transfer = "volumetric"`` with the rest-shape bar as a generator example at h
+    0.5 / 0.4: its rest shape would move the body 2.6 % of the size (the run moved it
+    8.0 %): refused before the run in one line, as the mesh-file example is."""
+    d = shared_dir(tmp_path)
+    with pytest.raises(
+        ValueError,
+        match=r"^\S+gen\.toml: \[examples\[0\]\]: the example has the object's shape \(they "
+        r"differ by 0\.\d+ % of the size after alignment\), but its rest shape would move the "
+        r"body 2\.\d % \(bound 2 %\): .*refine both tet meshes \(tet_h, the generator's h\) "
+        r"or use transfer = 'kernel'$",
+    ):
+        text = _generator_rest(0.5, 0.4, "volumetric")
+        Simulation(parse_scene(tomllib.loads(text), d / "gen.toml"), COMM, cache_dir=False)

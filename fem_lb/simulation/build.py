@@ -431,8 +431,8 @@ def _check_registered(
     """Refuse (one line, before the run) example ``i``'s registration where it is too poor
     to simulate (:func:`~fem_lb.registration.check_registration`: a mode its
     correspondences do not see, or one that disagrees with the shapes' alignment); an
-    absolute example from a mesh file whose rest shape, the object's, would move the body
-    (:func:`~fem_lb.simulation.checks.check_rest_drift`)."""
+    absolute example (a mesh file or a generator) whose rest shape, the object's, would move
+    the body (:func:`~fem_lb.simulation.checks.check_rest_drift`)."""
     m = basis.m
     corr = alignment_correlation(
         basis.surface, basis.eigenvectors, basis.mass, example.basis.surface,
@@ -440,7 +440,7 @@ def _check_registered(
     )  # fmt: skip
     where = f"{scene.path}: [examples[{i}]]"
     check_registration(reg, where, alignment=corr)
-    if not example.relative and scene.examples[i].source.path is not None:
+    if not example.relative:
         check_rest_drift(basis, example.basis, where)
 
 

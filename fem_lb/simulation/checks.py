@@ -150,8 +150,9 @@ def check_rest_drift(
     """Refuse an absolute example of the object's own shape (after alignment the two differ
     by at most ``same`` of the size, :func:`shape_gap`) whose rest shape would move the body
     more than ``bound`` of its size (:func:`rest_drift`): an example equal to the object's
-    rest shape must keep it at rest. Skipped for other shapes (their rest shape is a
-    shape change the body should follow) and where the shapes cannot be aligned.
+    rest shape must keep it at rest, whatever its source (a mesh file or a generator), mesh
+    and correspondences. Skipped for other shapes (their rest shape is a shape change the
+    body should follow) and where the shapes cannot be aligned.
 
     Returns:
         ``(drift, gap)``, or ``None`` where skipped.
@@ -166,7 +167,7 @@ def check_rest_drift(
     if drift > bound:
         volumetric = getattr(basis.surface, "boundary_rows", None) is not None
         hint = (
-            "refine both tet meshes (tet_h, the generator's h) or use transfer = 'surface'"
+            "refine both tet meshes (tet_h, the generator's h) or use transfer = 'kernel'"
             if volumetric
             else "refine both meshes or give correspondences"
         )
@@ -176,6 +177,8 @@ def check_rest_drift(
             f"{100 * drift:.2g} % (bound {100 * bound:g} %): the registration does not carry "
             f"the rest shape over; {hint}"
         )
+    _log("%s: its rest shape moves the body %.2g %% of its size (bound %g %%)", where,
+         100 * drift, 100 * bound)  # fmt: skip
     return drift, gap
 
 

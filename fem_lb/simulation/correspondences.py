@@ -1,10 +1,9 @@
-"""Correspondence regions of a scene on the object's and an example's mesh.
-
-:func:`bar_correspondences` pairs regions of two bar generators by rest position;
+""":func:`bar_correspondences` pairs regions of two bar generators by rest position;
 :func:`surface_correspondences` and :func:`volume_correspondences` turn a scene example's
-``correspondences`` (or, for two bars, :func:`bar_correspondences`; for any other pair
-:func:`fem_lb.registration.automatic_correspondences`) into the region pairs of
-:func:`fem_lb.registration.register`. Local computations (no communication).
+``correspondences`` (else :func:`fem_lb.registration.automatic_correspondences`; for two
+bars on volume vertices, or two bars that cannot be aligned, :func:`bar_correspondences`)
+into the region pairs of :func:`fem_lb.registration.register`. Local computations (no
+communication).
 """
 
 from __future__ import annotations
@@ -355,8 +354,12 @@ def _region_pairs(
     where: str,
     groups: int = 3,
 ) -> list[RegionPair]:
-    """The scene's ``correspondences`` of ``ex`` on two meshes, or (both bar generators)
-    :func:`bar_correspondences` of their rest vertices (sectors in ``groups`` parts)."""
+    """The scene's ``correspondences`` of ``ex`` on two meshes, else the automatic regions
+    (:func:`fem_lb.registration.automatic_correspondences`). Two bar generators on volume
+    vertices (``triangles`` is ``None``), or two that cannot be aligned (logged), take
+    :func:`bar_correspondences` of their rest vertices (sectors in ``groups`` parts): on a
+    surface the automatic regions keep a bar's rest shape closer (docs/design/registration.md,
+    the rest-shape invariant)."""
     obj_src = scene.object.source
     if ex.correspondences:
         out = []
@@ -384,22 +387,35 @@ def _region_pairs(
         return out
     if ex.by_parts:
         return _part_pairs(obj_side, ex_side, where)
-    if _is_bar(obj_src) and _is_bar(rest_src):
+    bars = _is_bar(obj_src) and _is_bar(rest_src)
+    if bars and obj_side.triangles is None:  # volume vertices: the bar slabs and sectors
         return bar_correspondences(obj_side.x, obj_src, ex_side.x, rest_src, groups=groups)
-    pairs, _ = automatic_correspondences(
-        obj_side.x, ex_side.x, obj_side.triangles, ex_side.triangles, name=where
-    )
+    try:
+        pairs, _ = automatic_correspondences(
+            obj_side.x, ex_side.x, obj_side.triangles, ex_side.triangles, name=where
+        )
+    except AlignmentError as exc:
+        if not bars:
+            raise
+        info(
+            default_comm(None),
+            "%s: the bar slabs and sectors (%s)",
+            where,
+            str(exc).split(": ", 2)[-1],
+        )
+        return bar_correspondences(obj_side.x, obj_src, ex_side.x, rest_src, groups=groups)
     return pairs
 
 
 def _part_pairs(obj_side: _Side, ex_side: _Side, where: str) -> list[RegionPair]:
     """``correspondences = "parts"``: the parts of the same name paired as a whole, with the
-    automatic regions inside them (:func:`fem_lb.registration.automatic_correspondences`;
-    the parts alone where the shapes cannot be aligned). Names on one mesh only are logged
-    in one line.
+    automatic regions inside them (:func:`fem_lb.registration.automatic_correspondences`:
+    the parts decide a symmetric tie of the alignment; the parts alone where the shapes
+    cannot be aligned). Names on one mesh only are logged in one line.
 
     Raises:
-        ValueError: A mesh without parts, or no part name in common (one line).
+        ValueError: A mesh without parts, or no part name in common; a symmetry of the
+            shapes that the parts do not break (one line each).
     """
     po, pe = obj_side.parts, ex_side.parts
     w = f"{where}: correspondences = 'parts'"
@@ -433,6 +449,8 @@ def _part_pairs(obj_side: _Side, ex_side: _Side, where: str) -> list[RegionPair]
             parts_ex=parts_e,
         )
     except AlignmentError as exc:
+        if exc.reason != "poor":  # a symmetry the parts do not break: ask for correspondences
+            raise
         info(default_comm(None), "%s: the parts alone (%s)", w, str(exc).split(": ", 1)[-1])
         pairs = [(np.asarray(parts_o[k]), np.asarray(parts_e[k])) for k in shared]
     return pairs
