@@ -1,5 +1,5 @@
 """Tetrahedralization: time and quality against surface size, and the precompute of a
-surface-file object with three examples of other meshes.
+surface-file object with three examples of other meshes (wall and CPU time per stage).
 
 Run: ``.venv/bin/python bench/mesh.py [--quick] [--repeat N]`` (or ``fem-lb bench mesh``).
 Writes the ``mesh`` section of BENCHMARKS.md and bench/mesh.json.
@@ -23,20 +23,31 @@ def table(rows):
 
 def precompute_table(p):
     stages = [
-        ("surface -> tets (read, diagnose, gmsh, boundary check)", p["tets_seconds"]),
-        ("object spectrum (m = 14, on the user surface)", p["object_spectrum_seconds"]),
-        ("registration (3 examples)", p["registration_seconds"]),
-        ("example spectra (m + 8), projection, interpolator",
-         p["examples_spectra_projection_seconds"]),
-        ("**total**", p["total_seconds"]),
-        ("(apart) surface-volume coupling: kernel transfer", p["coupling_seconds"]),
-    ]  # fmt: skip
-    return markdown_table(["stage", "seconds"], [[s, f"{t:.2f}"] for s, t in stages], "lr")
+        ("tets", "surface -> tets (read, diagnose, gmsh, boundary check)"),
+        ("object_spectrum", "object spectrum (m = 14, on the user surface)"),
+        ("registration", "registration (3 examples)"),
+        ("examples", "example spectra (m + 8), projection, interpolator"),
+        ("total", "**total**"),
+    ]
+    t = p["times"]
+
+    def cell(s):
+        return f"{s['mean']:.2f} ± {s['sem']:.2f}"
+
+    rows = [[label, cell(t[k]["wall"]), f"{t[k]['wall']['median']:.2f}", cell(t[k]["cpu"]),
+             f"{t[k]['cpu']['median']:.2f}"] for k, label in stages]  # fmt: skip
+    rows.append(["(apart, one run) surface-volume coupling: kernel transfer",
+                 f"{p['coupling_seconds']:.2f}", "", "", ""])  # fmt: skip
+    return markdown_table(
+        ["stage", "wall mean ± s.e. (s)", "wall median", "CPU mean ± s.e. (s)", "CPU median"],
+        rows,
+        "lrrrr",
+    )
 
 
 def main(argv=None):
     rep = Report(__file__, argv, description=__doc__, quick="the smallest sphere, a 2.7k object",
-                 repeat=REPEAT, repeat_help="timed runs of each mesher")  # fmt: skip
+                 repeat=REPEAT, repeat_help="timed runs (meshers, precompute)")  # fmt: skip
     res = mesh_rows(quick=rep.quick, repeat=rep.repeat)
     rep.save(res)
     p = res["precompute"]
@@ -61,7 +72,10 @@ Precompute of a surface-file object: a {p["surface_vertices"]}-vertex OBJ bar 4 
 surface -> three OBJ examples of other meshes and sizes (h/length {exs}; twist, bend,
 s_shape; {", ".join(str(v) for v in p["example_vertices"])} vertices) registered
 (`coupled`, 16 box correspondences; per-mode correlation median/min {corr}) -> projection.
-One process, no cache (target: 10 s). The coupling of the user surface to the tets (the
+One process, no cache (target: 10 s), {p["runs"]} runs; load average (1 min) {p["load_1min"][0]:.1f}
+before, {p["load_1min"][1]:.1f} after: above about 1 the wall times include waiting for the
+other processes, and the CPU times (this process's, `time.process_time`) are the fair
+measure. The coupling of the user surface to the tets (the
 kernel transfer of Sec. 5.3, `fem_lb/control/transfer.py`, built by every simulation with
 kernel transfer) is timed apart: it grows with interior vertices times surface vertices
 within its radius.

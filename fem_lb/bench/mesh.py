@@ -5,6 +5,7 @@ registration -> projection) with three examples of other meshes. Serial (``COMM_
 
 from __future__ import annotations
 
+import os
 import statistics
 import tempfile
 import time
@@ -31,6 +32,7 @@ __all__ = [
     "MESHERS_RUN",
     "PRECOMPUTE_EXAMPLES",
     "PRECOMPUTE_H",
+    "PRECOMPUTE_STAGES",
     "REPEAT",
     "TETWILD_MAX",
     "mesh_rows",
@@ -115,13 +117,76 @@ def _corr(length: float) -> str:
     ]  # fmt: skip
 
 
-def precompute_row(*, quick: bool = False) -> dict[str, Any]:
-    """Wall times of the precompute of a ~10k-vertex OBJ bar (``quick``: ~2.7k) with three
-    examples of other meshes and sizes (box correspondences), on one process, no cache:
-    tets, the object's spectrum, the examples (their spectra, registration, projection,
-    the interpolator); the surface-volume coupling (kernel transfer) is timed apart."""
+class _TimedFactory(ExampleFactory):
+    """:class:`~fem_lb.simulation.examples.ExampleFactory` that adds up the wall and CPU
+    time of its registrations."""
+
+    wall = 0.0
+    cpu = 0.0
+
+    def _register(self, *args: Any) -> Any:
+        w0, c0 = time.perf_counter(), time.process_time()
+        try:
+            return super()._register(*args)
+        finally:
+            self.wall += time.perf_counter() - w0
+            self.cpu += time.process_time() - c0
+
+
+#: stages of the precompute, in order (``examples``: spectra, projection, interpolator)
+PRECOMPUTE_STAGES = ("tets", "object_spectrum", "registration", "examples", "total")
+
+
+def _precompute_once(
+    text: str, d: Path, comm: MPI.Intracomm
+) -> tuple[dict[str, tuple[float, float]], dict[str, Any]]:
+    """One timed precompute: ``{stage: (wall, cpu)}`` and what it built."""
+    scene = parse_scene(tomllib.loads(text), d / "scene.toml")
+    ss = scene.shape_space
+    t: dict[str, tuple[float, float]] = {}
+
+    def clock() -> tuple[float, float]:
+        return time.perf_counter(), time.process_time()
+
+    w0, c0 = clock()
+    obj = read_object(scene.object, comm, cache_dir=False)
+    w1, c1 = clock()
+    t["tets"] = (w1 - w0, c1 - c0)
+    spectrum = eigenpairs(obj.surface, ss.m, comm=comm, complete_clusters=True)
+    basis = ShapeBasis(obj.surface, spectrum, ss.m)
+    w2, c2 = clock()
+    t["object_spectrum"] = (w2 - w1, c2 - c1)
+    factory = _TimedFactory(
+        scene, comm, obj.points, obj.tets, obj.surface, spectrum, basis, None, False
+    )
+    pairs = [factory.example(i) for i in range(len(scene.examples))]
+    interp = ExampleInterpolator(basis, {"default": [e for e, _ in pairs]})
+    w3, c3 = clock()
+    del interp
+    t["registration"] = (factory.wall, factory.cpu)
+    t["examples"] = (w3 - w2 - factory.wall, c3 - c2 - factory.cpu)
+    t["total"] = (w3 - w0, c3 - c0)
+    return t, {"obj": obj, "regs": [r for _, r in pairs]}
+
+
+def _stats(values: list[float]) -> dict[str, float]:
+    """Mean, median and the standard error of the mean (0 for one run)."""
+    n = len(values)
+    sem = statistics.stdev(values) / np.sqrt(n) if n > 1 else 0.0
+    return {"mean": statistics.mean(values), "median": statistics.median(values), "sem": sem}
+
+
+def precompute_row(*, quick: bool = False, repeat: int = 1) -> dict[str, Any]:
+    """Wall and CPU times (mean, median, standard error of ``repeat`` runs) of the
+    precompute of a ~10k-vertex OBJ bar (``quick``: ~2.7k) with three examples of other
+    meshes and sizes (box correspondences), on one process, no cache: tets, the object's
+    spectrum, the registrations, the rest of the examples (their spectra, projection, the
+    interpolator); the surface-volume coupling (kernel transfer) is timed apart, once. The
+    load average (1 min) before and after is recorded: under load the CPU times are the
+    fair measure."""
     comm = MPI.COMM_SELF
     h = PRECOMPUTE_H * (1.9 if quick else 1.0)
+    load = [os.getloadavg()[0]]
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         pts, tri = _arrays(cuboid_bar(length=4.0, width=1.0, height=1.0, h=h))
@@ -142,29 +207,22 @@ def precompute_row(*, quick: bool = False) -> dict[str, Any]:
                 f"correspondences = [{pairs}]\n"
             )
         text = '[object]\nmesh = "object.obj"\n[shape_space]\nm = 14\n' + "".join(examples)
-        scene = parse_scene(tomllib.loads(text), d / "scene.toml")
-        ss = scene.shape_space
-        t0 = time.perf_counter()
-        obj = read_object(scene.object, comm, cache_dir=False)
-        t_tets = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        spectrum = eigenpairs(obj.surface, ss.m, comm=comm, complete_clusters=True)
-        basis = ShapeBasis(obj.surface, spectrum, ss.m)
-        t_spec = time.perf_counter() - t0
-        factory = ExampleFactory(
-            scene, comm, obj.points, obj.tets, obj.surface, spectrum, basis, None, False
-        )
-        t0 = time.perf_counter()
-        pairs = [factory.example(i) for i in range(len(scene.examples))]
-        interp = ExampleInterpolator(basis, {"default": [e for e, _ in pairs]})
-        t_examples = time.perf_counter() - t0
-        del interp
+        runs = [_precompute_once(text, d, comm) for _ in range(max(1, repeat))]
+        built = runs[-1][1]
+        obj = built["obj"]
         boundary = boundary_of_tetrahedra(obj.points, obj.tets, check=False)
         t0 = time.perf_counter()
         SurfaceCoupling(obj.points, boundary, obj.surface)
         t_coupling = time.perf_counter() - t0
-    regs = [r for _, r in pairs]
-    t_reg = float(sum(r.seconds for r in regs))
+    load.append(os.getloadavg()[0])
+    regs = built["regs"]
+    times = {
+        stage: {
+            "wall": _stats([r[0][stage][0] for r in runs]),
+            "cpu": _stats([r[0][stage][1] for r in runs]),
+        }
+        for stage in PRECOMPUTE_STAGES
+    }
     return {
         "surface_vertices": int(pts.shape[0]),
         "tet_vertices": int(obj.points.shape[0]),
@@ -174,18 +232,23 @@ def precompute_row(*, quick: bool = False) -> dict[str, Any]:
         "example_vertices": [int(r.spectrum.n_vertices) for r in regs],
         "min_correlation": [float(np.min(r.correlation)) for r in regs],
         "median_correlation": [float(np.median(r.correlation)) for r in regs],
-        "tets_seconds": t_tets,
-        "object_spectrum_seconds": t_spec,
-        "registration_seconds": t_reg,
-        "examples_spectra_projection_seconds": t_examples - t_reg,
-        "total_seconds": t_tets + t_spec + t_examples,
+        "runs": len(runs),
+        "times": times,
+        "load_1min": load,
+        "tets_seconds": times["tets"]["wall"]["median"],
+        "object_spectrum_seconds": times["object_spectrum"]["wall"]["median"],
+        "registration_seconds": times["registration"]["wall"]["median"],
+        "examples_spectra_projection_seconds": times["examples"]["wall"]["median"],
+        "total_seconds": times["total"]["wall"]["median"],
+        "total_cpu_seconds": times["total"]["cpu"]["median"],
         "coupling_seconds": t_coupling,
     }
 
 
 def mesh_rows(*, quick: bool = False, repeat: int = REPEAT) -> dict[str, Any]:
-    """Both parts: ``{"rows": tetrahedralization rows, "precompute": row}``."""
+    """Both parts: ``{"rows": tetrahedralization rows, "precompute": row}`` (``repeat``
+    timed runs of each)."""
     return {
         "rows": tetrahedralize_rows(quick=quick, repeat=repeat),
-        "precompute": precompute_row(quick=quick),
+        "precompute": precompute_row(quick=quick, repeat=repeat),
     }
