@@ -154,24 +154,21 @@ def test_a_single_posed_file_is_refused_and_its_rest_file_keeps_the_pose(tmp_pat
     assert 80.0 < angle < 125.0, angle
 
 
-def _generator_rest(h_obj: float, h_ex: float, transfer: str = "kernel") -> str:
+def _generator_rest(h_obj: float, h_ex: float) -> str:
     """The clamped bar with its rest shape as a generator example of another resolution
-    (no ``correspondences``: the automatic regions on the surface, the bar slabs and
-    sectors on volume vertices)."""
+    (no ``correspondences``: the smooth bar weights)."""
     example = (
         'generator = "cuboid_bar"\n'
         f"params = {{ length = 4.0, width = 1.0, height = 1.0, h = {h_ex} }}"
     )
-    return _bar_text(example, h_obj, f'transfer = "{transfer}"\n')
+    return _bar_text(example, h_obj)
 
 
 def test_rest_shape_generator_example_keeps_the_body_at_rest_and_converges(tmp_path):
-    """The rest-shape bar as a generator example of another resolution (surface transfer,
-    automatic regions): at h 0.5 / 0.4 its predicted drift and the body's motion in 20
-    steps are within 2 % of the size (measured 0.98 % and 1.00 %); both meshes halved
-    (0.25 / 0.2), both fall (0.50 % and 0.33 %: the drift by at least a quarter, the
-    motion below the coarse one). With the bar slabs and sectors the coarse pair drifted
-    2.5 %."""
+    """The rest-shape bar as a generator example of another resolution (the bar weights):
+    at h 0.5 / 0.4 its predicted drift and the body's motion in 20 steps are within 2 % of
+    the size (measured 0.60 % and 0.32 %; the former vertex-set slabs and sectors: 2.5 %);
+    both meshes halved (0.25 / 0.2), both fall by more than half (0.11 % and 0.08 %)."""
     d = shared_dir(tmp_path)
     out = {}
     for h_obj, h_ex in ((0.5, 0.4), (0.25, 0.2)):
@@ -190,20 +187,38 @@ def test_rest_shape_generator_example_keeps_the_body_at_rest_and_converges(tmp_p
             f"h {h}: {a:.4f}, {b:.4f}" for h, (a, b) in out.items()))  # fmt: skip
     (d0, w0), (d1, w1) = out[0.5], out[0.25]
     assert max(d0, w0) <= REST_DRIFT_BOUND, out
-    assert d1 <= 0.75 * d0 and w1 < w0, out
+    assert d1 <= 0.5 * d0 and w1 <= 0.5 * w0, out
+
+
+def _bear_rest(h_obj: float, h_ex: float) -> str:
+    return (
+        f'[object]\ngenerator = "gummy_bear"\nparams = {{ h = {h_obj} }}\n'
+        "[shape_space]\nm = 14\n"
+        f'[[examples]]\ngenerator = "gummy_bear"\nparams = {{ h = {h_ex} }}\n'
+        "[time]\nh = 0.005\nsteps = 2\n"
+    )
 
 
 def test_rest_shape_generator_example_refused_where_the_bound_cannot_hold(tmp_path):
-    """``transfer = "volumetric"`` with the rest-shape bar as a generator example at h
-    0.5 / 0.4: its rest shape would move the body 2.6 % of the size (the run moved it
-    8.0 %): refused before the run in one line, as the mesh-file example is."""
+    """The gummy bear's rest shape as a generator example on another mesh, automatic
+    regions, m = 14: at h 0.16 / 0.12 it would move the body 2.4 % of its size: refused
+    before the run in one line. The two coarse meshes differ by 3.5 % after alignment, more
+    than the 1 % under which two meshes are taken for one shape, but one generator with the
+    same parameters is that shape by construction. Both refined (0.12 / 0.1): 1.5 %,
+    accepted."""
     d = shared_dir(tmp_path)
     with pytest.raises(
         ValueError,
-        match=r"^\S+gen\.toml: \[examples\[0\]\]: the example has the object's shape \(they "
-        r"differ by 0\.\d+ % of the size after alignment\), but its rest shape would move the "
-        r"body 2\.\d % \(bound 2 %\): .*refine both tet meshes \(tet_h, the generator's h\) "
-        r"or use transfer = 'kernel'$",
+        match=r"^\S+bear\.toml: \[examples\[0\]\]: the example has the object's shape \(the "
+        r"object's generator on another mesh; they differ by 3\.\d % of the size after "
+        r"alignment\), but its rest shape would move the body 2\.\d % \(bound 2 %\): .*refine "
+        r"both meshes or give correspondences$",
     ):
-        text = _generator_rest(0.5, 0.4, "volumetric")
-        Simulation(parse_scene(tomllib.loads(text), d / "gen.toml"), COMM, cache_dir=False)
+        Simulation(parse_scene(tomllib.loads(_bear_rest(0.16, 0.12)), d / "bear.toml"), COMM,
+                   cache_dir=False)  # fmt: skip
+    sim = Simulation(parse_scene(tomllib.loads(_bear_rest(0.12, 0.1)), d / "bear.toml"), COMM,
+                     cache_dir=False, progress=False)  # fmt: skip
+    basis, example = sim.space.basis, sim.space.examples[0].basis
+    assert check_rest_drift(basis, example, "x") is None  # by the gap alone: another shape
+    drift, _ = check_rest_drift(basis, example, "x", known=True)
+    assert 0.005 < drift <= REST_DRIFT_BOUND, drift

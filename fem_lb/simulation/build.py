@@ -35,6 +35,7 @@ from fem_lb.simulation.checks import (
     check_rest_drift,
     check_tet_mesh,
     check_time,
+    generator_rest_shape,
     region_vertices,
 )
 from fem_lb.simulation.correspondences import _region_on
@@ -441,7 +442,8 @@ def _check_registered(
     where = f"{scene.path}: [examples[{i}]]"
     check_registration(reg, where, alignment=corr)
     if not example.relative:
-        check_rest_drift(basis, example.basis, where)
+        known = generator_rest_shape(scene.object.source, scene.examples[i].source)
+        check_rest_drift(basis, example.basis, where, known=known)
 
 
 def _check_pose(scene: Scene, factory: ExampleFactory, i: int) -> None:

@@ -34,6 +34,7 @@ __all__ = [
     "check_rest_drift",
     "check_tet_mesh",
     "check_time",
+    "generator_rest_shape",
     "pose_order_spread",
     "region_vertices",
     "rest_drift",
@@ -139,6 +140,29 @@ def rest_drift(basis: Any, example_basis: Any) -> float:
     return float(np.linalg.norm(u, axis=1).max()) / float(np.ptp(basis.x_rest, axis=0).max())
 
 
+#: Generator parameters that set the mesh, not the shape.
+MESH_PARAMETERS = frozenset({"h"})
+
+
+def generator_rest_shape(object_source: Any, example_source: Any) -> bool:
+    """Whether an example's rest mesh is the object's shape by construction: both are the
+    same generator with the same parameters but the mesh size (``h``). Any ``deform`` of
+    the example is a pose (or a scale) of that rest mesh, whose basis is computed on it.
+
+    Args:
+        object_source: The object's :class:`~fem_lb.scene.MeshSource`.
+        example_source: The example's (its rest source).
+    """
+    gen = getattr(object_source, "generator", None)
+    if gen is None or gen != getattr(example_source, "generator", None):
+        return False
+
+    def shape(source: Any) -> dict:
+        return {k: v for k, v in source.kwargs().items() if k not in MESH_PARAMETERS}
+
+    return shape(object_source) == shape(example_source)
+
+
 def check_rest_drift(
     basis: Any,
     example_basis: Any,
@@ -146,23 +170,27 @@ def check_rest_drift(
     *,
     bound: float = REST_DRIFT_BOUND,
     same: float = SAME_SHAPE_GAP,
+    known: bool = False,
 ) -> tuple[float, float] | None:
-    """Refuse an absolute example of the object's own shape (after alignment the two differ
-    by at most ``same`` of the size, :func:`shape_gap`) whose rest shape would move the body
-    more than ``bound`` of its size (:func:`rest_drift`): an example equal to the object's
-    rest shape must keep it at rest, whatever its source (a mesh file or a generator), mesh
-    and correspondences. Skipped for other shapes (their rest shape is a shape change the
-    body should follow) and where the shapes cannot be aligned.
+    """Refuse an absolute example of the object's own shape (``known``: a generator's rest
+    shape, :func:`generator_rest_shape`; else where after alignment the two differ by at
+    most ``same`` of the size, :func:`shape_gap`) whose rest shape would move the body more
+    than ``bound`` of its size (:func:`rest_drift`): an example equal to the object's rest
+    shape must keep it at rest, whatever its source (a mesh file or a generator), mesh and
+    correspondences. Skipped for other shapes (their rest shape is a shape change the body
+    should follow) and where the shapes cannot be aligned (unless ``known``).
 
     Returns:
-        ``(drift, gap)``, or ``None`` where skipped.
+        ``(drift, gap)`` (``gap`` ``nan`` where the shapes cannot be aligned), or ``None``
+        where skipped.
 
     Raises:
         ValueError: One line naming the example, the drift and what to do.
     """
     gap = shape_gap(basis.surface, example_basis.surface)
-    if gap is None or gap > same:
+    if not known and (gap is None or gap > same):
         return None
+    gap = float("nan") if gap is None else gap
     drift = rest_drift(basis, example_basis)
     if drift > bound:
         volumetric = getattr(basis.surface, "boundary_rows", None) is not None
@@ -171,9 +199,12 @@ def check_rest_drift(
             if volumetric
             else "refine both meshes or give correspondences"
         )
+        parts = ["the object's generator on another mesh"] if known else []
+        if not np.isnan(gap):
+            parts.append(f"they differ by {100 * gap:.2g} % of the size after alignment")
         raise ValueError(
-            f"{where}: the example has the object's shape (they differ by {100 * gap:.2g} % "
-            f"of the size after alignment), but its rest shape would move the body "
+            f"{where}: the example has the object's shape ({'; '.join(parts)}), but its rest "
+            "shape would move the body "
             f"{100 * drift:.2g} % (bound {100 * bound:g} %): the registration does not carry "
             f"the rest shape over; {hint}"
         )

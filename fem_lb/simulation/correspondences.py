@@ -1,9 +1,9 @@
-""":func:`bar_correspondences` pairs regions of two bar generators by rest position;
+""":func:`bar_correspondences` pairs regions of two bar generators by rest position,
+:func:`bar_indicators` gives smooth weights in the same coordinates;
 :func:`surface_correspondences` and :func:`volume_correspondences` turn a scene example's
-``correspondences`` (else :func:`fem_lb.registration.automatic_correspondences`; for two
-bars on volume vertices, or two bars that cannot be aligned, :func:`bar_correspondences`)
-into the region pairs of :func:`fem_lb.registration.register`. Local computations (no
-communication).
+``correspondences`` (or, for two bars, :func:`bar_indicators`; for any other pair
+:func:`fem_lb.registration.automatic_correspondences`) into the region pairs of
+:func:`fem_lb.registration.register`. Local computations (no communication).
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from fem_lb.scene import MeshSource, Region, Scene
 __all__ = [
     "VOLUME_BAR_GROUPS",
     "bar_correspondences",
+    "bar_indicators",
     "bar_regions",
     "parts_on_surface",
     "surface_correspondences",
@@ -121,6 +122,76 @@ def bar_regions(
             lo = -np.pi + 2 * np.pi * k / sectors
             out.append(np.flatnonzero(sel & (theta >= lo) & (theta < lo + 2 * np.pi / sectors)))
     return out
+
+
+def bar_indicators(
+    x: np.ndarray,
+    length: float,
+    half_width: float,
+    half_height: float,
+    *,
+    slabs: int = 9,
+    groups: int = 3,
+    sectors: int = 8,
+) -> list[np.ndarray]:
+    """Smooth region weights of a bar along x from 0 to ``length``: the smooth counterpart
+    of :func:`bar_regions`, in the same normalised rest coordinates.
+
+    ``slabs`` hat functions of the normalised length (centres evenly from 0 to 1, each
+    falling to 0 at its neighbours' centres), then, for ``groups`` such hats along the
+    length, ``sectors`` angular windows (``cos^2``, twice a sector wide) times a ramp of
+    the normalised radius (``max(|y|, |z|)``, 0 below 0.2, 1 above 0.8). Each is a smooth
+    function of the rest position, so two meshes of one bar sample the same functions:
+    their P1 interpolants differ by the discretisation only, where a vertex set (a slab
+    thinner than an element) snaps to each mesh differently.
+
+    Args:
+        x: ``(n, 3)`` rest positions.
+        length: Length of the bar (along x).
+        half_width: Half extent of the cross-section in y.
+        half_height: Half extent of the cross-section in z.
+        slabs: Hats along the length (at least 2).
+        groups: Hats along the length that carry the sectors (at least 2).
+        sectors: Angular windows per group.
+
+    Returns:
+        Non-negative per-vertex weights, the same list for every bar (a weight may be zero
+        everywhere on a coarse mesh).
+    """
+    s = x[:, 0] / length
+    y, z = x[:, 1] / half_width, x[:, 2] / half_height
+
+    def hats(k: int) -> list[np.ndarray]:
+        w = 1.0 / (k - 1)
+        return [np.maximum(0.0, 1.0 - np.abs(s - c) / w) for c in np.linspace(0.0, 1.0, k)]
+
+    out = hats(slabs)
+    theta = np.arctan2(z, y)
+    rim = np.clip((np.maximum(np.abs(y), np.abs(z)) - 0.2) / 0.6, 0.0, 1.0)
+    for along in hats(groups):
+        for k in range(sectors):
+            d = np.angle(np.exp(1j * (theta - (-np.pi + 2.0 * np.pi * (k + 0.5) / sectors))))
+            window = np.cos(np.clip(0.25 * sectors * d, -0.5 * np.pi, 0.5 * np.pi)) ** 2
+            out.append(along * window * rim)
+    return out
+
+
+def _bar_indicator_pairs(
+    x_object: np.ndarray,
+    object_source: MeshSource,
+    x_example: np.ndarray,
+    example_source: MeshSource,
+    groups: int,
+) -> list[RegionPair]:
+    """:func:`bar_indicators` of two bar generators paired as
+    :class:`~fem_lb.registration.Indicator` regions (pairs zero on a side dropped)."""
+    a = bar_indicators(x_object, *_section_scale(object_source), groups=groups)
+    b = bar_indicators(x_example, *_section_scale(example_source), groups=groups)
+    return [
+        (Indicator(u, name=f"bar weight {k}"), Indicator(v, name=f"bar weight {k}"))
+        for k, (u, v) in enumerate(zip(a, b, strict=True))
+        if u.max() > 0.0 and v.max() > 0.0
+    ]
 
 
 def parts_on_surface(
@@ -354,12 +425,10 @@ def _region_pairs(
     where: str,
     groups: int = 3,
 ) -> list[RegionPair]:
-    """The scene's ``correspondences`` of ``ex`` on two meshes, else the automatic regions
-    (:func:`fem_lb.registration.automatic_correspondences`). Two bar generators on volume
-    vertices (``triangles`` is ``None``), or two that cannot be aligned (logged), take
-    :func:`bar_correspondences` of their rest vertices (sectors in ``groups`` parts): on a
-    surface the automatic regions keep a bar's rest shape closer (docs/design/registration.md,
-    the rest-shape invariant)."""
+    """The scene's ``correspondences`` of ``ex`` on two meshes; for two bar generators the
+    smooth :func:`bar_indicators` of their rest vertices (sectors in ``groups`` hats along
+    the length); else the automatic regions
+    (:func:`fem_lb.registration.automatic_correspondences`)."""
     obj_src = scene.object.source
     if ex.correspondences:
         out = []
@@ -387,23 +456,11 @@ def _region_pairs(
         return out
     if ex.by_parts:
         return _part_pairs(obj_side, ex_side, where)
-    bars = _is_bar(obj_src) and _is_bar(rest_src)
-    if bars and obj_side.triangles is None:  # volume vertices: the bar slabs and sectors
-        return bar_correspondences(obj_side.x, obj_src, ex_side.x, rest_src, groups=groups)
-    try:
-        pairs, _ = automatic_correspondences(
-            obj_side.x, ex_side.x, obj_side.triangles, ex_side.triangles, name=where
-        )
-    except AlignmentError as exc:
-        if not bars:
-            raise
-        info(
-            default_comm(None),
-            "%s: the bar slabs and sectors (%s)",
-            where,
-            str(exc).split(": ", 2)[-1],
-        )
-        return bar_correspondences(obj_side.x, obj_src, ex_side.x, rest_src, groups=groups)
+    if _is_bar(obj_src) and _is_bar(rest_src):
+        return _bar_indicator_pairs(obj_side.x, obj_src, ex_side.x, rest_src, groups)
+    pairs, _ = automatic_correspondences(
+        obj_side.x, ex_side.x, obj_side.triangles, ex_side.triangles, name=where
+    )
     return pairs
 
 
