@@ -33,9 +33,9 @@ __all__ = [
 #: example.
 RegionPair = tuple[np.ndarray | Indicator, np.ndarray | Indicator]
 
-#: Parts of the length with angular sectors in the volumetric registration's
-#: :func:`bar_correspondences` (the surface registration uses 3; docs/design/simulation.md
-#: says why thirds cannot orient some volume modes).
+#: Parts of the length with angular sectors in the volumetric registration's bar regions
+#: (:func:`bar_indicators`, :func:`bar_correspondences`; the surface registration uses 3;
+#: docs/design/simulation.md says why thirds cannot orient some volume modes).
 VOLUME_BAR_GROUPS = 5
 
 
@@ -393,8 +393,8 @@ def volume_correspondences(
     mesh ``points`` (files number its vertices, as ``[[dirichlet]]``), the example's on its
     undeformed tet mesh ``base_pts`` (files number the mesh file's ``n_file`` points;
     ``used``: the file number of every point kept, ``None`` if all were). Bar generators
-    without ``correspondences``: :func:`bar_correspondences` of the volume vertices, sectors
-    in :data:`VOLUME_BAR_GROUPS` parts of the length. ``object_parts`` and
+    without ``correspondences``: :func:`bar_indicators` of the volume vertices, sectors on
+    :data:`VOLUME_BAR_GROUPS` hats along the length. ``object_parts`` and
     ``example_parts``: named parts (name -> volume vertices of each mesh).
 
     Raises:
