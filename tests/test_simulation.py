@@ -583,14 +583,13 @@ def test_two_region_bar_with_examples_on_another_mesh(local):
     """The region examples on a bar of another resolution (h = 0.3, relative to their
     undeformed mesh): the counterpart halves are registered (local: the submesh bases,
     correspondences restricted to the halves; masked: the global bases) and the left half
-    still twists the example's way. Measured after 120 steps (local / masked): twist at
-    x = 1 21.1 / 14.3 deg, at x = 2 51.2 / 56.4; sagitta right 0.158 / 0.180, left 0.066 /
-    0.065. The masked variant depends on the global registration (worst correspondence
-    cosine 0.70 here; with registration = "procrustes" the left half's twist is 20.2 / 50.9
-    and the right half turns 17 deg less), and the right half also turns about the axis
-    (twist at x = 3: 72 local, 110 masked, against 49 with the examples on the object's
-    mesh): registration errors inside the square section's degenerate bending pairs turn
-    the bend's direction."""
+    still twists the example's way. Measured after 120 steps (local / masked), with the
+    smooth bar weights as correspondences: twist at x = 1 19.8 / 18.6 deg, at x = 2 43.4 /
+    48.8; sagitta right 0.097 / 0.120, left 0.023 / 0.035, close to the examples on the
+    object's own mesh (19.9 / 19.7, 41.3 / 41.5; right 0.099 / 0.100). The vertex-set bar
+    slabs and sectors gave 21.1 / 14.3, 51.2 / 56.4 and right 0.158 / 0.180: registration
+    errors inside the square section's degenerate bending pairs turned and amplified the
+    bend."""
     text = two_regions_scene(local=local, h=0.3, relative=True)
     sim = Simulation(scene_from(text), COMM, cache_dir=False)
     regs = sim.region_registrations
@@ -612,7 +611,7 @@ def test_two_region_bar_with_examples_on_another_mesh(local):
     if COMM.rank == 0:
         print(f"other mesh: twist {tw1:.1f}, {tw2:.1f} deg; sagitta {s_left:.3f}, {s_right:.3f}")
     assert 8.0 < tw1 < tw2 < 75.0
-    assert s_right > 0.1 and s_right > 2.0 * s_left
+    assert s_right > 0.08 and s_right > 2.0 * s_left  # the own mesh's: 0.099 / 0.100
     assert COMM.allreduce(float(np.abs(p - COMM.bcast(p)).max()), MPI.MAX) == 0.0
 
 

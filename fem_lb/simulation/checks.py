@@ -146,8 +146,9 @@ MESH_PARAMETERS = frozenset({"h"})
 
 def generator_rest_shape(object_source: Any, example_source: Any) -> bool:
     """Whether an example's rest mesh is the object's shape by construction: both are the
-    same generator with the same parameters but the mesh size (``h``). Any ``deform`` of
-    the example is a pose (or a scale) of that rest mesh, whose basis is computed on it.
+    same generator with the same parameters but the mesh size (``h``), and the example's
+    ``deform``, if any, is a pose (its basis is computed on the unposed mesh) or a uniform
+    scale (removed by the projection); a stretch changes the shape.
 
     Args:
         object_source: The object's :class:`~fem_lb.scene.MeshSource`.
@@ -155,6 +156,10 @@ def generator_rest_shape(object_source: Any, example_source: Any) -> bool:
     """
     gen = getattr(object_source, "generator", None)
     if gen is None or gen != getattr(example_source, "generator", None):
+        return False
+
+    d = getattr(example_source, "deform", None)
+    if d is not None and d.type == "scale" and np.ptp(np.atleast_1d(d.factor)) > 0.0:
         return False
 
     def shape(source: Any) -> dict:

@@ -33,9 +33,9 @@ __all__ = [
 #: example.
 RegionPair = tuple[np.ndarray | Indicator, np.ndarray | Indicator]
 
-#: Parts of the length with angular sectors in the volumetric registration's bar regions
-#: (:func:`bar_indicators`, :func:`bar_correspondences`; the surface registration uses 3;
-#: docs/design/simulation.md says why thirds cannot orient some volume modes).
+#: Parts of the length with angular sectors for :func:`bar_correspondences` on volume
+#: vertices (on a surface 3 do; docs/design/simulation.md says why thirds cannot orient
+#: some volume modes). :func:`bar_indicators` use 5 hats along the length everywhere.
 VOLUME_BAR_GROUPS = 5
 
 
@@ -131,7 +131,7 @@ def bar_indicators(
     half_height: float,
     *,
     slabs: int = 9,
-    groups: int = 3,
+    groups: int = 5,
     sectors: int = 8,
 ) -> list[np.ndarray]:
     """Smooth region weights of a bar along x from 0 to ``length``: the smooth counterpart
@@ -139,11 +139,12 @@ def bar_indicators(
 
     ``slabs`` hat functions of the normalised length (centres evenly from 0 to 1, each
     falling to 0 at its neighbours' centres), then, for ``groups`` such hats along the
-    length, ``sectors`` angular windows (``cos^2``, twice a sector wide) times a ramp of
-    the normalised radius (``max(|y|, |z|)``, 0 below 0.2, 1 above 0.8). Each is a smooth
-    function of the rest position, so two meshes of one bar sample the same functions:
-    their P1 interpolants differ by the discretisation only, where a vertex set (a slab
-    thinner than an element) snaps to each mesh differently.
+    length (five: half the bar, a local region, still meets three), ``sectors`` angular
+    windows (``cos^2``, twice a sector wide) times a ramp of the normalised radius
+    (``max(|y|, |z|)``, 0 below 0.2, 1 above 0.8). Each is a smooth function of the rest
+    position, so two meshes of one bar sample the same functions: their P1 interpolants
+    differ by the discretisation only, where a vertex set (a slab thinner than an element)
+    snaps to each mesh differently.
 
     Args:
         x: ``(n, 3)`` rest positions.
@@ -181,12 +182,11 @@ def _bar_indicator_pairs(
     object_source: MeshSource,
     x_example: np.ndarray,
     example_source: MeshSource,
-    groups: int,
 ) -> list[RegionPair]:
     """:func:`bar_indicators` of two bar generators paired as
     :class:`~fem_lb.registration.Indicator` regions (pairs zero on a side dropped)."""
-    a = bar_indicators(x_object, *_section_scale(object_source), groups=groups)
-    b = bar_indicators(x_example, *_section_scale(example_source), groups=groups)
+    a = bar_indicators(x_object, *_section_scale(object_source))
+    b = bar_indicators(x_example, *_section_scale(example_source))
     return [
         (Indicator(u, name=f"bar weight {k}"), Indicator(v, name=f"bar weight {k}"))
         for k, (u, v) in enumerate(zip(a, b, strict=True))
@@ -393,8 +393,7 @@ def volume_correspondences(
     mesh ``points`` (files number its vertices, as ``[[dirichlet]]``), the example's on its
     undeformed tet mesh ``base_pts`` (files number the mesh file's ``n_file`` points;
     ``used``: the file number of every point kept, ``None`` if all were). Bar generators
-    without ``correspondences``: :func:`bar_indicators` of the volume vertices, sectors on
-    :data:`VOLUME_BAR_GROUPS` hats along the length. ``object_parts`` and
+    without ``correspondences``: :func:`bar_indicators` of the volume vertices. ``object_parts`` and
     ``example_parts``: named parts (name -> volume vertices of each mesh).
 
     Raises:
@@ -413,7 +412,7 @@ def volume_correspondences(
     ex_side = _Side(
         base_pts, index_of, rows, n_file, "the example's tet mesh", parts=dict(example_parts or {})
     )
-    return _region_pairs(scene, ex, obj_side, ex_side, rest_src, where, groups=VOLUME_BAR_GROUPS)
+    return _region_pairs(scene, ex, obj_side, ex_side, rest_src, where)
 
 
 def _region_pairs(
@@ -423,11 +422,9 @@ def _region_pairs(
     ex_side: _Side,
     rest_src: MeshSource,
     where: str,
-    groups: int = 3,
 ) -> list[RegionPair]:
     """The scene's ``correspondences`` of ``ex`` on two meshes; for two bar generators the
-    smooth :func:`bar_indicators` of their rest vertices (sectors in ``groups`` hats along
-    the length); else the automatic regions
+    smooth :func:`bar_indicators` of their rest vertices; else the automatic regions
     (:func:`fem_lb.registration.automatic_correspondences`)."""
     obj_src = scene.object.source
     if ex.correspondences:
@@ -457,7 +454,7 @@ def _region_pairs(
     if ex.by_parts:
         return _part_pairs(obj_side, ex_side, where)
     if _is_bar(obj_src) and _is_bar(rest_src):
-        return _bar_indicator_pairs(obj_side.x, obj_src, ex_side.x, rest_src, groups)
+        return _bar_indicator_pairs(obj_side.x, obj_src, ex_side.x, rest_src)
     pairs, _ = automatic_correspondences(
         obj_side.x, ex_side.x, obj_side.triangles, ex_side.triangles, name=where
     )
