@@ -167,8 +167,8 @@ def _generator_rest(h_obj: float, h_ex: float) -> str:
 def test_rest_shape_generator_example_keeps_the_body_at_rest_and_converges(tmp_path):
     """The rest-shape bar as a generator example of another resolution (the bar weights):
     at h 0.5 / 0.4 its predicted drift and the body's motion in 20 steps are within 2 % of
-    the size (measured 0.60 % and 0.32 %; the former vertex-set slabs and sectors: 2.5 %);
-    both meshes halved (0.25 / 0.2), both fall by more than half (0.11 % and 0.08 %)."""
+    the size (measured 0.54 % and 0.29 %; the former vertex-set slabs and sectors: 2.5 %);
+    both meshes halved (0.25 / 0.2), both fall by more than half (0.10 % and 0.075 %)."""
     d = shared_dir(tmp_path)
     out = {}
     for h_obj, h_ex in ((0.5, 0.4), (0.25, 0.2)):
