@@ -1,8 +1,7 @@
-"""Correspondence regions of a scene on the object's and an example's mesh.
-
-:func:`bar_correspondences` pairs regions of two bar generators by rest position;
+""":func:`bar_correspondences` pairs regions of two bar generators by rest position,
+:func:`bar_indicators` gives smooth weights in the same coordinates;
 :func:`surface_correspondences` and :func:`volume_correspondences` turn a scene example's
-``correspondences`` (or, for two bars, :func:`bar_correspondences`; for any other pair
+``correspondences`` (or, for two bars, :func:`bar_indicators`; for any other pair
 :func:`fem_lb.registration.automatic_correspondences`) into the region pairs of
 :func:`fem_lb.registration.register`. Local computations (no communication).
 """
@@ -23,6 +22,7 @@ from fem_lb.scene import MeshSource, Region, Scene
 __all__ = [
     "VOLUME_BAR_GROUPS",
     "bar_correspondences",
+    "bar_indicators",
     "bar_regions",
     "parts_on_surface",
     "surface_correspondences",
@@ -33,9 +33,9 @@ __all__ = [
 #: example.
 RegionPair = tuple[np.ndarray | Indicator, np.ndarray | Indicator]
 
-#: Parts of the length with angular sectors in the volumetric registration's
-#: :func:`bar_correspondences` (the surface registration uses 3; docs/design/simulation.md
-#: says why thirds cannot orient some volume modes).
+#: Parts of the length with angular sectors for :func:`bar_correspondences` on volume
+#: vertices (on a surface 3 do; docs/design/simulation.md says why thirds cannot orient
+#: some volume modes). :func:`bar_indicators` use 5 hats along the length everywhere.
 VOLUME_BAR_GROUPS = 5
 
 
@@ -122,6 +122,76 @@ def bar_regions(
             lo = -np.pi + 2 * np.pi * k / sectors
             out.append(np.flatnonzero(sel & (theta >= lo) & (theta < lo + 2 * np.pi / sectors)))
     return out
+
+
+def bar_indicators(
+    x: np.ndarray,
+    length: float,
+    half_width: float,
+    half_height: float,
+    *,
+    slabs: int = 9,
+    groups: int = 5,
+    sectors: int = 8,
+) -> list[np.ndarray]:
+    """Smooth region weights of a bar along x from 0 to ``length``: the smooth counterpart
+    of :func:`bar_regions`, in the same normalised rest coordinates.
+
+    ``slabs`` hat functions of the normalised length (centres evenly from 0 to 1, each
+    falling to 0 at its neighbours' centres), then, for ``groups`` such hats along the
+    length (five: half the bar, a local region, still meets three), ``sectors`` angular
+    windows (``cos^2``, twice a sector wide) times a ramp of the normalised radius
+    (``max(|y|, |z|)``, 0 below 0.2, 1 above 0.8). Each is a smooth function of the rest
+    position, so two meshes of one bar sample the same functions: their P1 interpolants
+    differ by the discretisation only, where a vertex set (a slab thinner than an element)
+    snaps to each mesh differently.
+
+    Args:
+        x: ``(n, 3)`` rest positions.
+        length: Length of the bar (along x).
+        half_width: Half extent of the cross-section in y.
+        half_height: Half extent of the cross-section in z.
+        slabs: Hats along the length (at least 2).
+        groups: Hats along the length that carry the sectors (at least 2).
+        sectors: Angular windows per group.
+
+    Returns:
+        Non-negative per-vertex weights, the same list for every bar (a weight may be zero
+        everywhere on a coarse mesh).
+    """
+    s = x[:, 0] / length
+    y, z = x[:, 1] / half_width, x[:, 2] / half_height
+
+    def hats(k: int) -> list[np.ndarray]:
+        w = 1.0 / (k - 1)
+        return [np.maximum(0.0, 1.0 - np.abs(s - c) / w) for c in np.linspace(0.0, 1.0, k)]
+
+    out = hats(slabs)
+    theta = np.arctan2(z, y)
+    rim = np.clip((np.maximum(np.abs(y), np.abs(z)) - 0.2) / 0.6, 0.0, 1.0)
+    for along in hats(groups):
+        for k in range(sectors):
+            d = np.angle(np.exp(1j * (theta - (-np.pi + 2.0 * np.pi * (k + 0.5) / sectors))))
+            window = np.cos(np.clip(0.25 * sectors * d, -0.5 * np.pi, 0.5 * np.pi)) ** 2
+            out.append(along * window * rim)
+    return out
+
+
+def _bar_indicator_pairs(
+    x_object: np.ndarray,
+    object_source: MeshSource,
+    x_example: np.ndarray,
+    example_source: MeshSource,
+) -> list[RegionPair]:
+    """:func:`bar_indicators` of two bar generators paired as
+    :class:`~fem_lb.registration.Indicator` regions (pairs zero on a side dropped)."""
+    a = bar_indicators(x_object, *_section_scale(object_source))
+    b = bar_indicators(x_example, *_section_scale(example_source))
+    return [
+        (Indicator(u, name=f"bar weight {k}"), Indicator(v, name=f"bar weight {k}"))
+        for k, (u, v) in enumerate(zip(a, b, strict=True))
+        if u.max() > 0.0 and v.max() > 0.0
+    ]
 
 
 def parts_on_surface(
@@ -323,8 +393,7 @@ def volume_correspondences(
     mesh ``points`` (files number its vertices, as ``[[dirichlet]]``), the example's on its
     undeformed tet mesh ``base_pts`` (files number the mesh file's ``n_file`` points;
     ``used``: the file number of every point kept, ``None`` if all were). Bar generators
-    without ``correspondences``: :func:`bar_correspondences` of the volume vertices, sectors
-    in :data:`VOLUME_BAR_GROUPS` parts of the length. ``object_parts`` and
+    without ``correspondences``: :func:`bar_indicators` of the volume vertices. ``object_parts`` and
     ``example_parts``: named parts (name -> volume vertices of each mesh).
 
     Raises:
@@ -343,7 +412,7 @@ def volume_correspondences(
     ex_side = _Side(
         base_pts, index_of, rows, n_file, "the example's tet mesh", parts=dict(example_parts or {})
     )
-    return _region_pairs(scene, ex, obj_side, ex_side, rest_src, where, groups=VOLUME_BAR_GROUPS)
+    return _region_pairs(scene, ex, obj_side, ex_side, rest_src, where)
 
 
 def _region_pairs(
@@ -353,10 +422,10 @@ def _region_pairs(
     ex_side: _Side,
     rest_src: MeshSource,
     where: str,
-    groups: int = 3,
 ) -> list[RegionPair]:
-    """The scene's ``correspondences`` of ``ex`` on two meshes, or (both bar generators)
-    :func:`bar_correspondences` of their rest vertices (sectors in ``groups`` parts)."""
+    """The scene's ``correspondences`` of ``ex`` on two meshes; for two bar generators the
+    smooth :func:`bar_indicators` of their rest vertices; else the automatic regions
+    (:func:`fem_lb.registration.automatic_correspondences`)."""
     obj_src = scene.object.source
     if ex.correspondences:
         out = []
@@ -385,7 +454,7 @@ def _region_pairs(
     if ex.by_parts:
         return _part_pairs(obj_side, ex_side, where)
     if _is_bar(obj_src) and _is_bar(rest_src):
-        return bar_correspondences(obj_side.x, obj_src, ex_side.x, rest_src, groups=groups)
+        return _bar_indicator_pairs(obj_side.x, obj_src, ex_side.x, rest_src)
     pairs, _ = automatic_correspondences(
         obj_side.x, ex_side.x, obj_side.triangles, ex_side.triangles, name=where
     )
@@ -394,12 +463,13 @@ def _region_pairs(
 
 def _part_pairs(obj_side: _Side, ex_side: _Side, where: str) -> list[RegionPair]:
     """``correspondences = "parts"``: the parts of the same name paired as a whole, with the
-    automatic regions inside them (:func:`fem_lb.registration.automatic_correspondences`;
-    the parts alone where the shapes cannot be aligned). Names on one mesh only are logged
-    in one line.
+    automatic regions inside them (:func:`fem_lb.registration.automatic_correspondences`:
+    the parts decide a symmetric tie of the alignment; the parts alone where the shapes
+    cannot be aligned). Names on one mesh only are logged in one line.
 
     Raises:
-        ValueError: A mesh without parts, or no part name in common (one line).
+        ValueError: A mesh without parts, or no part name in common; a symmetry of the
+            shapes that the parts do not break (one line each).
     """
     po, pe = obj_side.parts, ex_side.parts
     w = f"{where}: correspondences = 'parts'"
@@ -433,6 +503,8 @@ def _part_pairs(obj_side: _Side, ex_side: _Side, where: str) -> list[RegionPair]
             parts_ex=parts_e,
         )
     except AlignmentError as exc:
+        if exc.reason != "poor":  # a symmetry the parts do not break: ask for correspondences
+            raise
         info(default_comm(None), "%s: the parts alone (%s)", w, str(exc).split(": ", 1)[-1])
         pairs = [(np.asarray(parts_o[k]), np.asarray(parts_e[k])) for k in shared]
     return pairs
