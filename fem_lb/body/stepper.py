@@ -56,12 +56,13 @@ DEFAULT_REFRESH_RATIO = 0.5
 #: more than one above the step of that refresh (docs/design/body.md).
 DEFAULT_REFRESH_EXCESS = 8
 #: Default Newton increment tolerance, in body lengths per second (docs/design/body.md).
-DEFAULT_VELOCITY_TOL = 1e-3
-#: Default ratio of the Newton error of a time step to its time-discretisation error: the
-#: increment test accepts an update of at most this fraction of the backward-Euler local
-#: error estimate :math:`\tfrac12\|\mathbf u - \mathbf u_n - h\mathbf v_n\|_\infty`
-#: (docs/design/body.md).
-DEFAULT_TIME_ERROR_RATIO = 0.01
+DEFAULT_VELOCITY_TOL = 1e-4
+#: Default ratio of the Newton error of a time step to its time-discretisation error (the
+#: increment test then also accepts an update of at most this fraction of the backward-Euler
+#: local error estimate :math:`\tfrac12\|\mathbf u - \mathbf u_n - h\mathbf v_n\|_\infty`):
+#: off by default, because such unconverged steps do not keep a free body's angular
+#: momentum, and a stiff control then turns it steadily (docs/design/body.md).
+DEFAULT_TIME_ERROR_RATIO: float | None = None
 #: Initial guesses of a time step's Newton iteration.
 PREDICTORS = ("extrapolated", "constant_velocity")
 #: Library defaults under :data:`SNES_PREFIX`, whatever the linear solver (``snes_atol`` is
