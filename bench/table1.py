@@ -50,7 +50,9 @@ def main(argv=None):
         "bench's scenes; every other model is a procedural stand-in of `fem_lb.meshes` "
         "(docs/gallery/README.md) meshed at the paper's #DOFs (within 10 %) and #V(obj) with "
         "its examples posed and meshed independently; `reg.` is the registration (`none`: "
-        "the examples' own eigenfunctions, until automatic correspondences exist).",
+        "the examples' own eigenfunctions, where the automatic correspondences are refused "
+        "or were not tried; `coupled`: registered, automatically unless the scene gives "
+        "correspondences).",
         table(rows),
     ])  # fmt: skip
     rep.write_section(body)

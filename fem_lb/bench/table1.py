@@ -127,6 +127,8 @@ def _teddy(dofs_h: float, pose: dict[str, float], local: bool = False) -> dict[s
             {"name": "left", "box": [[0.0, -1.0, -1.0], [1.0, 1.0, 2.0]], "examples": [0]},
             {"name": "right", "box": [[-1.0, -1.0, -1.0], [0.0, 1.0, 2.0]], "examples": [0]},
         ]
+    if local:  # registered (see the armadillo row): unregistered, its first step fails
+        extra["registration"] = "coupled"
     return _doc(_obj("teddy", dofs_h, 0.0127), 6, [ex], **extra)
 
 
@@ -163,9 +165,10 @@ def _plane() -> dict[str, Any]:
                            "then": {"example_set": "turn"}}])  # fmt: skip
 
 
-def _creature(name: str, h: float, surface_h: float) -> dict[str, Any]:
+def _creature(name: str, h: float, surface_h: float, registration: str = "none") -> dict[str, Any]:
     ex = _gen(name, 0.05, arm_raise=60.0, leg_spread=15.0)
-    return _doc(_obj(name, h, surface_h), 5, [ex], ground={"height": -0.05})
+    return _doc(_obj(name, h, surface_h), 5, [ex], ground={"height": -0.05},
+                registration=registration)  # fmt: skip
 
 
 #: glyph -> (generator, tet h, surface h, pose of the example, crushed with the bottom fixed)
@@ -192,7 +195,10 @@ def _letter(glyph: str) -> dict[str, Any]:
 #: model (the paper's row name) -> scene document builder.
 ROWS: dict[str, Callable[[], dict[str, Any]]] = {
     "Gorilla": lambda: _creature("gorilla", 0.0801, 0.0518),
-    "Armadillo": lambda: _creature("armadillo", 0.0524, 0.0388),
+    # registered automatically: unregistered, the free armadillo's Green-strain control
+    # pulls it at rest towards a distorted reconstruction its first step cannot solve (the
+    # gorilla's pose is too far for the automatic correspondences)
+    "Armadillo": lambda: _creature("armadillo", 0.0524, 0.0388, registration="coupled"),
     "Bar (cuboid ex.)": _bar_cuboid,
     "Bar (cylindroid ex.)": _bar_cylindroid,
     "Stool": _stool,
