@@ -214,11 +214,7 @@ def newton_or_gauss_newton(
                 if best is None or f_new < best[0]:
                     best = (f_new, delta, t_new, r_new, state_new)
             if best is not None and best[0] <= f:
-                f_new, delta, t_new, r_new, state_new = best
-                small_step = float(np.linalg.norm(delta)) <= tol * (float(np.linalg.norm(t)) + tol)
-                rel = (f - f_new) / f
-                t, r, state, f = t_new, r_new, state_new, f_new
-                converged = small_step or rel <= tol or f <= tiny
+                t, r, state, f, converged = _accept(best, t, f, tol, tiny)
                 mu /= 3.0
                 accepted = True
                 break
@@ -226,6 +222,16 @@ def newton_or_gauss_newton(
         if not accepted:
             break
     return LeastSquaresResult(t, it, f, converged, None, None)
+
+
+def _accept(best: tuple, t: np.ndarray, f: float, tol: float, tiny: float) -> tuple:
+    """Take the best trial ``(f_new, delta, t_new, r_new, state_new)`` of a damped step from
+    ``t`` (residual ``f``): ``(t, r, state, f, converged)``; converged on a small step, a small
+    relative decrease or a residual below ``tiny``."""
+    f_new, delta, t_new, r_new, state_new = best
+    small_step = float(np.linalg.norm(delta)) <= tol * (float(np.linalg.norm(t)) + tol)
+    converged = small_step or (f - f_new) / f <= tol or f_new <= tiny
+    return t_new, r_new, state_new, f_new, converged
 
 
 def newton_cg(
@@ -299,11 +305,7 @@ def newton_cg(
                 if f_new <= f:
                     break
             if best[0] <= f:
-                f_new, delta, t_new, r_new, state_new = best
-                small_step = float(np.linalg.norm(delta)) <= tol * (float(np.linalg.norm(t)) + tol)
-                rel = (f - f_new) / f
-                t, r, state, f = t_new, r_new, state_new, f_new
-                converged = small_step or rel <= tol or f <= tiny
+                t, r, state, f, converged = _accept(best, t, f, tol, tiny)
                 mu /= 3.0
                 accepted = True
                 break
